@@ -1,0 +1,62 @@
+"""Calibration table: per-pass zone depth over the action ranges for every coating and grit."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from models.catalogue import Catalogue, default_catalogue
+from models.process import FEED_RANGE_MM_S, FORCE_RANGE_N, SPINDLE_RANGE_RPM
+from models.sandpaper import SandpaperState
+from models.zone_pass import ZonePassModel
+
+
+def calibration_rows(
+    catalogue: Catalogue | None = None, line_spacing_mm: float = 12.0, usage_s: float = 30.0
+) -> list[dict]:
+    """Per-pass depth of each coating/grit pair at the gentlest, reference and hardest settings.
+
+    Args:
+        catalogue: Catalogue; the shipped one when None.
+        line_spacing_mm: Raster line spacing [mm].
+        usage_s: Usage time of the paper, for its capability [s].
+
+    Returns:
+        One dict per pair: coating, grit, capability, min/ref/max depth [mm].
+    """
+    cat = catalogue or default_catalogue()
+    zone = ZonePassModel(line_spacing_mm)
+    gentle = (FORCE_RANGE_N[0], SPINDLE_RANGE_RPM[0], FEED_RANGE_MM_S[1])
+    hard = (FORCE_RANGE_N[1], SPINDLE_RANGE_RPM[1], FEED_RANGE_MM_S[0])
+    rows = []
+    for name, coating in sorted(cat.coatings.items()):
+        for grit, paper in sorted(cat.sandpapers.items()):
+            cap = SandpaperState.used(grit, usage_s).capability(paper, coating)
+            k = cat.preston_k(name, grit) * cap
+            a = cat.pressure_exponent(name, grit)
+            rows.append({
+                "coating": name,
+                "grit": grit,
+                "capability": cap,
+                "min_mm": float(zone.depth_mm(k, *gentle, a)),
+                "ref_mm": float(zone.depth_mm(k, 40.0, 350.0, 6.0, a)),
+                "max_mm": float(zone.depth_mm(k, *hard, a)),
+            })
+    return rows
+
+
+def format_calibration(rows: list[dict]) -> str:
+    """Markdown table of calibration_rows."""
+    lines = [
+        "| coating | grit | capability | min pass [um] | reference pass [um] | max pass [um] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['coating']} | P{r['grit']} | {r['capability']:.2f} | {1e3 * r['min_mm']:.1f} | "
+            f"{1e3 * r['ref_mm']:.1f} | {1e3 * r['max_mm']:.0f} |"
+        )
+    mins = np.array([r["min_mm"] for r in rows])
+    maxs = np.array([r["max_mm"] for r in rows])
+    lines.append("")
+    lines.append(f"range over all pairs: {1e3 * mins.min():.1f} um to {maxs.max():.2f} mm per pass")
+    return "\n".join(lines)

@@ -1,0 +1,143 @@
+"""Per-vertex coating-thickness field on a surface mesh, updated stroke by stroke."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from models.errors import ConfigError
+from models.removal import StrokeTable
+from models.surface import VertexIndex, vertex_areas
+
+
+@dataclass(frozen=True)
+class SubstrateEvent:
+    """Vertices ground through to the substrate by one stroke.
+
+    Attributes:
+        vertices: Indices of the vertices whose thickness was clamped at 0.
+        lost_depth_mm: Depth the stroke would have removed below the substrate [mm].
+    """
+
+    vertices: np.ndarray
+    lost_depth_mm: float
+
+
+@dataclass
+class ThicknessField:
+    """Coating thickness at every vertex of a surface, with a zone label per vertex.
+
+    Attributes:
+        vertices_mm: Vertex positions [mm], shape (V, 3).
+        normals: Unit outward normals, shape (V, 3).
+        thickness_mm: Coating thickness [mm], shape (V,), >= 0 (0 is the substrate).
+        zone: Zone label per vertex (-1: not coated / no zone), shape (V,).
+        areas_mm2: Surface area each vertex represents [mm^2], shape (V,).
+        events: Substrate events recorded by strokes, in order.
+    """
+
+    vertices_mm: np.ndarray
+    normals: np.ndarray
+    thickness_mm: np.ndarray
+    zone: np.ndarray
+    areas_mm2: np.ndarray
+    events: list[SubstrateEvent] = field(default_factory=list)
+    index_cell_mm: float = 4.0
+
+    def __post_init__(self) -> None:
+        v = np.array(self.vertices_mm, dtype=float)
+        n = len(v)
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise ConfigError(f"vertices_mm has shape {v.shape}; expected (V, 3)")
+        self.vertices_mm = v
+        self.normals = self._checked("normals", self.normals, (n, 3))
+        self.normals = self.normals / np.linalg.norm(self.normals, axis=1, keepdims=True)
+        self.thickness_mm = self._checked("thickness_mm", self.thickness_mm, (n,))
+        if np.any(self.thickness_mm < 0) or not np.all(np.isfinite(self.thickness_mm)):
+            raise ConfigError("thickness_mm must be finite and >= 0 at every vertex")
+        self.zone = np.array(self.zone, dtype=np.int64).reshape(n)
+        self.areas_mm2 = self._checked("areas_mm2", self.areas_mm2, (n,))
+        self.index = VertexIndex(v, self.index_cell_mm)
+
+    @staticmethod
+    def _checked(name: str, value, shape: tuple) -> np.ndarray:
+        a = np.array(value, dtype=float)
+        if a.shape != shape:
+            raise ConfigError(f"{name} has shape {a.shape}; expected {shape}")
+        return a
+
+    @classmethod
+    def from_mesh(cls, mesh: trimesh.Trimesh, thickness_mm, zone=None, **kw) -> ThicknessField:
+        """Field on ``mesh`` (vertices in mm) with the given per-vertex thickness and zones."""
+        n = len(mesh.vertices)
+        t = np.broadcast_to(np.asarray(thickness_mm, dtype=float), (n,))
+        z = np.zeros(n, dtype=np.int64) if zone is None else zone
+        return cls(mesh.vertices, mesh.vertex_normals, t, z, vertex_areas(mesh), **kw)
+
+    def apply_stroke(
+        self,
+        table: StrokeTable,
+        start_mm,
+        end_mm,
+        normal,
+        normal_tolerance_mm: float = 3.0,
+    ) -> float:
+        """Remove what the footprint of ``table`` takes off while its TCP goes start -> end.
+
+        Only vertices in buckets around the swept box are visited. The stroke frame is
+        u along (end - start) projected on the tangent plane of ``normal``, w = normal x u.
+
+        Args:
+            table: Stroke table of the footprint at this stroke's force, speeds and coefficient.
+            start_mm: TCP position at the stroke's start [mm], shape (3,).
+            end_mm: TCP position at its end [mm], shape (3,).
+            normal: Surface normal at the stroke (unit, outward), shape (3,).
+            normal_tolerance_mm: Vertices farther than this from the tangent plane are skipped
+                (the far side of a thin part) [mm].
+
+        Returns:
+            Removed volume [mm^3].
+        """
+        p0 = np.asarray(start_mm, dtype=float)
+        n = np.asarray(normal, dtype=float)
+        n = n / np.linalg.norm(n)
+        d = np.asarray(end_mm, dtype=float) - p0
+        d = d - n * (d @ n)
+        length = float(np.linalg.norm(d))
+        if length < 1e-9:
+            return 0.0
+        eu = d / length
+        ew = np.cross(n, eu)
+        idx, u, w = self._candidates(p0, eu, ew, n, table, length, normal_tolerance_mm)
+        if idx.size == 0:
+            return 0.0
+        depth = table.stroke_depth(u, w, length)
+        return self._remove(idx, depth)
+
+    def _candidates(self, p0, eu, ew, n, table, length, tol):
+        u_lo, u_hi = table.u_edges_mm[0], table.u_edges_mm[-1] + length
+        w_lo, w_hi = table.w_mm[0], table.w_mm[-1]
+        corners = np.array(
+            [p0 + a * eu + b * ew + c * n for a in (u_lo, u_hi) for b in (w_lo, w_hi) for c in (-tol, tol)]
+        )
+        cand = self.index.query_box(corners.min(axis=0), corners.max(axis=0))
+        rel = self.vertices_mm[cand] - p0
+        u, w, h = rel @ eu, rel @ ew, rel @ n
+        keep = (np.abs(h) <= tol) & (u >= u_lo) & (u <= u_hi) & (w >= w_lo) & (w <= w_hi)
+        keep &= self.normals[cand] @ n > 0.5
+        return cand[keep], u[keep], w[keep]
+
+    def _remove(self, idx: np.ndarray, depth: np.ndarray) -> float:
+        t = self.thickness_mm[idx]
+        taken = np.minimum(depth, t)
+        through = depth > t
+        if np.any(through & (depth > 0)):
+            self.events.append(SubstrateEvent(idx[through].copy(), float((depth - taken).max())))
+        self.thickness_mm[idx] = t - taken
+        return float(taken @ self.areas_mm2[idx])
+
+    def zone_vertices(self, zone: int) -> np.ndarray:
+        """Indices of the vertices of one zone."""
+        return np.flatnonzero(self.zone == zone)

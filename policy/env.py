@@ -1,0 +1,203 @@
+"""The zone-level grinding MDP (paper section 3): a batched env and a gymnasium env.
+
+State (H/H0, Ha/Ha0, Ma/M0): target, measured zone-mean thickness and the removal rate the
+cell has observed (models: policy.zone_dynamics); the hidden task factors never appear.
+Action (F, Rs, Ms) normalised to [-1, 1]^3 about the range mid-points (the paper normalises
+by the means). Reward: policy.reward (Eq. 14 made finite). An episode ends when the measured
+mean deviation lies in the band (success), below the target (over-ground), or at the pass
+limit (truncated). Both envs run the same ZoneDynamics code; the batched one auto-resets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from models.process import BAND_MM
+from policy.reward import RewardConfig, reward_terms, total_reward
+from policy.tasks import Task, training_tasks
+from policy.zone_dynamics import REFERENCE_ACTION, ZoneDynamics, action_to_process
+
+OBS_DIM = 3
+ACT_DIM = 3
+
+
+@dataclass(frozen=True)
+class ZoneEnvConfig:
+    """Zone MDP settings; the realism floor of DESIGN.md is on by default.
+
+    Attributes:
+        zone_length_mm: Length of the zone's raster lines [mm].
+        n_lines: Raster lines per pass.
+        line_spacing_mm: Line spacing [mm].
+        n_points: Gauge points per zone (20 mm grid over 100 x 24 mm: 5 x 2).
+        point_spread_mm: Std of initial thickness between a zone's gauge points [mm].
+        pass_cv: Coefficient of variation of a pass's removal about its expectation [-].
+        point_cv: Extra per-point removal variation within a pass [-].
+        gauge_sigma_mm: Gauge noise [mm].
+        max_passes: Pass limit of an episode.
+        band_mm: Tolerance band above the target [mm].
+        ma_smoothing: Weight of the newest observation in the removal-rate estimate Ma [-].
+        h0_mm: Normaliser of the target H [mm] (mean target).
+        ha0_mm: Normaliser of the thickness Ha [mm] (mean thickness).
+        reward: Reward settings.
+    """
+
+    zone_length_mm: float = 100.0
+    n_lines: int = 2
+    line_spacing_mm: float = 12.0
+    n_points: int = 10
+    point_spread_mm: float = 0.004
+    pass_cv: float = 0.08
+    point_cv: float = 0.01
+    gauge_sigma_mm: float = 0.005
+    max_passes: int = 30
+    band_mm: float = BAND_MM
+    ma_smoothing: float = 0.5
+    h0_mm: float = 1.0
+    ha0_mm: float = 2.0
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+
+def default_config(**overrides: Any) -> ZoneEnvConfig:
+    """The default zone MDP config with field overrides applied."""
+    return replace(ZoneEnvConfig(), **overrides)
+
+
+class BatchedZoneEnv:
+    """N zone MDPs stepped as arrays in one call; env i runs task i mod len(tasks)."""
+
+    observation_dim = OBS_DIM
+    action_dim = ACT_DIM
+
+    def __init__(
+        self,
+        tasks: Sequence[Task] | None = None,
+        num_envs: int = 1,
+        config: ZoneEnvConfig | None = None,
+        seed: int = 0,
+    ) -> None:
+        """Create the envs.
+
+        Args:
+            tasks: Tasks to run; the 24 training tasks when None.
+            num_envs: Number of parallel zones N.
+            config: MDP settings; default_config() when None.
+            seed: Seed of every random draw of this env.
+        """
+        self.config = config or default_config()
+        self.tasks = list(tasks) if tasks is not None else training_tasks()
+        self.num_envs = int(num_envs)
+        self.dyn = ZoneDynamics(self.tasks, self.num_envs, self.config, seed)
+        ref = np.broadcast_to(REFERENCE_ACTION, (1, 3))
+        self.m0 = float(self.dyn.model.depth_mm(1.15e-4, *ref.T, 0.85)[0])
+        """Normaliser of Ma [mm/pass]: a fresh P320 on TR-48 at the reference point."""
+        self.episode_return = np.zeros(self.num_envs)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Start a new episode in every env; returns observations (N, 3) float32."""
+        if seed is not None:
+            self.dyn.rng = np.random.default_rng(seed)
+        self.dyn.reset(np.ones(self.num_envs, dtype=bool))
+        self.episode_return[:] = 0.0
+        return self.observe()
+
+    def observe(self) -> np.ndarray:
+        """Current observations (N, 3) float32: (H/H0, Ha/Ha0, Ma/M0)."""
+        d, c = self.dyn, self.config
+        h = d.arr.target[d.task_index]
+        return np.stack([h / c.h0_mm, d.meas / c.ha0_mm, d.ma / self.m0], axis=1).astype(np.float32)
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """One pass in every env.
+
+        Args:
+            actions: Normalised actions (N, 3) in [-1, 1] (clipped).
+
+        Returns:
+            obs (N, 3) float32 (next episode's first for finished envs), reward (N,),
+            terminated (N,), truncated (N,), info with ``final_obs``, ``reward_terms``,
+            ``done`` and, for the done envs, ``episode`` metrics (see ``_episode_info``).
+        """
+        a = np.asarray(actions, dtype=float).reshape(self.num_envs, ACT_DIM)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions contain NaN or inf")
+        d, c = self.dyn, self.config
+        process = action_to_process(a)
+        target = d.arr.target[d.task_index]
+        old = d.grind(process)
+        dev_old, dev_new = old - target, d.meas - target
+        terms = reward_terms(dev_old, dev_new, c.band_mm, c.reward)
+        reward = total_reward(terms, c.reward)
+        self.episode_return += reward
+        in_band = (dev_new >= 0.0) & (dev_new <= c.band_mm)
+        over = dev_new < 0.0
+        terminated = in_band | over
+        truncated = ~terminated & (d.passes >= c.max_passes)
+        done = terminated | truncated
+        final_obs = self.observe()
+        info: dict[str, Any] = {"final_obs": final_obs, "reward_terms": terms, "done": done, "process": process}
+        if done.any():
+            info["episode"] = self._episode_info(done, in_band)
+            self.episode_return[done] = 0.0
+            d.reset(done)
+        return self.observe(), reward, terminated, truncated, info
+
+    def _episode_info(self, done: np.ndarray, in_band: np.ndarray) -> dict[str, np.ndarray]:
+        """End-of-episode metrics of the done envs, from the true (simulated) thickness."""
+        d, c = self.dyn, self.config
+        target = d.arr.target[d.task_index][done]
+        dev = d.true[done] - target[:, None]
+        return {
+            "env": np.flatnonzero(done),
+            "task": d.task_index[done],
+            "return": self.episode_return[done].copy(),
+            "passes": d.passes[done].copy(),
+            "grinding_time_s": d.time_s[done].copy(),
+            "success": in_band[done],
+            "point_deviation_mm": dev,
+            "points_in_band": ((dev >= 0) & (dev <= c.band_mm)).mean(axis=1),
+            "overground": (dev < 0).any(axis=1),
+            "substrate": d.substrate[done].copy(),
+            "mean_deviation_mm": dev.mean(axis=1),
+        }
+
+
+class ZoneEnv(gym.Env):
+    """Single-zone gymnasium env over the same dynamics (a BatchedZoneEnv of size 1)."""
+
+    metadata: ClassVar[dict] = {"render_modes": []}
+
+    def __init__(self, tasks: Sequence[Task] | None = None, config: ZoneEnvConfig | None = None, seed: int = 0):
+        """Create the env; each reset draws one of ``tasks`` at random (the 24 training tasks)."""
+        self._tasks = list(tasks) if tasks is not None else training_tasks()
+        self._batch = BatchedZoneEnv(self._tasks, 1, config, seed)
+        self._task_rng = np.random.default_rng(seed)
+        self.observation_space = gym.spaces.Box(0.0, 10.0, (OBS_DIM,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start a zone; ``options={"task": i}`` picks the task."""
+        super().reset(seed=seed)
+        if seed is not None:
+            self._task_rng = np.random.default_rng(seed)
+            self._batch.dyn.rng = np.random.default_rng([seed, 1])
+        ti = (options or {}).get("task")
+        if ti is None:
+            ti = int(self._task_rng.integers(len(self._tasks)))
+        self._batch.dyn.task_index[0] = ti
+        obs = self._batch.reset()
+        return np.clip(obs[0], 0.0, 10.0), {"task": self._tasks[ti].name}
+
+    def step(self, action):
+        """One pass; returns obs, reward, terminated, truncated, info (gymnasium API)."""
+        obs, rew, term, trunc, info = self._batch.step(np.asarray(action, dtype=np.float32)[None])
+        out = {"reward_terms": {k: float(v[0]) for k, v in info["reward_terms"].items()}}
+        if "episode" in info:
+            out["episode"] = {k: v[0] for k, v in info["episode"].items()}
+            obs = info["final_obs"]
+        return np.clip(obs[0], 0.0, 10.0), float(rew[0]), bool(term[0]), bool(trunc[0]), out
