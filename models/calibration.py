@@ -33,14 +33,16 @@ def calibration_rows(
             cap = SandpaperState.used(grit, usage_s).capability(paper, coating)
             k = cat.preston_k(name, grit) * cap
             a = cat.pressure_exponent(name, grit)
-            rows.append({
-                "coating": name,
-                "grit": grit,
-                "capability": cap,
-                "min_mm": float(zone.depth_mm(k, *gentle, a)),
-                "ref_mm": float(zone.depth_mm(k, 40.0, 350.0, 6.0, a)),
-                "max_mm": float(zone.depth_mm(k, *hard, a)),
-            })
+            rows.append(
+                {
+                    "coating": name,
+                    "grit": grit,
+                    "capability": cap,
+                    "min_mm": float(zone.depth_mm(k, *gentle, a)),
+                    "ref_mm": float(zone.depth_mm(k, 40.0, 350.0, 6.0, a)),
+                    "max_mm": float(zone.depth_mm(k, *hard, a)),
+                }
+            )
     return rows
 
 

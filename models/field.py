@@ -138,6 +138,71 @@ class ThicknessField:
         self.thickness_mm[idx] = t - taken
         return float(taken @ self.areas_mm2[idx])
 
+    def line(self, start_mm, end_mm, normal, table: StrokeTable, normal_tolerance_mm: float = 3.0) -> StrokeLine:
+        """Cache the vertices a footprint like ``table``'s can touch along one straight line.
+
+        Args:
+            start_mm: Line start (TCP) [mm], shape (3,).
+            end_mm: Line end [mm], shape (3,).
+            normal: Surface normal along the line, shape (3,).
+            table: Any stroke table of the footprint (only its extent is used).
+            normal_tolerance_mm: As in apply_stroke [mm].
+
+        Returns:
+            A StrokeLine that applies strokes between arc lengths of this line.
+        """
+        p0 = np.asarray(start_mm, dtype=float)
+        n = np.asarray(normal, dtype=float)
+        n = n / np.linalg.norm(n)
+        d = np.asarray(end_mm, dtype=float) - p0
+        d = d - n * (d @ n)
+        length = float(np.linalg.norm(d))
+        if length < 1e-9:
+            raise ConfigError("a stroke line needs distinct start and end points")
+        eu = d / length
+        idx, u, w = self._candidates(p0, eu, np.cross(n, eu), n, table, length, normal_tolerance_mm)
+        order = np.argsort(u, kind="stable")
+        return StrokeLine(self, idx[order], u[order], w[order], length)
+
     def zone_vertices(self, zone: int) -> np.ndarray:
         """Indices of the vertices of one zone."""
         return np.flatnonzero(self.zone == zone)
+
+
+class StrokeLine:
+    """The vertices along one straight line, sorted by arc length, for repeated small strokes.
+
+    Stepping along a known raster line, each update only slices the sorted candidates and
+    evaluates the table in u; the projection, the bucket query and the interpolation across
+    the feed are done once per line (and per table shape).
+    """
+
+    def __init__(self, field: ThicknessField, idx: np.ndarray, u: np.ndarray, w: np.ndarray, length: float):
+        self.field, self.idx, self.u, self.w, self.length = field, idx, u, w, length
+        self._weights_key: tuple | None = None
+
+    def _weights(self, table: StrokeTable):
+        key = (table.w_mm[0], table.w_mm[-1], table.w_mm.size)
+        if key != self._weights_key:
+            iw, tw, inside = table.column_weights(self.w)
+            self._iw, self._tw, self._inside = iw, tw, inside
+            self._weights_key = key
+        return self._iw, self._tw, self._inside
+
+    def advance(self, table: StrokeTable, s0_mm: float, s1_mm: float) -> float:
+        """Apply the stroke of ``table`` from arc length s0 to s1 along the line [mm].
+
+        Returns:
+            Removed volume [mm^3].
+        """
+        if s1_mm <= s0_mm:
+            return 0.0
+        iw, tw, inside = self._weights(table)
+        lo = np.searchsorted(self.u, s0_mm + table.u_edges_mm[0], side="left")
+        hi = np.searchsorted(self.u, s1_mm + table.u_edges_mm[-1], side="right")
+        sl = slice(lo, hi)
+        rel = self.u[sl] - s0_mm
+        iw, tw = iw[sl], tw[sl]
+        depth = table.cumulative_at(rel, iw, tw) - table.cumulative_at(rel - (s1_mm - s0_mm), iw, tw)
+        depth *= inside[sl]
+        return self.field._remove(self.idx[sl], depth)

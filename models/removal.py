@@ -107,23 +107,34 @@ class StrokeTable:
         """
         return self._cum(u_mm, w_mm) - self._cum(u_mm - length_mm, w_mm)
 
-    def _cum(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """C(u, w): linear in u between edges (constant rate per cell), linear in w."""
-        e, c = self.u_edges_mm, self.cumulative_mm
-        nu = e.size - 1
-        fu = np.clip((u - e[0]) / (e[1] - e[0]), 0.0, nu)
-        iu = np.minimum(fu.astype(np.intp), nu - 1)
-        tu = fu - iu
+    def column_weights(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Interpolation across the feed for points at ``w`` [mm]: column, weight, inside mask.
+
+        Points keep their w along a straight stroke, so a caller stepping along one line can
+        compute these once (see models.field.StrokeLine).
+        """
         ww = self.w_mm
-        fw = (w - ww[0]) / (ww[1] - ww[0])
+        fw = (np.asarray(w, dtype=float) - ww[0]) / (ww[1] - ww[0])
         iw = np.clip(np.floor(fw).astype(np.intp), 0, ww.size - 2)
         tw = np.clip(fw - iw, 0.0, 1.0)
         # columns beyond the table are zero: the footprint grid has a zero margin
-        inside = (fw > -1.0) & (fw < ww.size)
-        c00 = c[iu, iw]
-        c10 = c[iu + 1, iw]
-        c01 = c[iu, iw + 1]
-        c11 = c[iu + 1, iw + 1]
-        left = c00 + tu * (c10 - c00)
-        right = c01 + tu * (c11 - c01)
-        return np.where(inside, left + tw * (right - left), 0.0)
+        return iw, tw, (fw > -1.0) & (fw < ww.size)
+
+    def cumulative_at(self, u: np.ndarray, iw: np.ndarray, tw: np.ndarray) -> np.ndarray:
+        """C(u, w) for points with precomputed column weights: linear in u and in w."""
+        e, c = self.u_edges_mm, self.cumulative_mm
+        nu = e.size - 1
+        fu = np.clip((u - e[0]) * (1.0 / (e[1] - e[0])), 0.0, nu)
+        iu = np.minimum(fu.astype(np.intp), nu - 1)
+        tu = fu - iu
+        flat = c.ravel()
+        k = iu * c.shape[1] + iw
+        c00, c01 = flat[k], flat[k + 1]
+        k += c.shape[1]
+        left = c00 + tu * (flat[k] - c00)
+        right = c01 + tu * (flat[k + 1] - c01)
+        return left + tw * (right - left)
+
+    def _cum(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        iw, tw, inside = self.column_weights(w)
+        return np.where(inside, self.cumulative_at(u, iw, tw), 0.0)

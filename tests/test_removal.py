@@ -88,3 +88,16 @@ def test_tilted_footprint_is_a_rim_crescent_narrower_on_convex_surface():
     assert pressed_u.max() <= 0.0 and pressed_u.min() > -12.0  # pressed rim, not whole disc
     assert 25.0 < flat.width_mm < 45.0
     assert convex.width_mm < flat.width_mm and convex.indentation_mm > flat.indentation_mm
+
+
+def test_stepping_along_a_cached_line_equals_one_stroke():
+    table = StrokeTable.build(contact_footprint(30.0, curvature_cross_1_mm=1 / 800), 1e-4, 0.7, 300.0, 4.0)
+    a = ThicknessField.from_mesh(plate_mesh(80, 60, 0.7), 1.0)
+    b = ThicknessField.from_mesh(plate_mesh(80, 60, 0.7), 1.0)
+    start, end, n = [10, 25, 0], [70, 35, 0], [0, 0, 1]
+    va = a.apply_stroke(table, start, end, n)
+    line = b.line(start, end, n, table)
+    s = np.linspace(0, line.length, 57)
+    vb = sum(line.advance(table, s0, s1) for s0, s1 in itertools.pairwise(s))
+    assert vb == pytest.approx(va, rel=1e-9)
+    np.testing.assert_allclose(a.thickness_mm, b.thickness_mm, atol=1e-12)
