@@ -12,6 +12,7 @@ corridor cached once, sorted by arc length; each step slices them and interpolat
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 
@@ -63,7 +64,7 @@ def run_grindcell(step_mm: float | None) -> tuple[float, float]:
     else:
         line = field.line([X0, 0.0, 0.0], [X1, 0.0, 0.0], [0.0, 0.0, 1.0], table)
         s = np.linspace(0.0, X1 - X0, round((X1 - X0) / step_mm) + 1)
-        for a, b in zip(s[:-1], s[1:]):
+        for a, b in itertools.pairwise(s):
             line.advance(table, a, b)
     wall = time.perf_counter() - t
     centre = int(np.argmin(np.linalg.norm(mesh.vertices, axis=1)))
