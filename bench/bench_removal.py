@@ -88,9 +88,8 @@ def main() -> None:
         ("grindcell per line", g_wall, g_depth),
         ("grindcell dt=0.05 s", s_wall, s_depth),
     ):
-        print(
-            f"{name:22s} {wall / SIM_S * 1e3:8.3f} ms per simulated s, depth error {100 * (depth / ANALYTIC - 1):+.3f} %"
-        )
+        err = 100 * (depth / ANALYTIC - 1)
+        print(f"{name:22s} {wall / SIM_S * 1e3:8.3f} ms per simulated s, depth error {err:+.3f} %")
     print(
         json.dumps(
             {
