@@ -1,58 +1,53 @@
-"""Process physics of coating grinding, pure numpy: catalogues, footprint, removal, wear, field."""
+"""Process physics of coating grinding, pure numpy: catalogues, footprint, removal, wear, field.
 
-from models.catalogue import Catalogue, Coating, Sandpaper, default_catalogue
-from models.errors import (
-    CatalogueError,
-    CheckpointError,
-    ConfigError,
-    GrindcellError,
-    HardwareError,
-    MeshError,
-    RecordingError,
-    SafetyLimitError,
-    UnreachablePose,
-)
-from models.field import SubstrateEvent, ThicknessField
-from models.footprint import DiscGeometry, Footprint, contact_footprint, sliding_speed
-from models.gauge import gauge_points, measure
-from models.process import BAND_MM, ProcessParams
-from models.removal import StrokeTable, preston_rate
-from models.sandpaper import SandpaperState, capability, loading_fraction, wear_factor
-from models.surface import VertexIndex, plate_mesh, vertex_areas
-from models.zone_pass import ZonePassModel
+Names are imported lazily (PEP 562), so ``import models.errors`` in a device emulator does not
+pay for trimesh and scipy.
+"""
 
-__all__ = [
-    "BAND_MM",
-    "Catalogue",
-    "CatalogueError",
-    "CheckpointError",
-    "Coating",
-    "ConfigError",
-    "DiscGeometry",
-    "Footprint",
-    "GrindcellError",
-    "HardwareError",
-    "MeshError",
-    "ProcessParams",
-    "RecordingError",
-    "SafetyLimitError",
-    "Sandpaper",
-    "SandpaperState",
-    "StrokeTable",
-    "SubstrateEvent",
-    "ThicknessField",
-    "UnreachablePose",
-    "VertexIndex",
-    "ZonePassModel",
-    "capability",
-    "contact_footprint",
-    "default_catalogue",
-    "gauge_points",
-    "loading_fraction",
-    "measure",
-    "plate_mesh",
-    "preston_rate",
-    "sliding_speed",
-    "vertex_areas",
-    "wear_factor",
-]
+from __future__ import annotations
+
+import importlib
+
+_WHERE = {
+    "BAND_MM": "process",
+    "ProcessParams": "process",
+    "Catalogue": "catalogue",
+    "Coating": "catalogue",
+    "Sandpaper": "catalogue",
+    "default_catalogue": "catalogue",
+    "CatalogueError": "errors",
+    "CheckpointError": "errors",
+    "ConfigError": "errors",
+    "GrindcellError": "errors",
+    "HardwareError": "errors",
+    "MeshError": "errors",
+    "RecordingError": "errors",
+    "SafetyLimitError": "errors",
+    "UnreachablePose": "errors",
+    "SubstrateEvent": "field",
+    "ThicknessField": "field",
+    "DiscGeometry": "footprint",
+    "Footprint": "footprint",
+    "contact_footprint": "footprint",
+    "sliding_speed": "footprint",
+    "gauge_points": "gauge",
+    "measure": "gauge",
+    "StrokeTable": "removal",
+    "preston_rate": "removal",
+    "SandpaperState": "sandpaper",
+    "capability": "sandpaper",
+    "loading_fraction": "sandpaper",
+    "wear_factor": "sandpaper",
+    "VertexIndex": "surface",
+    "plate_mesh": "surface",
+    "vertex_areas": "surface",
+    "ZonePassModel": "zone_pass",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(importlib.import_module(f"models.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'models' has no attribute {name!r}")

@@ -1,0 +1,84 @@
+"""Control-loop cycle statistics of a HIL dry run against the loopback emulators (default 60 s)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cell.hardware.dry_run import DryRunConfig
+from cell.hardware.limits import load_limits
+from cell.hardware.stack import default_trajectory, dry_run_on_emulators
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print its figures.
+
+    Usage: ``PYTHONPATH=. python bench/bench_dry_run.py [--duration-s 60] [--rate-hz 500]``.
+    Prints the run summary, then one JSON line with units in the key names. Goal: p99 cycle
+    time under 2 ms and no deadline miss on an idle machine; the JSON carries the load
+    average before and after, since a shared machine inflates both figures.
+    """
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration-s", type=float, default=60.0, help="raster duration [s]")
+    ap.add_argument("--rate-hz", type=float, default=500.0, help="control rate [Hz]")
+    ap.add_argument("--modbus-transport", choices=("inline", "thread"), default="inline")
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0: normal)")
+    ap.add_argument(
+        "--stall-cycles",
+        type=int,
+        default=None,
+        help="override the watchdog stall limit (shipped: 3) so a busy machine does not end the run",
+    )
+    ap.add_argument("--out", type=Path, default=None, help="keep the log here (default: a temp folder)")
+    args = ap.parse_args(argv)
+    config = DryRunConfig(rate_hz=args.rate_hz, rt_priority=args.rt_priority)
+    limits = load_limits()
+    if args.stall_cycles is not None:
+        limits = dataclasses.replace(limits, stall_cycles=args.stall_cycles)
+    traj = default_trajectory(args.duration_s, 1.0 / config.rate_hz)
+    load_before = os.getloadavg()
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory() as tmp:
+        log_path = (args.out or Path(tmp)) / "bench_dry_run.h5"
+        report = dry_run_on_emulators(log_path, traj, limits, config, modbus_transport=args.modbus_transport)
+        print(report.summary())
+    wall = time.monotonic() - t0
+    load_after = os.getloadavg()
+    ct, cp = report.cycle_time_s, report.cycle_period_s
+    figures = {
+        "status": report.status,
+        "rate_hz": config.rate_hz,
+        "modbus_transport": args.modbus_transport,
+        "scheduling": report.scheduling,
+        "stall_cycles": limits.stall_cycles,
+        "cycles": report.cycles,
+        "run_duration_s": round(report.duration_s, 3),
+        "wall_s": round(wall, 3),
+        "cycle_time_p50_ms": round(ct["p50"] * 1e3, 4),
+        "cycle_time_p99_ms": round(ct["p99"] * 1e3, 4),
+        "cycle_time_max_ms": round(ct["max"] * 1e3, 4),
+        "cycle_period_p50_ms": round(cp["p50"] * 1e3, 4),
+        "cycle_period_p99_ms": round(cp["p99"] * 1e3, 4),
+        "cycle_period_max_ms": round(cp["max"] * 1e3, 4),
+        "deadline_misses": report.deadline_misses,
+        "skipped_ticks": report.skipped_ticks,
+        "tool_tracking_rms_mm": round(report.tracking.get("tool_position_m", {}).get("rms", float("nan")) * 1e3, 5),
+        "late_readbacks": sum(e["kind"] == "late" for e in report.watchdog_events),
+        "goal_p99_under_2ms": ct["p99"] < 2e-3,
+        "goal_no_deadline_miss": report.deadline_misses == 0,
+        "load_avg_1min_before": round(load_before[0], 2),
+        "load_avg_1min_after": round(load_after[0], 2),
+        "cpu_count": os.cpu_count(),
+    }
+    print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,232 @@
+"""The dry run: a wall-clock paced control loop driving a standoff trajectory through the boundary."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cell.hardware.dry_run_report import DryRunReport, build_report
+from cell.hardware.hil_log import PHASES, HilLog
+from cell.hardware.interface import HardwareInterface, joint_names
+from cell.hardware.kinematics import DHArm, ToolKinematics, retract_target
+from cell.hardware.limits import SafetyLimits
+from cell.hardware.trajectory import StandoffTrajectory, approach
+from cell.hardware.watchdog import SafeStop, Watchdog
+from models.errors import ConfigError, HardwareError, check_range
+
+Q_NAMES = [f"arm/{j}/position" for j in joint_names()]
+QD_NAMES = [f"arm/{j}/velocity" for j in joint_names()]
+PROCESS_OFF = {"spindle/enable": 0.0, "spindle/speed": 0.0, "actuator/enable": 0.0, "actuator/force": 0.0}
+"""Spindle and actuator commands with both off."""
+
+
+@dataclass(frozen=True)
+class DryRunConfig:
+    """Loop settings.
+
+    Attributes:
+        rate_hz: Control rate [Hz].
+        handshake_timeout_s: Longest wait for every device's first readback [s].
+        finish_timeout_s: Longest wait for the spindle to stop at the end [s].
+        switch_interval_s: Python thread switch interval during the loop [s] (lets the
+            loop take the GIL back from the I/O threads quickly).
+        rt_priority: 1-99 runs the loop thread under SCHED_FIFO at this priority for the run
+            (as a real controller would, e.g. ros2_control's control thread); 0 keeps the
+            normal scheduler. Refused by the OS without the privilege: the run goes on
+            normally and the report says so.
+    """
+
+    rate_hz: float = 500.0
+    handshake_timeout_s: float = 3.0
+    finish_timeout_s: float = 3.0
+    switch_interval_s: float = 2e-4
+    rt_priority: int = 0
+
+    def __post_init__(self) -> None:
+        check_range("dry_run.rate_hz", self.rate_hz, 1.0, 5000.0, "Hz")
+        check_range("dry_run.handshake_timeout_s", self.handshake_timeout_s, 0.01, 60.0, "s")
+        check_range("dry_run.finish_timeout_s", self.finish_timeout_s, 0.0, 60.0, "s")
+        check_range("dry_run.rt_priority", self.rt_priority, 0, 99)
+
+
+def _enter_realtime(priority: int) -> tuple[str, object]:
+    """Switch the calling thread to SCHED_FIFO; return (description, previous policy)."""
+    if priority == 0 or not hasattr(os, "sched_setscheduler"):
+        return "normal", None
+    previous = (os.sched_getscheduler(0), os.sched_getparam(0))
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        return f"normal (SCHED_FIFO {priority} refused: {exc})", None
+    return f"SCHED_FIFO {priority}", previous
+
+
+def _leave_realtime(previous) -> None:
+    if previous is not None:
+        os.sched_setscheduler(0, previous[0], previous[1])
+
+
+def _qvec(state) -> np.ndarray:
+    return np.fromiter((state[n] for n in Q_NAMES), float, 6)
+
+
+def _arm_cmd(q: np.ndarray, qd: np.ndarray, enable: float) -> dict[str, float]:
+    cmd = {"arm/enable": enable}
+    for i in range(6):
+        cmd[Q_NAMES[i]] = float(q[i])
+        cmd[QD_NAMES[i]] = float(qd[i])
+    return cmd
+
+
+def run_dry_run(
+    hw: HardwareInterface,
+    traj: StandoffTrajectory,
+    limits: SafetyLimits,
+    log_path: str | Path,
+    config: DryRunConfig | None = None,
+    arm: ToolKinematics | None = None,
+    progress: Callable[[float, str], None] | None = None,
+) -> DryRunReport:
+    """Run the trajectory at the control rate against ``hw`` and write the log.
+
+    Phases per cycle (logged as codes, see ``hil_log.PHASES``): ``handshake`` (everything
+    disabled until every device has answered once), ``approach`` (joint move to the first
+    reference, spindle and actuator off), ``run`` (the trajectory with its force and spindle
+    set-points), ``finish`` (hold, spindle ramp-down, force zero) and, when the watchdog trips,
+    ``safe_stop``. The loop sleeps to each deadline (no busy wait), so it leaves the CPU to the
+    I/O threads and the emulators; a cycle whose work ends after its deadline is a miss and
+    the next deadlines are re-based (missed ticks are skipped, never bunched).
+
+    Args:
+        hw: The boundary (backends connected, supervisor attached).
+        traj: Joint references at the control period, with force and spindle set-points.
+        limits: Safety limits (for the watchdog and the safe stop).
+        log_path: HDF5 log to write (atomically, also when the run fails).
+        config: Loop settings.
+        arm: Kinematics for the safe stop's retract; the stand-in arm when None.
+        progress: Called about once a second with (fraction done, phase).
+
+    Returns:
+        The report (also stored as the log's ``report`` attribute).
+    """
+    config = config or DryRunConfig()
+    arm = arm or DHArm()
+    period = 1.0 / config.rate_hz
+    if abs(traj.dt_s - period) > 1e-9:
+        raise ConfigError(f"trajectory dt_s = {traj.dt_s:g} s must equal the period {period:g} s")
+    devices = tuple(s.name[: -len("/fresh")] for s in hw.state_specs if s.name.endswith("/fresh"))
+    wd = Watchdog(devices, limits.stall_cycles)
+    stop = SafeStop(limits, lambda q, n, d: retract_target(arm, q, n, d), period)
+    log = HilLog(hw.state_specs, hw.command_specs, capacity=len(traj) + 4096)
+    phase, idx, path_q, seen = "handshake", 0, None, set()
+    finish_t = 0.0
+    misses = skipped = 0
+    status, error = "running", ""
+    q_last = np.zeros(6)
+    old_switch = sys.getswitchinterval()
+    sys.setswitchinterval(config.switch_interval_s)
+    scheduling, previous_policy = _enter_realtime(config.rt_priority)
+    t0 = time.monotonic()
+    next_t, next_progress, cycle = t0, t0 + 1.0, 0
+    try:
+        while True:
+            now = time.monotonic()
+            if now < next_t:
+                time.sleep(next_t - now)
+            start = time.monotonic()
+            state = hw.read(start)
+            if phase == "handshake":
+                seen.update(d for d in devices if state[f"{d}/fresh"] >= 0.5)
+                if len(seen) == len(devices):
+                    phase, idx = "approach", 0
+                    path_q = approach(_qvec(state), traj.q[0], period, limits.qd_max_rad_s)
+                    q_last = _qvec(state)
+                elif start - t0 > config.handshake_timeout_s:
+                    missing = ", ".join(d for d in devices if d not in seen)
+                    raise HardwareError(
+                        f"no readback from {missing} within {config.handshake_timeout_s:g} s of the start"
+                    )
+            else:
+                trip = wd.update(state, cycle, start)
+                if trip is not None and phase != "safe_stop":
+                    phase = "safe_stop"
+                    stop.start(q_last, _qvec(state), traj.normal[min(idx, len(traj) - 1)], start)
+            cycle_phase = phase
+            if phase == "handshake":
+                cmd = _arm_cmd(np.zeros(6), np.zeros(6), 0.0) | PROCESS_OFF
+            elif phase == "approach":
+                cmd = _arm_cmd(path_q[idx], np.zeros(6), 1.0) | PROCESS_OFF
+                idx += 1
+                if idx == len(path_q):
+                    phase, idx = "run", 0
+            elif phase == "run":
+                nxt = traj.q[min(idx + 1, len(traj) - 1)]
+                cmd = _arm_cmd(traj.q[idx], (nxt - traj.q[idx]) / period, 1.0)
+                cmd.update(
+                    {
+                        "spindle/enable": 1.0,
+                        "spindle/speed": float(traj.spindle_rpm[idx]),
+                        "actuator/enable": 1.0,
+                        "actuator/force": float(traj.force_n[idx]),
+                    }
+                )
+                idx += 1
+                if idx == len(traj):
+                    phase, finish_t = "finish", start
+            elif phase == "finish":
+                spinning = abs(state["spindle/speed"]) > limits.spindle_stopped_rpm
+                cmd = _arm_cmd(traj.q[-1], np.zeros(6), 1.0) | PROCESS_OFF
+                cmd["spindle/enable"] = 1.0 if spinning else 0.0  # the drive ramps down while enabled
+                if not spinning or start - finish_t > config.finish_timeout_s:
+                    status = "completed"
+            else:
+                cmd = stop.command(state, start)
+                if stop.done:
+                    status = "safe_stop"
+            sent = hw.check(cmd, cycle, start)
+            log.append(start - t0, start, PHASES[cycle_phase], state, cmd, sent)
+            hw.send(sent, start)  # last: it wakes the I/O threads
+            end = time.monotonic()
+            q_last = np.fromiter((sent[n] for n in Q_NAMES), float, 6)
+            log.set_work(end - start)
+            next_t += period
+            if end > next_t:
+                misses += 1
+                while next_t < end:
+                    next_t += period
+                    skipped += 1
+            if progress is not None and end >= next_progress:
+                next_progress += 1.0
+                done = {"handshake": 0.0, "approach": 0.0, "run": idx / len(traj)}.get(phase, 1.0)
+                progress(done, phase)
+            if status != "running":
+                break
+            cycle += 1
+    except BaseException as exc:
+        status, error = "error", f"{type(exc).__name__}: {exc}"
+        raise
+    finally:
+        sys.setswitchinterval(old_switch)
+        _leave_realtime(previous_policy)
+        report = build_report(
+            log,
+            period,
+            status,
+            error,
+            misses,
+            skipped,
+            getattr(hw.supervisor, "events", []),
+            wd,
+            stop,
+            arm,
+            Path(log_path),
+            scheduling,
+        )
+        log.save(log_path, report.event_rows(), {"report": report.to_json()})
+    return report

@@ -1,0 +1,179 @@
+"""Arm emulator: serves the GJS1 joint stream over UDP, backed by a pluggable joint twin."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+
+import numpy as np
+
+from cell.hardware import joint_stream as gjs
+from cell.hardware.emulators.faults import Faults, check_bind_host, start_control_port
+from cell.hardware.emulators.twin import JointTwin, make_twin
+from cell.hardware.kinematics import HOME_Q
+from models.errors import ConfigError, HardwareError
+
+JOINT_LIMIT_RAD = 2 * np.pi
+
+
+class ArmEmulator(asyncio.DatagramProtocol):
+    """The GJS1 server side: command in, twin step, one state out.
+
+    Run ``python -m cell.hardware.emulators.arm --port 0``; it prints ``READY {"device":
+    "arm", "port": ..., "control_port": ...}`` once it listens. Each valid command advances
+    the twin over the time since the previous one (under the previous references), applies
+    the new references and answers with one state datagram (see ``cell.hardware.joint_stream``).
+    """
+
+    def __init__(self, twin: JointTwin, faults: Faults):
+        """Build the emulator.
+
+        Args:
+            twin: The joint twin that moves.
+            faults: The injected faults (shared with the control port).
+        """
+        self.twin, self.faults = twin, faults
+        self.transport: asyncio.DatagramTransport | None = None
+        self.q_ref = np.array(twin.q, dtype=float)
+        self.qd_ff = np.zeros(6)
+        self.t_last = time.monotonic()
+        self.last_seq: int | None = None
+        self.peer = None
+        self.seq = 0
+        self.frozen: bytes | None = None
+        self.enabled = False
+        self.rejected = False
+        self.counts = {"commands": 0, "malformed": 0, "out_of_order": 0, "rejected": 0}
+        self.q_ref_min = np.full(6, np.inf)
+        self.q_ref_max = np.full(6, -np.inf)
+        self.max_step = np.zeros(6)  # largest change between consecutive enabled references
+        self._prev_enabled_ref: np.ndarray | None = None
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def stats(self) -> dict:
+        """Return the wire statistics for the control port."""
+        seen = bool(np.all(np.isfinite(self.q_ref_min)))
+        return {
+            **self.counts,
+            "q_ref_min": self.q_ref_min.tolist() if seen else None,
+            "q_ref_max": self.q_ref_max.tolist() if seen else None,
+            "max_step_rad": self.max_step.tolist(),
+        }
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        now = time.monotonic()
+        try:
+            cmd = gjs.unpack_command(data)
+        except HardwareError:
+            self.counts["malformed"] += 1
+            return
+        if addr != self.peer:  # a new controller session: its counter starts afresh
+            self.peer, self.last_seq, self.frozen, self._prev_enabled_ref = addr, None, None, None
+            self.enabled = False
+        if not gjs.seq_newer(cmd.seq, self.last_seq):
+            self.counts["out_of_order"] += 1
+            return
+        if self.faults.stall and self.frozen is not None:
+            self._send(self.frozen, addr)
+            return
+        self.last_seq = cmd.seq
+        self.counts["commands"] += 1
+        timeout = max(10 * cmd.period_us * 1e-6, 0.02)
+        dt = now - self.t_last
+        self.t_last = now
+        timed_out = dt > timeout
+        hold = timed_out or not self.enabled or self.faults.fault
+        self.twin.step(self.twin.q.copy() if hold else self.q_ref, np.zeros(6) if hold else self.qd_ff, dt)
+        q_ref = np.asarray(cmd.q_ref)
+        qd_ff = np.asarray(cmd.qd_ff)
+        self.enabled = bool(cmd.flags & gjs.FLAG_ENABLE)
+        self.rejected = not (
+            np.all(np.isfinite(q_ref)) and np.all(np.isfinite(qd_ff)) and np.all(np.abs(q_ref) <= JOINT_LIMIT_RAD)
+        )
+        if self.rejected:
+            self.counts["rejected"] += 1
+        elif self.enabled:
+            self.q_ref, self.qd_ff = q_ref, qd_ff
+            np.minimum(self.q_ref_min, q_ref, out=self.q_ref_min)
+            np.maximum(self.q_ref_max, q_ref, out=self.q_ref_max)
+            if self._prev_enabled_ref is not None:
+                np.maximum(self.max_step, np.abs(q_ref - self._prev_enabled_ref), out=self.max_step)
+            self._prev_enabled_ref = q_ref
+        else:
+            self.q_ref, self.qd_ff = self.twin.q.copy(), np.zeros(6)
+            self._prev_enabled_ref = None
+        status = gjs.STATUS_ENABLED if self.enabled else 0
+        if self.faults.fault:
+            status |= gjs.STATUS_FAULT
+        if timed_out:
+            status |= gjs.STATUS_TIMEOUT
+        if self.rejected:
+            status |= gjs.STATUS_REJECTED
+        self.seq += 1
+        reply = gjs.pack_state(status, self.seq, cmd.seq, time.monotonic_ns(), cmd.t_send_ns, self.twin.q, self.twin.qd)
+        self.frozen = reply
+        self._send(reply, addr)
+
+    def _send(self, reply: bytes, addr) -> None:
+        if self.transport is None or self.faults.drop():
+            return
+        if self.faults.delay_s > 0.0:
+            asyncio.get_running_loop().call_later(self.faults.delay_s, self.transport.sendto, reply, addr)
+        else:
+            self.transport.sendto(reply, addr)
+
+
+def _parse_q0(text: str) -> tuple[float, ...]:
+    try:
+        q0 = tuple(float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise ConfigError(f"--q0 {text!r} must be 6 comma-separated angles [rad]") from exc
+    if len(q0) != 6:
+        raise ConfigError(f"--q0 {text!r} must be 6 comma-separated angles [rad]; got {len(q0)}")
+    return q0
+
+
+async def serve(args: argparse.Namespace) -> None:
+    """Bind the GJS1 port and the control port, print READY, serve until killed."""
+    host = check_bind_host(args.host, args.allow_non_loopback)
+    faults = Faults()
+    faults.update({"delay_s": args.delay_s, "drop_prob": args.drop_prob})  # validated
+    twin = make_twin(args.twin, _parse_q0(args.q0))
+    emu = ArmEmulator(twin, faults)
+    loop = asyncio.get_running_loop()
+    transport, _ = await loop.create_datagram_endpoint(lambda: emu, local_addr=(host, args.port))
+    port = transport.get_extra_info("sockname")[1]
+    control = await start_control_port(faults, emu.stats, args.control_port)
+    print("READY " + json.dumps({"device": "arm", "port": port, "control_port": control}), flush=True)
+    await asyncio.Event().wait()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point of the arm emulator."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--host", default="127.0.0.1", help="bind address (loopback by default)")
+    ap.add_argument("--allow-non-loopback", action="store_true", help="allow binding an address other than loopback")
+    ap.add_argument("--port", type=int, default=0, help="GJS1 UDP port; 0 picks a free one")
+    ap.add_argument("--control-port", type=int, default=0, help="fault-injection UDP port")
+    ap.add_argument("--twin", default="first-order", help="'first-order' or 'module:factory'")
+    ap.add_argument("--q0", default=",".join(str(v) for v in HOME_Q), help="start pose [rad]")
+    ap.add_argument("--delay-s", type=float, default=0.0, help="reply delay [s]")
+    ap.add_argument("--drop-prob", type=float, default=0.0, help="reply drop probability")
+    args = ap.parse_args(argv)
+    try:
+        asyncio.run(serve(args))
+    except KeyboardInterrupt:
+        return 0
+    except Exception as exc:  # report any start-up failure on one line for the launcher
+        print(f"FAILED {type(exc).__name__}: {exc}", flush=True)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

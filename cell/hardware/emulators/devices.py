@@ -1,0 +1,115 @@
+"""Dynamics of the emulated fieldbus devices: spindle drive ramp and force-actuator lag."""
+
+from __future__ import annotations
+
+import math
+
+FAULT_NONE, FAULT_INJECTED, FAULT_REQUEST, FAULT_COMM = 0, 1, 2, 3
+
+
+class SpindleModel:
+    """A spindle drive: the speed slews to the set-point within ramp limits.
+
+    Like the actuator it is advanced lazily to the time of each request (closed form over
+    the elapsed interval), so an idle emulator costs no CPU.
+
+    ``dn/dt = clip((n_set - n) / dt, -decel, +accel)`` with ``n_set = 0`` while disabled,
+    faulted, or when no command arrived for ``comm_timeout_s``.
+    """
+
+    def __init__(self, accel_rpm_s: float, decel_rpm_s: float, comm_timeout_s: float, now_s: float):
+        """Build the drive at rest.
+
+        Args:
+            accel_rpm_s: Ramp-up limit [rpm/s].
+            decel_rpm_s: Ramp-down limit [rpm/s].
+            comm_timeout_s: Without a command for this long the drive ramps down [s].
+            now_s: Start time [s].
+        """
+        self.accel, self.decel, self.comm_timeout = accel_rpm_s, decel_rpm_s, comm_timeout_s
+        self.speed = 0.0
+        self.setpoint = 0.0
+        self.enabled = False
+        self.fault_code = FAULT_NONE
+        self.t = now_s
+        self.last_cmd_t = now_s
+
+    def target(self) -> float:
+        """Return the speed the drive ramps to [rpm]."""
+        live = self.t - self.last_cmd_t <= self.comm_timeout
+        return self.setpoint if (self.enabled and live and not self.fault_code) else 0.0
+
+    def advance(self, now_s: float) -> None:
+        """Advance the ramp to ``now_s`` [s]."""
+        dt = max(0.0, now_s - self.t)
+        self.t = now_s
+        err = self.target() - self.speed
+        step = min(err, self.accel * dt) if err > 0 else max(err, -self.decel * dt)
+        self.speed += step
+
+    def command(self, enable: bool, setpoint_rpm: float, now_s: float) -> None:
+        """Apply a command block at ``now_s`` [s]."""
+        self.advance(now_s)
+        self.enabled, self.setpoint, self.last_cmd_t = enable, setpoint_rpm, now_s
+
+    def at_setpoint(self) -> bool:
+        """Return True when the speed is within 1 rpm of its target."""
+        return abs(self.target() - self.speed) < 1.0
+
+
+class ForceActuatorModel:
+    """A force-controlled, spring-loaded compliant axis in free air (the dry run's standoff).
+
+    The actuator force follows the set-point with a first-order lag,
+    ``F(t + dt) = F_set + (F(t) - F_set) exp(-dt / tau)``; with nothing to push against
+    the piston runs to the end of its stroke at ``speed_m_s`` while a force is applied and
+    back to the retracted end without one. A twin with contact replaces this later.
+    """
+
+    def __init__(self, tau_s: float, stroke_m: float, speed_m_s: float, comm_timeout_s: float, now_s: float):
+        """Build the actuator retracted and unloaded.
+
+        Args:
+            tau_s: First-order lag of the force loop [s].
+            stroke_m: Piston stroke [m].
+            speed_m_s: Free-air piston speed [m/s].
+            comm_timeout_s: Without a command for this long the force goes to zero [s].
+            now_s: Start time [s].
+        """
+        self.tau, self.stroke, self.speed = tau_s, stroke_m, speed_m_s
+        self.comm_timeout = comm_timeout_s
+        self.force = 0.0
+        self.position = 0.0
+        self.setpoint = 0.0
+        self.enabled = False
+        self.fault_code = FAULT_NONE
+        self.t = now_s
+        self.last_cmd_t = now_s
+
+    def target(self) -> float:
+        """Return the force the loop regulates to [N]."""
+        live = self.t - self.last_cmd_t <= self.comm_timeout
+        return self.setpoint if (self.enabled and live and not self.fault_code) else 0.0
+
+    def advance(self, now_s: float) -> None:
+        """Advance the force lag and the piston to ``now_s`` [s]."""
+        dt = max(0.0, now_s - self.t)
+        self.t = now_s
+        f_set = self.target()
+        self.force = f_set + (self.force - f_set) * math.exp(-dt / self.tau)
+        goal = self.stroke if f_set > 0.0 else 0.0
+        move = self.speed * dt
+        self.position += max(-move, min(move, goal - self.position))
+
+    def command(self, enable: bool, setpoint_n: float, now_s: float) -> None:
+        """Apply a command block at ``now_s`` [s]."""
+        self.advance(now_s)
+        self.enabled, self.setpoint, self.last_cmd_t = enable, setpoint_n, now_s
+
+    def at_setpoint(self) -> bool:
+        """Return True when the force is within 0.5 N of its target."""
+        return abs(self.target() - self.force) < 0.5
+
+    def end_of_stroke(self) -> bool:
+        """Return True at either end of the stroke."""
+        return self.position <= 1e-6 or self.position >= self.stroke - 1e-6

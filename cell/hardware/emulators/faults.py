@@ -1,0 +1,161 @@
+"""Fault injection and the JSON control port every device emulator runs on loopback."""
+
+from __future__ import annotations
+
+import asyncio
+import ipaddress
+import json
+import socket
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from models.errors import ConfigError, HardwareError
+
+
+def check_bind_host(host: str, allow_non_loopback: bool) -> str:
+    """Return ``host`` if it is a loopback address or the caller explicitly allowed others.
+
+    Args:
+        host: Address to bind.
+        allow_non_loopback: The ``--allow-non-loopback`` flag.
+    """
+    try:
+        loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError as exc:
+        raise ConfigError(f"bind host {host!r} is not an IP address or 'localhost'") from exc
+    if not loopback and not allow_non_loopback:
+        raise ConfigError(
+            f"refusing to bind {host!r}: emulators listen on loopback only; "
+            "pass --allow-non-loopback to bind another interface"
+        )
+    return host
+
+
+@dataclass
+class Faults:
+    """Injected faults of one emulator.
+
+    Attributes:
+        delay_s: Extra latency before every reply [s].
+        drop_prob: Probability of dropping a reply [-], 1 drops all.
+        fault: Raise the device's fault bit.
+        stall: Freeze the readback (the device answers but stops updating and applying).
+    """
+
+    delay_s: float = 0.0
+    drop_prob: float = 0.0
+    fault: bool = False
+    stall: bool = False
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0), repr=False)
+
+    def update(self, msg: dict) -> None:
+        """Apply a ``faults`` request; raises ConfigError naming a bad key or value."""
+        known = ("delay_s", "drop_prob", "fault", "stall")
+        for key, value in msg.items():
+            if key == "op":
+                continue
+            if key not in known:
+                raise ConfigError(f"unknown fault {key!r}; known: {', '.join(known)}")
+            if key in ("fault", "stall"):
+                setattr(self, key, bool(value))
+            else:
+                v = float(value)
+                hi = 1.0 if key == "drop_prob" else 10.0
+                if not (0.0 <= v <= hi):
+                    raise ConfigError(f"{key} = {value!r} is out of range; allowed [0, {hi:g}]")
+                setattr(self, key, v)
+
+    def drop(self) -> bool:
+        """Draw whether the next reply is dropped."""
+        return self.drop_prob > 0.0 and self.rng.random() < self.drop_prob
+
+    def as_dict(self) -> dict:
+        """Return the faults as plain JSON values."""
+        d = asdict(self)
+        d.pop("rng")
+        return d
+
+
+class WireStats:
+    """What an emulator received on the wire, per set-point: count, min, max, out of rated."""
+
+    def __init__(self, rated: dict[str, tuple[float, float]]):
+        """Track the set-points named in ``rated`` (name -> (low, high) [unit])."""
+        self.rated = rated
+        self.data: dict[str, dict[str, float]] = {}
+
+    def record(self, name: str, value: float) -> bool:
+        """Record one received value; return True when it lies inside the rated range."""
+        d = self.data.setdefault(name, {"count": 0, "min": value, "max": value, "out_of_rated": 0})
+        d["count"] += 1
+        d["min"] = min(d["min"], value)
+        d["max"] = max(d["max"], value)
+        low, high = self.rated.get(name, (-np.inf, np.inf))
+        ok = low <= value <= high
+        if not ok:
+            d["out_of_rated"] += 1
+        return ok
+
+
+class _ControlProtocol(asyncio.DatagramProtocol):
+    def __init__(self, faults: Faults, stats: Callable[[], dict]):
+        self.faults, self.stats = faults, stats
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        try:
+            msg = json.loads(data)
+            op = msg.get("op")
+            if op == "faults":
+                self.faults.update(msg)
+                reply = {"ok": True, "faults": self.faults.as_dict()}
+            elif op == "stats":
+                reply = {"ok": True, "faults": self.faults.as_dict(), "stats": self.stats()}
+            else:
+                reply = {"ok": False, "error": f"unknown op {op!r}; known: faults, stats"}
+        except (ValueError, AttributeError, ConfigError) as exc:
+            reply = {"ok": False, "error": str(exc)}
+        if self.transport is not None:
+            self.transport.sendto(json.dumps(reply).encode(), addr)
+
+
+async def start_control_port(faults: Faults, stats: Callable[[], dict], port: int = 0) -> int:
+    """Serve the control port on 127.0.0.1 and return the bound port.
+
+    Control port: UDP on 127.0.0.1 only, one JSON object per datagram, one JSON reply.
+    Requests: ``{"op": "faults", "delay_s": 0.01, "drop_prob": 1.0, "fault": true,
+    "stall": false}`` (any subset; sets and returns the faults), ``{"op": "stats"}``
+    (returns the emulator's wire statistics: every set-point it received, min and max).
+    From a shell: ``python -m cell.hardware.emulators.inject CONTROL_PORT --drop-prob 1``.
+    """
+    loop = asyncio.get_running_loop()
+    transport, _ = await loop.create_datagram_endpoint(
+        lambda: _ControlProtocol(faults, stats), local_addr=("127.0.0.1", port)
+    )
+    return transport.get_extra_info("sockname")[1]
+
+
+def control_request(port: int, payload: dict, timeout_s: float = 2.0) -> dict:
+    """Send one request to an emulator's control port and return its reply.
+
+    Args:
+        port: The control port on 127.0.0.1.
+        payload: The request, e.g. ``{"op": "faults", "drop_prob": 1.0}``.
+        timeout_s: Reply timeout [s].
+    """
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(timeout_s)
+        s.sendto(json.dumps(payload).encode(), ("127.0.0.1", port))
+        try:
+            reply = json.loads(s.recv(65536))
+        except TimeoutError as exc:
+            raise HardwareError(f"emulator control port {port} did not answer {payload}") from exc
+    if not reply.get("ok"):
+        raise HardwareError(f"emulator refused {payload}: {reply.get('error')}")
+    return reply

@@ -1,0 +1,161 @@
+"""Start and stop the device emulators as child processes on loopback."""
+
+from __future__ import annotations
+
+import json
+import os
+import selectors
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from cell.hardware.emulators.faults import control_request
+from models.errors import HardwareError, unknown_name
+
+_REPO = Path(__file__).resolve().parents[3]
+_MODULES = {
+    "arm": ("cell.hardware.emulators.arm", ()),
+    "spindle": ("cell.hardware.emulators.modbus_device", ("--device", "spindle")),
+    "actuator": ("cell.hardware.emulators.modbus_device", ("--device", "actuator")),
+}
+DEVICES = tuple(_MODULES)
+
+
+@dataclass
+class EmulatorProcess:
+    """A running emulator: its process, its protocol port and its control port."""
+
+    device: str
+    proc: subprocess.Popen
+    stderr: object = None
+    port: int = 0
+    control_port: int = 0
+
+    @property
+    def pid(self) -> int:
+        """Process id."""
+        return self.proc.pid
+
+    def faults(self, **faults: float | bool) -> dict:
+        """Set injected faults (``delay_s``, ``drop_prob``, ``fault``, ``stall``)."""
+        return control_request(self.control_port, {"op": "faults", **faults})["faults"]
+
+    def stats(self) -> dict:
+        """Return what the emulator received on the wire."""
+        return control_request(self.control_port, {"op": "stats"})["stats"]
+
+    def kill(self) -> None:
+        """Kill the process at once (SIGKILL), as a crashed device."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=5)
+
+    def stderr_tail(self, n: int = 2000) -> str:
+        """Return the last ``n`` characters the emulator wrote to stderr."""
+        if self.stderr is None or self.stderr.closed:
+            return ""
+        self.stderr.seek(0)
+        return self.stderr.read().decode(errors="replace")[-n:]
+
+    def _release(self) -> None:
+        for f in (self.proc.stdout, self.stderr):
+            if f is not None and not f.closed:
+                f.close()
+
+    def stop(self) -> None:
+        """Terminate the process, killing it if it does not exit within 2 s."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=2)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+        self._release()
+
+
+def spawn_emulator(device: str, *args: str) -> EmulatorProcess:
+    """Start the emulator of ``device`` (``arm``, ``spindle``, ``actuator``) without waiting.
+
+    Args:
+        device: Which emulator.
+        *args: Extra command-line arguments, e.g. ``"--delay-s", "0.01"``.
+    """
+    if device not in _MODULES:
+        raise unknown_name("emulator", device, _MODULES)
+    module, fixed = _MODULES[device]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(_REPO), env.get("PYTHONPATH")) if p)
+    err = tempfile.TemporaryFile()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", module, *fixed, *args],
+        stdout=subprocess.PIPE,
+        stderr=err,
+        env=env,
+        cwd=_REPO,
+    )
+    return EmulatorProcess(device, proc, err)
+
+
+def wait_ready(emu: EmulatorProcess, timeout_s: float = 20.0) -> EmulatorProcess:
+    """Wait for the emulator's READY line and record its ports; raises HardwareError."""
+    sel = selectors.DefaultSelector()
+    sel.register(emu.proc.stdout, selectors.EVENT_READ)
+    deadline = time.monotonic() + timeout_s
+    line = b""
+    while not line.endswith(b"\n"):
+        left = deadline - time.monotonic()
+        if left <= 0 or not sel.select(left):
+            emu.stop()
+            raise HardwareError(f"{emu.device} emulator gave no READY line within {timeout_s:g} s")
+        chunk = os.read(emu.proc.stdout.fileno(), 4096)
+        if not chunk:
+            break
+        line += chunk
+    sel.close()
+    text = line.decode(errors="replace").strip()
+    if not text.startswith("READY "):
+        tail = emu.stderr_tail()
+        emu.stop()
+        raise HardwareError(f"{emu.device} emulator failed to start: {text!r} {tail}")
+    info = json.loads(text[6:])
+    emu.port, emu.control_port = int(info["port"]), int(info["control_port"])
+    return emu
+
+
+class EmulatorSet:
+    """The three emulators of the cell, started together; a context manager that stops them."""
+
+    def __init__(self, extra: dict[str, tuple[str, ...]] | None = None):
+        """Start arm, spindle and actuator emulators on free loopback ports.
+
+        Args:
+            extra: Extra arguments per device, e.g. ``{"arm": ("--twin", "m:f")}``.
+        """
+        extra = extra or {}
+        self.emulators: dict[str, EmulatorProcess] = {}
+        try:
+            for d in DEVICES:
+                self.emulators[d] = spawn_emulator(d, *extra.get(d, ()))
+            for emu in self.emulators.values():
+                wait_ready(emu)
+        except BaseException:
+            self.close()
+            raise
+
+    def __getitem__(self, device: str) -> EmulatorProcess:
+        return self.emulators[device]
+
+    def close(self) -> None:
+        """Stop every emulator still running."""
+        for emu in self.emulators.values():
+            emu.stop()
+
+    def __enter__(self) -> EmulatorSet:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

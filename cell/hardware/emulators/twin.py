@@ -1,0 +1,81 @@
+"""Pluggable joint twins behind the arm emulator: a first-order one now, the MuJoCo plant later."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Protocol
+
+import numpy as np
+
+from models.errors import ConfigError
+
+
+class JointTwin(Protocol):
+    """The digital twin of the arm's joint servo loop.
+
+    The hook: anything that satisfies ``JointTwin`` can back the arm emulator. Pass
+    ``--twin package.module:factory`` to the emulator; ``factory(q0)`` must return the twin.
+    The MuJoCo plant plugs in with a small adapter (to write once the plant settles):
+    build it with ``cell.scene.build_scene()`` and ``cell.plant.CellPlant``, ``reset(q0)``;
+    ``step`` runs ``round(dt / plant.dt)`` plant steps, each with the arm torque of
+    ``controllers.joint_control.JointController.torque(q, dq, q_ref, qd_ff)`` and the
+    actuator and spindle held at their commands; ``q``/``qd`` read the plant's arm state.
+    The emulator then serves the plant at wall-clock pace (one command = ``dt`` of plant time).
+    """
+
+    q: np.ndarray
+    """Joint positions (6,) [rad]."""
+    qd: np.ndarray
+    """Joint velocities (6,) [rad/s]."""
+
+    def step(self, q_ref: np.ndarray, qd_ff: np.ndarray, dt: float) -> None:
+        """Advance the twin by ``dt`` [s] towards references ``q_ref`` [rad], ``qd_ff`` [rad/s]."""
+        ...
+
+
+class FirstOrderJointTwin:
+    """Each joint tracks its reference as a velocity-limited first-order servo.
+
+    ``qd = clip((q_ref - q) / tau + qd_ff, -qd_max, qd_max)``, integrated with sub-steps of
+    at most 1 ms, so a late command does not make the twin jump.
+    """
+
+    def __init__(self, q0, tau_s: float = 0.01, qd_max_rad_s: float = 3.14):
+        """Build the twin.
+
+        Args:
+            q0: Initial joint positions (6,) [rad].
+            tau_s: Servo time constant [s].
+            qd_max_rad_s: Joint speed limit [rad/s].
+        """
+        self.q = np.array(q0, dtype=float)
+        if self.q.shape != (6,) or not np.all(np.isfinite(self.q)):
+            raise ConfigError(f"twin q0 must be 6 finite angles [rad]; got {self.q.tolist()}")
+        self.qd = np.zeros(6)
+        self.tau, self.qd_max = tau_s, qd_max_rad_s
+
+    def step(self, q_ref: np.ndarray, qd_ff: np.ndarray, dt: float) -> None:
+        n = max(1, int(np.ceil(dt / 1e-3)))
+        h = dt / n
+        for _ in range(n):
+            self.qd = np.clip((q_ref - self.q) / self.tau + qd_ff, -self.qd_max, self.qd_max)
+            self.q = self.q + self.qd * h
+
+
+def make_twin(spec: str, q0) -> JointTwin:
+    """Build the twin named by ``spec``: ``first-order`` or ``module:factory``.
+
+    Args:
+        spec: Twin selector.
+        q0: Initial joint positions (6,) [rad].
+    """
+    if spec == "first-order":
+        return FirstOrderJointTwin(q0)
+    mod_name, _, attr = spec.partition(":")
+    if not attr:
+        raise ConfigError(f"twin {spec!r} must be 'first-order' or 'package.module:factory'")
+    try:
+        factory = getattr(importlib.import_module(mod_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f"cannot load twin factory {spec!r}: {exc}") from exc
+    return factory(np.asarray(q0, dtype=float))

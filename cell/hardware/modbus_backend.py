@@ -1,0 +1,109 @@
+"""Modbus TCP backend of a fieldbus device (spindle drive, force actuator), via pymodbus."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from cell.hardware.interface import HardwareBackend, InterfaceSpec, health_specs
+from cell.hardware.modbus_link import InlineModbusLink, ThreadModbusLink
+from cell.hardware.registers import DeviceMap
+from models.errors import HardwareError, unknown_name
+
+_SETPOINTS = {"spindle": "speed_setpoint", "actuator": "force_setpoint"}
+_LINKS = {"inline": InlineModbusLink, "thread": ThreadModbusLink}
+
+
+class ModbusDeviceBackend(HardwareBackend):
+    """One Modbus TCP device, exchanged once per control cycle with one FC23 request.
+
+    ``write`` encodes the command block (``control_word``, the set-point, ``sequence``)
+    and submits it when no request is in flight; ``read`` takes the reply, if any. A
+    readback is *fresh* when it answers the latest submitted block: the device copies
+    ``sequence`` into ``sequence_echo`` when it applies a block, so a reply that only
+    repeats an older echo (a stalled device) is not fresh either.
+    """
+
+    def __init__(
+        self,
+        component: str,
+        host: str,
+        port: int,
+        device_map: DeviceMap,
+        timeout_s: float = 0.003,
+        transport: str = "inline",
+    ):
+        """Describe the device link.
+
+        Args:
+            component: Component name, ``spindle`` or ``actuator``.
+            host: Device address.
+            port: Modbus TCP port.
+            device_map: Its register map.
+            timeout_s: Reply timeout of one request [s] (about 1.5 control periods: a single
+                lost reply then costs two cycles, less than the watchdog's stall limit).
+            transport: ``inline`` (non-blocking, in the control thread) or ``thread``.
+        """
+        if component not in _SETPOINTS:
+            raise unknown_name("Modbus component", component, _SETPOINTS)
+        if transport not in _LINKS:
+            raise unknown_name("Modbus transport", transport, _LINKS)
+        self.name = component
+        self.map = device_map
+        self.link = _LINKS[transport](host, port, device_map, timeout_s)
+        self._setpoint = device_map.command_register(_SETPOINTS[component])
+        self._fault_mask = device_map.bit("fault")
+        self._state_regs = [r for r in device_map.state if r.interface]
+        self._echo = device_map.state_register("sequence_echo")
+        self._status = device_map.state_register("status_word")
+        self._seq = 0
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Request, reply, error and abandoned-request counts of the link."""
+        return self.link.stats
+
+    def state_interfaces(self) -> tuple[InterfaceSpec, ...]:
+        own = f"{self.name}/status"
+        specs = [InterfaceSpec(r.interface, r.unit, r.name) for r in self._state_regs if r.interface != own]
+        return (*specs, *health_specs(self.name))
+
+    def command_interfaces(self) -> tuple[InterfaceSpec, ...]:
+        return (
+            InterfaceSpec(f"{self.name}/enable", "1", "1 enables the device"),
+            InterfaceSpec(self._setpoint.interface, self._setpoint.unit, self._setpoint.name),
+        )
+
+    def connect(self) -> None:
+        """Connect to the device; raises HardwareError naming it when it is absent."""
+        try:
+            self.link.connect()
+        except HardwareError as exc:
+            raise HardwareError(f"{self.name} drive: {exc}") from exc
+
+    def close(self) -> None:
+        self.link.close()
+
+    def read(self, state: dict[str, float], now_s: float) -> None:
+        words = self.link.poll()
+        c = self.name
+        fresh = False
+        if words is not None:
+            values = self.map.decode_state(words)
+            fresh = int(values["sequence_echo"]) == self._seq
+            for r in self._state_regs:
+                state[r.interface] = values[r.name]
+            status = int(values["status_word"])
+            state[f"{c}/fault"] = 1.0 if status & self._fault_mask else 0.0
+        state[f"{c}/fresh"] = 1.0 if fresh else 0.0
+        state[f"{c}/connected"] = 1.0 if self.link.connected else 0.0
+
+    def write(self, command: Mapping[str, float], now_s: float) -> None:
+        seq = (self._seq + 1) & 0xFFFF
+        values = {
+            "control_word": 1.0 if command[f"{self.name}/enable"] >= 0.5 else 0.0,
+            self._setpoint.name: command[self._setpoint.interface],
+            "sequence": float(seq),
+        }
+        words = self.map.encode_command(values)  # SafetyLimitError if a value does not fit
+        if self.link.submit(words, now_s):
+            self._seq = seq

@@ -1,0 +1,117 @@
+"""Assembly of the HIL stack: network backends, supervised boundary, emulator-backed dry run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cell.hardware.arm_backend import JointStreamBackend
+from cell.hardware.dry_run import DryRunConfig, run_dry_run
+from cell.hardware.dry_run_report import DryRunReport
+from cell.hardware.emulators.launch import EmulatorSet
+from cell.hardware.interface import CompositeBackend, HardwareInterface
+from cell.hardware.kinematics import HOME_Q, DHArm, ToolKinematics
+from cell.hardware.limits import SafetyLimits
+from cell.hardware.modbus_backend import ModbusDeviceBackend
+from cell.hardware.registers import load_device_map
+from cell.hardware.supervisor import SafetySupervisor
+from cell.hardware.trajectory import StandoffTrajectory, raster_trajectory
+
+
+@dataclass(frozen=True)
+class Endpoints:
+    """Network addresses of the three devices (host, port)."""
+
+    arm: tuple[str, int]
+    spindle: tuple[str, int]
+    actuator: tuple[str, int]
+
+
+def network_backend(
+    endpoints: Endpoints,
+    period_s: float,
+    registers: str | Path | None = None,
+    modbus_transport: str = "inline",
+) -> CompositeBackend:
+    """Build the arm (GJS1) + spindle and actuator (Modbus TCP) backends, not yet connected.
+
+    Args:
+        endpoints: Device addresses.
+        period_s: Control period [s].
+        registers: Register-map TOML; the shipped one when None.
+        modbus_transport: ``inline`` or ``thread`` (see ``modbus_link``).
+    """
+    timeout = 1.5 * period_s
+    return CompositeBackend(
+        [
+            JointStreamBackend(*endpoints.arm, period_s=period_s),
+            *(
+                ModbusDeviceBackend(d, *getattr(endpoints, d), load_device_map(d, registers), timeout, modbus_transport)
+                for d in ("spindle", "actuator")
+            ),
+        ]
+    )
+
+
+def supervised(backend, limits: SafetyLimits, period_s: float, arm: ToolKinematics | None = None) -> HardwareInterface:
+    """Wrap ``backend`` in the boundary with a safety supervisor on the stand-in kinematics."""
+    arm = arm or DHArm()
+    return HardwareInterface(backend, SafetySupervisor(limits, arm.tool_position, period_s))
+
+
+def default_trajectory(
+    duration_s: float,
+    period_s: float,
+    force_n: float = 40.0,
+    spindle_rpm: float = 400.0,
+    arm: ToolKinematics | None = None,
+) -> StandoffTrajectory:
+    """The synthetic standoff raster from the emulator's home pose, lasting ``duration_s`` [s]."""
+    return raster_trajectory(
+        np.asarray(HOME_Q),
+        dt_s=period_s,
+        force_n=force_n,
+        spindle_rpm=spindle_rpm,
+        duration_s=duration_s,
+        spin_up_s=min(0.5, duration_s / 4),
+        arm=arm,
+    )
+
+
+def dry_run_on_emulators(
+    log_path: str | Path,
+    traj: StandoffTrajectory,
+    limits: SafetyLimits,
+    config: DryRunConfig | None = None,
+    registers: str | Path | None = None,
+    extra: dict[str, tuple[str, ...]] | None = None,
+    progress=None,
+    modbus_transport: str = "inline",
+    arm: ToolKinematics | None = None,
+    on_start=None,
+) -> DryRunReport:
+    """Start the three emulators on loopback, dry-run ``traj`` against them, stop them.
+
+    Args:
+        log_path: HDF5 log to write.
+        traj: Trajectory at the control period.
+        limits: Safety limits.
+        config: Loop settings.
+        registers: Register-map TOML; the shipped one when None.
+        extra: Extra emulator arguments per device (e.g. a twin for the arm).
+        progress: Progress callback, see ``run_dry_run``.
+        modbus_transport: ``inline`` or ``thread``.
+        arm: Kinematics of the supervisor and the safe stop; the stand-in arm when None.
+        on_start: Called with the running ``EmulatorSet`` before the run (e.g. to print ports).
+    """
+    config = config or DryRunConfig()
+    period = 1.0 / config.rate_hz
+    with EmulatorSet(extra) as emus:
+        if on_start is not None:
+            on_start(emus)
+        ep = Endpoints(*(("127.0.0.1", emus[d].port) for d in ("arm", "spindle", "actuator")))
+        with network_backend(ep, period, registers, modbus_transport) as backend:
+            hw = supervised(backend, limits, period, arm)
+            return run_dry_run(hw, traj, limits, log_path, config, arm, progress)

@@ -1,0 +1,182 @@
+"""Safety supervisor: checks every command against the cell's limits, clamps or rejects it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import NamedTuple
+
+import numpy as np
+
+from cell.hardware.interface import joint_names
+from cell.hardware.limits import SafetyLimits
+
+
+class SupervisorEvent(NamedTuple):
+    """One clamp or rejection.
+
+    Attributes:
+        cycle: Control cycle index.
+        t_s: Cycle time [s] (monotonic).
+        interface: Command interface concerned (``arm/joints`` for a whole reference).
+        action: ``clamp`` or ``reject``.
+        requested: Requested value (max over joints for joint checks).
+        sent: Value sent instead.
+        reason: Which limit, in words.
+    """
+
+    cycle: int
+    t_s: float
+    interface: str
+    action: str
+    requested: float
+    sent: float
+    reason: str
+
+
+class SafetySupervisor:
+    """Filters commands; ``check`` returns the command that may go on the wire.
+
+    Rules (limits from ``assets/hil/limits.toml``):
+
+    - Force set-point: 0 while the actuator is disabled; while enabled 0 (no force) or within
+      [force_min_n, force_max_n]. Above the maximum it is clamped to it; a NaN, negative
+      value or one between 0 and the minimum is rejected and 0 is sent (never raise force to
+      satisfy a limit).
+    - Spindle speed: 0 while disabled; within [0, spindle_max_rpm] while enabled; above is
+      clamped, NaN or negative is rejected (0 sent).
+    - Joint references, only while the arm is enabled (a disabled arm is sent its measured
+      position): a non-finite reference is rejected (previous reference held); positions are
+      clamped to the joint limits; the step from the previous reference is clamped to
+      ``qd_max * dt`` (joint speed); the feed-forward is clamped to ``qd_max``; a reference
+      whose tool-centre point leaves the workspace box is rejected (previous reference held).
+
+    Every intervention is a ``SupervisorEvent``. The output always lies inside the limits;
+    ``HardwareInterface.write`` sends nothing else.
+    """
+
+    def __init__(
+        self,
+        limits: SafetyLimits,
+        tool_position: Callable[[np.ndarray], np.ndarray],
+        period_s: float,
+    ):
+        """Build the supervisor.
+
+        Args:
+            limits: The safety limits.
+            tool_position: Forward kinematics, joint angles (6,) [rad] -> tool position (3,) [m].
+            period_s: Control period [s] (joint speed limit per cycle).
+        """
+        self.limits, self.tool_position, self.period_s = limits, tool_position, period_s
+        self.q_min = np.asarray(limits.q_min_rad, dtype=float)
+        self.q_max = np.asarray(limits.q_max_rad, dtype=float)
+        self.qd_max = np.asarray(limits.qd_max_rad_s, dtype=float)
+        self.box_min = np.asarray(limits.workspace_min_m, dtype=float)
+        self.box_max = np.asarray(limits.workspace_max_m, dtype=float)
+        self.events: list[SupervisorEvent] = []
+        self._q_names = [f"arm/{j}/position" for j in joint_names()]
+        self._qd_names = [f"arm/{j}/velocity" for j in joint_names()]
+        self._q_prev: np.ndarray | None = None
+        self._arm_was_enabled = False
+
+    def _event(self, cycle, t_s, interface, action, requested, sent, reason) -> None:
+        self.events.append(SupervisorEvent(cycle, t_s, interface, action, float(requested), float(sent), reason))
+
+    def _process(self, out, name, enabled, low, high, cycle, t_s) -> None:
+        v = out[name]
+        if not enabled:
+            if v != 0.0:
+                self._event(cycle, t_s, name, "clamp", v, 0.0, "must be 0 while disabled")
+            out[name] = 0.0
+        elif not math.isfinite(v) or v < 0.0:
+            self._event(cycle, t_s, name, "reject", v, 0.0, "not a finite non-negative value")
+            out[name] = 0.0
+        elif 0.0 < v < low:
+            self._event(cycle, t_s, name, "reject", v, 0.0, f"below minimum {low:g}")
+            out[name] = 0.0
+        elif v > high:
+            self._event(cycle, t_s, name, "clamp", v, high, f"above maximum {high:g}")
+            out[name] = high
+
+    def check(
+        self, command: Mapping[str, float], state: Mapping[str, float], cycle: int, t_s: float
+    ) -> dict[str, float]:
+        """Return ``command`` with every value inside the limits, recording each change.
+
+        Args:
+            command: Full command map by interface name.
+            state: Latest state map (the measured q is sent while the arm is disabled).
+            cycle: Control cycle index.
+            t_s: Cycle time [s].
+
+        Returns:
+            A new command map that is safe to send.
+        """
+        lim = self.limits
+        out = dict(command)
+        for flag in ("arm/enable", "spindle/enable", "actuator/enable"):
+            v = out.get(flag, 0.0)
+            out[flag] = 1.0 if (math.isfinite(v) and v >= 0.5) else 0.0
+        self._process(out, "actuator/force", out["actuator/enable"] > 0, lim.force_min_n, lim.force_max_n, cycle, t_s)
+        self._process(out, "spindle/speed", out["spindle/enable"] > 0, 0.0, lim.spindle_max_rpm, cycle, t_s)
+        q = np.fromiter((out[n] for n in self._q_names), float, 6)
+        qd = np.fromiter((out[n] for n in self._qd_names), float, 6)
+        measured = np.fromiter((state.get(n, 0.0) for n in self._q_names), float, 6)
+        if self._q_prev is None or not self._arm_was_enabled:
+            self._q_prev = measured  # speed limit relative to where a re-enabled arm stands
+        self._arm_was_enabled = out["arm/enable"] > 0.0
+        if out["arm/enable"] == 0.0:
+            q, qd = measured, np.zeros(6)
+        else:
+            q, qd = self._check_joints(q, qd, cycle, t_s)
+        self._q_prev = q
+        for i in range(6):
+            out[self._q_names[i]] = float(q[i])
+            out[self._qd_names[i]] = float(qd[i])
+        return out
+
+    def _check_joints(self, q, qd, cycle, t_s) -> tuple[np.ndarray, np.ndarray]:
+        prev = self._q_prev
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            self._event(cycle, t_s, "arm/joints", "reject", float("nan"), 0.0, "not finite")
+            return prev.copy(), np.zeros(6)
+        over = (q < self.q_min) | (q > self.q_max)
+        if np.any(over):
+            i = int(np.argmax(over))
+            req = q[i]
+            q = np.clip(q, self.q_min, self.q_max)
+            self._event(cycle, t_s, self._q_names[i], "clamp", req, q[i], "joint limit")
+        step_max = self.qd_max * self.period_s
+        step = q - prev
+        if np.any(np.abs(step) > step_max * (1 + 1e-9)):
+            i = int(np.argmax(np.abs(step) / step_max))
+            q = prev + np.clip(step, -step_max, step_max)
+            self._event(
+                cycle,
+                t_s,
+                self._qd_names[i],
+                "clamp",
+                step[i] / self.period_s,
+                (q[i] - prev[i]) / self.period_s,
+                "joint speed limit",
+            )
+        if np.any(np.abs(qd) > self.qd_max):
+            i = int(np.argmax(np.abs(qd) / self.qd_max))
+            req = qd[i]
+            qd = np.clip(qd, -self.qd_max, self.qd_max)
+            self._event(cycle, t_s, self._qd_names[i], "clamp", req, qd[i], "feed-forward limit")
+        p = self.tool_position(q)
+        if np.any(p < self.box_min) or np.any(p > self.box_max):
+            axis = int(np.argmax(np.maximum(self.box_min - p, p - self.box_max)))
+            self._event(
+                cycle,
+                t_s,
+                "arm/joints",
+                "reject",
+                float(p[axis]),
+                float("nan"),
+                f"tool leaves the workspace box on axis {'xyz'[axis]}",
+            )
+            return prev.copy(), np.zeros(6)
+        return q, qd

@@ -1,0 +1,164 @@
+"""Joint trajectories for dry runs: the stand-in raster at a standoff, and loading a saved one."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cell.hardware.kinematics import DHArm, ToolKinematics, solve_ik
+from models.errors import ConfigError, check_range
+
+
+@dataclass(frozen=True)
+class StandoffTrajectory:
+    """Joint references and process set-points, one row per control cycle.
+
+    Attributes:
+        dt_s: Sample period [s] (the control period).
+        q: Joint references (N, 6) [rad].
+        normal: Surface normal under the tool (N, 3), unit, pointing away from the part.
+        force_n: Force set-point (N,) [N] (0 = none).
+        spindle_rpm: Spindle speed set-point (N,) [rpm].
+    """
+
+    dt_s: float
+    q: np.ndarray
+    normal: np.ndarray
+    force_n: np.ndarray
+    spindle_rpm: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.q)
+        shapes = {"q": (n, 6), "normal": (n, 3), "force_n": (n,), "spindle_rpm": (n,)}
+        for name, shape in shapes.items():
+            a = np.array(getattr(self, name), dtype=float)
+            if a.shape != shape or not np.all(np.isfinite(a)):
+                raise ConfigError(f"trajectory.{name} must be finite of shape {shape}; got {a.shape}")
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        if n < 2:
+            raise ConfigError(f"trajectory needs at least 2 samples; got {n}")
+        check_range("trajectory.dt_s", self.dt_s, 1e-5, 1.0, "s")
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    @property
+    def duration_s(self) -> float:
+        """Duration [s]."""
+        return len(self.q) * self.dt_s
+
+
+def raster_trajectory(
+    q_start,
+    dt_s: float = 0.002,
+    width_m: float = 0.06,
+    length_m: float = 0.10,
+    spacing_m: float = 0.02,
+    feed_m_s: float = 0.01,
+    force_n: float = 40.0,
+    spindle_rpm: float = 400.0,
+    spin_up_s: float = 0.5,
+    arm: ToolKinematics | None = None,
+    duration_s: float | None = None,
+) -> StandoffTrajectory:
+    """Build a raster over a plane at the standoff pose given by ``q_start``.
+
+    Until the episode planner exists (mink IK + ruckig timing over the zone rasters), the dry
+    run drives a synthetic raster: boustrophedon lines over a plane below the tool, the tool
+    axis held along the plane normal at ``standoff_m`` above it, solved to joint references
+    with the stand-in kinematics and sampled at the control period.
+
+    The tool holds the orientation of ``q_start``; lines run along base x, stepping along
+    base y; the first ``spin_up_s`` hold still while the spindle ramps up.
+
+    Args:
+        q_start: Joint angles (6,) [rad] of the first raster point (tool already at standoff).
+        dt_s: Control period [s].
+        width_m: Raster extent across the lines [m].
+        length_m: Line length [m].
+        spacing_m: Line spacing [m].
+        feed_m_s: Feed speed along the path [m/s].
+        force_n: Force set-point during the raster [N].
+        spindle_rpm: Spindle speed set-point [rpm].
+        spin_up_s: Initial hold while the spindle ramps [s].
+        arm: Kinematic model; the stand-in UR5e-like arm when None.
+        duration_s: If given, repeat the raster back and forth to last this long [s].
+
+    Returns:
+        The sampled trajectory.
+    """
+    arm = arm or DHArm()
+    check_range("raster.feed_m_s", feed_m_s, 1e-4, 0.5, "m/s")
+    check_range("raster.spacing_m", spacing_m, 1e-3, 1.0, "m")
+    q0 = np.asarray(q_start, dtype=float)
+    p0, r0 = arm.tool_pose(q0)
+    n_lines = int(np.floor(width_m / spacing_m)) + 1
+    corners = []
+    for k in range(n_lines):
+        xs = (0.0, length_m) if k % 2 == 0 else (length_m, 0.0)
+        corners += [(xs[0], k * spacing_m), (xs[1], k * spacing_m)]
+    corners = np.array(corners)
+    seg = np.linalg.norm(np.diff(corners, axis=0), axis=1)
+    s_knots = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(s_knots[-1])
+    if duration_s is not None:
+        moving = max(duration_s - spin_up_s, dt_s)
+        s_samples = np.arange(0.0, moving, dt_s) * feed_m_s
+        s_samples = total - np.abs(np.mod(s_samples, 2 * total) - total)  # back and forth
+    else:
+        s_samples = np.arange(0.0, total, dt_s * feed_m_s)
+    # IK at 2 mm knots, linear joint interpolation in between (error << 0.1 mm).
+    s_ik = np.linspace(0.0, total, max(2, int(np.ceil(total / 0.002)) + 1))
+    xy_ik = np.column_stack([np.interp(s_ik, s_knots, corners[:, i]) for i in range(2)])
+    q_ik, q = [], q0
+    for xy in xy_ik:
+        q = solve_ik(arm, p0 + np.array([xy[0], xy[1], 0.0]), r0, q)
+        q_ik.append(q)
+    q_ik = np.array(q_ik)
+    q_run = np.column_stack([np.interp(s_samples, s_ik, q_ik[:, j]) for j in range(6)])
+    n_hold = round(spin_up_s / dt_s)
+    q_all = np.vstack([np.repeat(q_ik[:1], n_hold, axis=0), q_run])
+    n = len(q_all)
+    normal = np.repeat(-r0[:, 2][None, :], n, axis=0)  # tool axis points into the part
+    force = np.where(np.arange(n) < n_hold, 0.0, force_n)
+    return StandoffTrajectory(dt_s, q_all, normal, force, np.full(n, float(spindle_rpm)))
+
+
+def load_trajectory(path: str | Path) -> StandoffTrajectory:
+    """Load a trajectory from ``.npz`` with arrays ``q`` (N, 6) [rad] and ``dt_s``.
+
+    Optional arrays: ``normal`` (N, 3) (default +z), ``force_n`` (N,) [N] (default 0),
+    ``spindle_rpm`` (N,) [rpm] (default 0).
+    """
+    try:
+        with np.load(Path(path)) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"cannot read trajectory {path}: {exc}") from exc
+    for key in ("q", "dt_s"):
+        if key not in data:
+            raise ConfigError(f"trajectory {path} lacks array {key!r}; has {sorted(data)}")
+    n = len(data["q"])
+    return StandoffTrajectory(
+        float(data["dt_s"]),
+        data["q"],
+        data.get("normal", np.tile([0.0, 0.0, 1.0], (n, 1))),
+        data.get("force_n", np.zeros(n)),
+        data.get("spindle_rpm", np.zeros(n)),
+    )
+
+
+def approach(q_from, q_to, dt_s: float, qd_max_rad_s) -> np.ndarray:
+    """Joint-space move from ``q_from`` to ``q_to`` [rad] at half the speed limit [rad/s].
+
+    Returns:
+        References (M, 6) [rad] sampled at ``dt_s`` [s], ending at ``q_to``.
+    """
+    q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
+    t_needed = float(np.max(np.abs(q_to - q_from) / (0.5 * np.asarray(qd_max_rad_s, float))))
+    m = max(1, int(np.ceil(t_needed / dt_s)))
+    s = (1 - np.cos(np.pi * np.arange(1, m + 1) / m)) / 2  # smooth start and stop
+    return q_from + s[:, None] * (q_to - q_from)

@@ -1,0 +1,219 @@
+"""Unit tests of the HIL layer without processes: maps, protocol, supervisor, watchdog, log."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from cell.hardware import joint_stream as gjs
+from cell.hardware.dry_run import DryRunConfig, run_dry_run
+from cell.hardware.emulators.twin import make_twin
+from cell.hardware.hil_log import HilLog, read_log
+from cell.hardware.interface import CompositeBackend, HardwareBackend, InterfaceSpec
+from cell.hardware.kinematics import HOME_Q, DHArm, jacobian, pose_error, retract_target
+from cell.hardware.limits import SafetyLimits, load_limits
+from cell.hardware.registers import load_device_map
+from cell.hardware.stack import default_trajectory, supervised
+from cell.hardware.supervisor import SafetySupervisor
+from cell.hardware.trajectory import raster_trajectory
+from cell.hardware.twin_backend import TwinBackend
+from cell.hardware.watchdog import SafeStop, Watchdog
+from models.errors import ConfigError, HardwareError, SafetyLimitError
+
+ARM = DHArm()
+Q_NAMES = [f"arm/joint_{k}/position" for k in range(1, 7)]
+
+
+def _command(q=HOME_Q, force=40.0, rpm=400.0, enable=1.0) -> dict[str, float]:
+    cmd = {"arm/enable": 1.0, "spindle/enable": enable, "spindle/speed": rpm}
+    cmd |= {"actuator/enable": enable, "actuator/force": force}
+    for i, name in enumerate(Q_NAMES):
+        cmd[name] = float(q[i])
+        cmd[name.replace("position", "velocity")] = 0.0
+    return cmd
+
+
+def _state(q=HOME_Q) -> dict[str, float]:
+    return {name: float(q[i]) for i, name in enumerate(Q_NAMES)}
+
+
+def _supervisor(**limits) -> SafetySupervisor:
+    sup = SafetySupervisor(dataclasses.replace(load_limits(), **limits), ARM.tool_position, 0.002)
+    sup.check(_command(), _state(), 0, 0.0)  # first cycle sets the previous reference
+    return sup
+
+
+def test_register_map_round_trips_and_refuses_values_that_do_not_fit():
+    m = load_device_map("spindle")
+    words = m.encode_command({"control_word": 1, "speed_setpoint": 412.3, "sequence": 7})
+    assert m.decode_command(words) == pytest.approx({"control_word": 1, "speed_setpoint": 412.3, "sequence": 7})
+    state = m.decode_state(m.encode_state({"speed_actual": -12.5, "status_word": 9}))
+    assert state["speed_actual"] == pytest.approx(-12.5)
+    with pytest.raises(SafetyLimitError, match=r"register speed_setpoint = 7000\.0 rpm does not fit u16"):
+        m.command_register("speed_setpoint").encode(7000.0)
+
+
+def test_register_map_with_a_gap_is_refused_naming_the_register(tmp_path):
+    text = load_device_map.__globals__["DEFAULT_REGISTERS"].read_text()
+    bad = tmp_path / "registers.toml"
+    bad.write_text(text.replace('name = "speed_setpoint"\naddress = 1', 'name = "speed_setpoint"\naddress = 5'))
+    with pytest.raises(ConfigError, match=r"spindle.command\[1\].address = 5; the block must be contiguous"):
+        load_device_map("spindle", bad)
+    with pytest.raises(ConfigError, match="unknown device 'chiller'; known: actuator, spindle"):
+        load_device_map("chiller")
+
+
+def test_gjs1_datagrams_round_trip_and_malformed_ones_are_refused():
+    q = np.linspace(-1, 1, 6)
+    data = gjs.pack_command(gjs.FLAG_ENABLE, 41, 123456789, 2000, q, -q)
+    assert len(data) == gjs.COMMAND.size == 120 and gjs.STATE.size == 128
+    cmd = gjs.unpack_command(data)
+    assert (cmd.flags, cmd.seq, cmd.t_send_ns, cmd.period_us) == (1, 41, 123456789, 2000)
+    assert np.allclose(cmd.q_ref, q) and np.allclose(cmd.qd_ff, -q)
+    state = gjs.unpack_state(gjs.pack_state(gjs.STATUS_FAULT, 9, 41, 5, 6, q, q))
+    assert (state.status, state.seq, state.echo_seq) == (gjs.STATUS_FAULT, 9, 41)
+    with pytest.raises(HardwareError, match="GJS1 command is 120 bytes; got 119"):
+        gjs.unpack_command(data[:-1])
+    assert gjs.seq_newer(0, 0xFFFFFFFF) and not gjs.seq_newer(5, 5) and not gjs.seq_newer(4, 5)
+
+
+def test_supervisor_clamps_force_and_spindle_and_records_each_event():
+    sup = _supervisor()
+    sent = sup.check(_command(force=100.0, rpm=900.0), _state(), 1, 0.002)
+    assert sent["actuator/force"] == 65.0 and sent["spindle/speed"] == 600.0
+    assert [(e.interface, e.action, e.reason) for e in sup.events] == [
+        ("actuator/force", "clamp", "above maximum 65"),
+        ("spindle/speed", "clamp", "above maximum 600"),
+    ]
+    sent = sup.check(_command(force=5.0, rpm=math.nan), _state(), 2, 0.004)
+    assert sent["actuator/force"] == 0.0 and sent["spindle/speed"] == 0.0
+    assert [e.reason for e in sup.events[2:]] == ["below minimum 15", "not a finite non-negative value"]
+
+
+def test_supervisor_sends_zero_force_while_the_actuator_is_disabled():
+    sup = _supervisor()
+    sent = sup.check(_command(force=40.0, rpm=300.0, enable=0.0), _state(), 1, 0.002)
+    assert sent["actuator/force"] == 0.0 and sent["spindle/speed"] == 0.0
+    assert {e.reason for e in sup.events} == {"must be 0 while disabled"}
+
+
+def test_supervisor_limits_joint_speed_and_holds_a_reference_outside_the_workspace():
+    sup = _supervisor()
+    q = np.array(HOME_Q)
+    sent = sup.check(_command(q + np.array([0.5, 0, 0, 0, 0, 0])), _state(), 1, 0.002)
+    assert sent[Q_NAMES[0]] == pytest.approx(q[0] + 1.0 * 0.002)  # 1 rad/s limit on joint 1
+    assert sup.events[-1].reason == "joint speed limit" and sup.events[-1].sent == pytest.approx(1.0)
+    low = dataclasses.replace(load_limits(), workspace_min_m=(-0.95, -0.95, 0.4))
+    sup = SafetySupervisor(low, ARM.tool_position, 0.002)
+    sent = sup.check(_command(), _state(), 0, 0.0)  # home tool height is 0.315 m < 0.4 m
+    assert sup.events[-1].reason == "tool leaves the workspace box on axis z"
+    assert [sent[n] for n in Q_NAMES] == pytest.approx(list(HOME_Q))  # measured pose held
+
+
+def test_composite_backend_refuses_two_backends_claiming_one_interface():
+    class Dummy(HardwareBackend):
+        def __init__(self, name):
+            self.name = name
+
+        def state_interfaces(self):
+            return (InterfaceSpec("spindle/speed", "rpm"),)
+
+        def command_interfaces(self):
+            return ()
+
+    with pytest.raises(ConfigError, match="state interface 'spindle/speed' is claimed by both 'a' and 'b'"):
+        CompositeBackend([Dummy("a"), Dummy("b")])
+
+
+def test_watchdog_trips_on_the_fourth_missed_cycle_and_logs_late_and_recovered():
+    wd = Watchdog(("spindle",), stall_cycles=3)
+    ok = {"spindle/fresh": 1.0, "spindle/connected": 1.0, "spindle/fault": 0.0}
+    stale = ok | {"spindle/fresh": 0.0}
+    assert wd.update(ok, 0, 0.0) is None
+    assert wd.update(stale, 1, 0.0) is None
+    assert wd.update(ok, 2, 0.0) is None
+    assert [(e.kind, e.missed_cycles) for e in wd.events] == [("late", 1), ("recovered", 1)]
+    trips = [wd.update(stale, k, 0.0) for k in range(3, 8)]
+    assert [t is not None for t in trips] == [False, False, False, True, False]
+    assert trips[3].kind == "stall" and trips[3].missed_cycles == 4
+    wd2 = Watchdog(("arm",))
+    assert wd2.update({"arm/fresh": 1.0, "arm/connected": 1.0, "arm/fault": 1.0}, 0, 0.0).kind == "fault"
+
+
+def test_safe_stop_zeroes_force_ramps_the_spindle_down_and_retracts_along_the_normal():
+    limits = load_limits()
+    stop = SafeStop(limits, lambda q, n, d: retract_target(ARM, q, n, d), 0.002)
+    q = np.array(HOME_Q)
+    normal = np.array([0.0, 0.0, 1.0])
+    stop.start(q, q, normal, 0.0)
+    state = {"spindle/connected": 1.0, "spindle/speed": 300.0}
+    cmd = stop.command(state, 0.002)
+    assert (cmd["actuator/force"], cmd["actuator/enable"], cmd["spindle/speed"]) == (0.0, 0.0, 0.0)
+    assert cmd["spindle/enable"] == 1.0 and not stop.done  # the drive ramps down while enabled
+    for k in range(2, 1000):
+        cmd = stop.command(state | {"spindle/speed": 0.0}, 0.002 * k)
+    assert stop.done
+    moved = ARM.tool_position([cmd[n] for n in Q_NAMES]) - ARM.tool_position(q)
+    assert moved == pytest.approx(normal * limits.retract_m, abs=1e-6)
+
+
+def test_jacobian_maps_a_small_joint_step_to_the_pose_change():
+    q = np.array(HOME_Q)
+    dq = 1e-5 * np.array([1, -2, 1.5, 0.5, -1, 2])
+    p0, r0 = ARM.tool_pose(q)
+    p1, r1 = ARM.tool_pose(q + dq)
+    assert jacobian(ARM, q) @ dq == pytest.approx(pose_error(p0, r0, p1, r1), abs=1e-9)  # O(dq^2)
+
+
+def test_raster_keeps_the_tool_height_and_joint_speeds_below_the_limits():
+    traj = raster_trajectory(HOME_Q, duration_s=2.0, spin_up_s=0.2)
+    z = [ARM.tool_position(q)[2] for q in traj.q[::50]]
+    assert np.ptp(z) < 1e-5  # 2 mm IK knots, linear in joint space between them
+    speed = np.abs(np.diff(traj.q, axis=0)).max(axis=0) / traj.dt_s
+    assert np.all(speed < np.asarray(SafetyLimits().qd_max_rad_s))
+    assert traj.force_n[0] == 0.0 and traj.force_n[-1] == 40.0
+
+
+def test_limits_out_of_range_are_refused_naming_the_field(tmp_path):
+    bad = tmp_path / "limits.toml"
+    bad.write_text("format_version = 1\n[force]\nmin_n = 15.0\nmax_n = 5.0\n")
+    with pytest.raises(ConfigError, match=r"force.max_n = 5.0 N is out of range; allowed \[15, 1000\] N"):
+        load_limits(bad)
+
+
+def test_hil_log_is_written_atomically_and_reads_back(tmp_path):
+    specs = (InterfaceSpec("spindle/speed", "rpm"),)
+    log = HilLog(specs, specs, capacity=2)
+    for k in range(5):
+        log.append(0.002 * k, 10 + 0.002 * k, 2, {"spindle/speed": k}, {"spindle/speed": k}, {"spindle/speed": k})
+    path = log.save(tmp_path / "run" / "log.h5", {"watchdog": [{"kind": "late"}]}, {"rate_hz": 500.0})
+    assert sorted(p.name for p in path.parent.iterdir()) == ["log.h5"]
+    back = read_log(path)
+    assert back["cycles"]["index"].tolist() == [0, 1, 2, 3, 4]
+    assert back["state"][:, 0].tolist() == [0, 1, 2, 3, 4]
+    assert back["events"]["watchdog"] == [{"kind": "late"}]
+
+
+def test_dry_run_against_the_in_process_twin_completes_and_logs_every_cycle(tmp_path):
+    limits = load_limits()
+    traj = default_trajectory(0.6, 0.002)
+    hw = supervised(TwinBackend(), limits, 0.002)
+    report = run_dry_run(hw, traj, limits, tmp_path / "twin.h5", DryRunConfig(finish_timeout_s=1.0))
+    assert report.status == "completed", report.summary()
+    assert report.tracking["tool_position_m"]["rms"] < 1e-3
+    assert report.tracking["spindle/speed_rpm"]["samples"] > 0
+    assert report.watchdog_events == [] and report.supervisor_events == []
+    log = read_log(tmp_path / "twin.h5")
+    assert log["cycles"]["index"].tolist() == list(range(report.cycles))
+    assert log["attrs"]["format"] == "grindcell-hil-log"
+
+
+def test_the_arm_twin_is_pluggable_by_module_and_factory_name():
+    twin = make_twin("cell.hardware.emulators.twin:FirstOrderJointTwin", HOME_Q)
+    twin.step(np.array(HOME_Q) + 0.01, np.zeros(6), 0.1)
+    assert twin.q == pytest.approx(np.array(HOME_Q) + 0.01, abs=1e-5)
+    with pytest.raises(ConfigError, match=r"twin 'mujoco' must be 'first-order' or 'package\.module:factory'"):
+        make_twin("mujoco", HOME_Q)
