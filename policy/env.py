@@ -63,6 +63,12 @@ class ZoneEnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
 
 
+def rate_normaliser(model) -> float:
+    """M0 [mm per pass]: a fresh P320 paper on TR-48 at the reference point, on ``model``'s zone."""
+    ref = np.broadcast_to(REFERENCE_ACTION, (1, 3))
+    return float(model.depth_mm(1.15e-4, *ref.T, 0.85)[0])
+
+
 def default_config(**overrides: Any) -> ZoneEnvConfig:
     """The default zone MDP config with field overrides applied."""
     return replace(ZoneEnvConfig(), **overrides)
@@ -93,8 +99,7 @@ class BatchedZoneEnv:
         self.tasks = list(tasks) if tasks is not None else training_tasks()
         self.num_envs = int(num_envs)
         self.dyn = ZoneDynamics(self.tasks, self.num_envs, self.config, seed)
-        ref = np.broadcast_to(REFERENCE_ACTION, (1, 3))
-        self.m0 = float(self.dyn.model.depth_mm(1.15e-4, *ref.T, 0.85)[0])
+        self.m0 = rate_normaliser(self.dyn.model)
         """Normaliser of Ma [mm/pass]: a fresh P320 on TR-48 at the reference point."""
         self.episode_return = np.zeros(self.num_envs)
 

@@ -2,8 +2,10 @@
 
 Eq. 14 gives exp(1 / (Ha - H)) above the target, +inf at it and -exp(1 / (H - Ha)) below.
 Made finite and safe here:
-  * the exponent 1/d (d = Ha - H [mm], measured) is capped at ``kappa`` = 1 / band, so every
-    d inside the 0.05 mm band scores the cap and nothing overflows;
+  * the exponent 1/d (d = Ha - H [mm], measured) is capped at ``kappa`` = 1 / (10 um): below
+    10 um the gauge (5 um per reading) cannot tell deviations apart, and nothing overflows;
+    inside the band the reward still grows towards the target, as Eq. 14 does (a cap at
+    1 / band would make the whole band flat and let a policy stop at its top edge);
   * ``potential="eq14"`` keeps the exponential, scaled by exp(-kappa) into (0, 1];
     ``potential="log_eq14"`` uses its logarithm min(1/d, kappa) / kappa, also in (0, 1], which
     orders states the same way but is not flat far from the target;
@@ -32,14 +34,14 @@ class RewardConfig:
     Attributes:
         potential: ``"log_eq14"`` or ``"eq14"`` (see module docstring).
         mode: ``"difference"`` (shaped) or ``"per_step"`` (paper's literal form).
-        kappa_per_mm: Cap of the exponent 1/d [1/mm]; 1 / band by default.
+        kappa_per_mm: Cap of the exponent 1/d [1/mm]; 1 / (10 um) by default.
         overgrind_weight: Weight of the over-grinding term.
         pass_cost: Weight of the per-pass term.
     """
 
     potential: str = "log_eq14"
     mode: str = "difference"
-    kappa_per_mm: float = 20.0
+    kappa_per_mm: float = 100.0
     overgrind_weight: float = 1.0
     pass_cost: float = 0.02
 

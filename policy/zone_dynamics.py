@@ -46,6 +46,23 @@ def process_to_action(process) -> np.ndarray:
     return (np.asarray(process, dtype=float) - MID) / HALF
 
 
+def update_rate(ma, removed_mm, d_action, d_ref, smoothing: float):
+    """The observed removal rate Ma after a pass [mm per pass at the reference point].
+
+    Args:
+        ma: Previous estimate [mm/pass].
+        removed_mm: Measured removal of the pass (mean before - mean after) [mm].
+        d_action: Zone pass depth per unit coefficient at the pass's process [mm].
+        d_ref: The same at the reference process [mm].
+        smoothing: Weight of the new observation [-].
+
+    Returns:
+        The new estimate (negative measured removals count as zero).
+    """
+    observed = np.maximum(removed_mm, 0.0) * d_ref / d_action
+    return smoothing * observed + (1.0 - smoothing) * ma
+
+
 @dataclass(frozen=True)
 class TaskArrays:
     """Per-task constants gathered into arrays, indexed by task number."""
@@ -181,7 +198,5 @@ class ZoneDynamics:
         old = self.meas
         self.meas = self._gauge(np.arange(n))
         ref = np.broadcast_to(REFERENCE_ACTION, (n, 3))
-        observed = np.maximum(old - self.meas, 0.0) * self.shape(ti, ref) / d_unit
-        lam = cfg.ma_smoothing
-        self.ma = lam * observed + (1.0 - lam) * self.ma
+        self.ma = update_rate(self.ma, old - self.meas, d_unit, self.shape(ti, ref), cfg.ma_smoothing)
         return old

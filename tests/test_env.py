@@ -78,12 +78,13 @@ def test_overgrinding_stops_the_episode_with_a_penalty():
 
 
 def test_eq14_potential_is_finite_and_capped_in_band():
-    cfg = RewardConfig(potential="eq14", mode="per_step")
+    cfg = RewardConfig(potential="eq14", mode="per_step", kappa_per_mm=20.0)
     d = np.array([0.0, 0.01, 0.05, 0.1, 1.0, 3.0])
     phi = potential(d, cfg)
     assert np.all(np.isfinite(phi)) and phi[0] == phi[1] == phi[2] == 1.0
     assert np.all(np.diff(phi[2:]) < 0)
-    assert potential(d, RewardConfig())[3] == pytest.approx(0.5)
+    assert potential(d, RewardConfig())[3] == pytest.approx(0.1)  # 1/d / kappa at d = 0.1 mm
+    assert potential(np.array([0.005, 0.02]), RewardConfig()).tolist() == pytest.approx([1.0, 0.5])
 
 
 def test_batched_env_matches_single_env_transition_code():

@@ -1,0 +1,71 @@
+"""Wall time of MAML-PPO-BE meta-training on the 24 training tasks and of few-shot adaptation."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+
+import torch
+
+from policy.maml_ppo_be import MAMLPPOBEConfig
+from policy.tasks import test_tasks, training_tasks
+from policy.train import train, zone_env_factory
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Run the benchmark; print progress lines and, last, one JSON object."""
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument(
+        "--total-steps",
+        type=int,
+        default=MAMLPPOBEConfig.total_steps,
+        help="meta-training env steps (default: the config's)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    args = p.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    cfg = MAMLPPOBEConfig(total_steps=args.total_steps)
+    factory = zone_env_factory()
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run = train(
+            "maml-ppo-be",
+            cfg,
+            tmp,
+            seed=args.seed,
+            tasks=training_tasks(args.seed),
+            env_factory=factory,
+            checkpoint_every=50,
+            progress=False,
+        )
+        meta_s = time.perf_counter() - t0
+    learner = run.learner
+    adapt_s = []
+    for i, task in enumerate(test_tasks(args.seed)):
+        env = factory([task], cfg.task_envs, 100 + i)
+        state = learner.state_dict()
+        t0 = time.perf_counter()
+        learner.adapt(env, max_samples=cfg.adapt_samples)
+        adapt_s.append(time.perf_counter() - t0)
+        learner.load_state_dict(state)
+    result = {
+        "meta_train_wall_s": round(meta_s, 2),
+        "meta_iterations": run.iterations,
+        "meta_train_env_steps": learner.num_timesteps,
+        "meta_iteration_wall_ms": round(1e3 * meta_s / max(1, run.iterations), 2),
+        "adapt_wall_s_max": round(max(adapt_s), 4),
+        "adapt_wall_s_mean": round(sum(adapt_s) / len(adapt_s), 4),
+        "adapt_samples": cfg.adapt_samples,
+        "meta_train_goal_s": 900,
+        "adapt_goal_s": 5,
+        "torch_threads": args.threads,
+    }
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()

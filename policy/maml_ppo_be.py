@@ -1,0 +1,293 @@
+"""MAML-PPO-BE (paper section 2.2, Table 1): MAML outer loop over PPO-BE inner loops.
+
+One meta-iteration samples ``meta_batch_tasks`` of the training tasks. For each task T_i it
+collects D_train (``task_samples`` transitions) with the meta-parameters phi, adapts
+``theta_i = phi - alpha grad L_i(phi)`` for ``inner_steps`` SGD steps (Eqs. 10-11) on the PPO-BE
+loss of D_train, collects D_test with theta_i and evaluates the PPO-BE loss of D_test at
+theta_i; the meta-update (Eq. 13) moves phi by Adam with step size delta along the mean of
+those losses' gradients; the actor (phi_a) always, the critic (phi_c) when asked. Each task
+keeps its own better-experience pool and O(phi) (task-specific experience; a task's O(phi)
+starts as the policy mean). Adaptation to a new task (``adapt``) is the inner loop itself from
+at most ``adapt_samples`` (50) transitions with ``adapt_steps`` steps.
+
+Choices the paper leaves open, each a config field: D_test holds ``test_samples`` (200)
+transitions, since the 50-sample limit is the few-shot budget of D_train and of ``adapt``;
+each meta-iteration takes ``meta_epochs`` ratio-clipped outer steps on the same data (a PPO-
+style outer loop, as in ProMP); inner gradients are norm-clipped like the outer ones. By
+default the critic is a shared baseline fitted by Eq. 9 on every task's data of the iteration
+(MAML-TRPO and ProMP fit their baselines rather than meta-learn them): the critic only feeds
+advantages, which are computed before the inner step, so adapting it buys nothing, and one
+meta step per iteration trains it far less than a regression on all the data. ``meta_critic=
+True`` meta-learns the critic as the paper describes. O(phi) guides the rollouts
+(``guide_mode="behaviour"``, see policy.ppo_be): with the literal Eq. 5 ratio the meta-policy
+drifted to full removal power within 30 meta-iterations in every run we made (43% of zones
+over-ground on the test tasks after 400k steps), with guided sampling it did not (6%).
+
+First-order is the default (``second_order=False``): the meta-gradient is the gradient of the
+D_test loss at theta_i, applied to phi (FOMAML, Finn et al. 2017; Nichol et al. 2018).
+``second_order=True`` keeps the graph through the inner SGD steps (``create_graph``), so the
+meta-gradient carries the products of Hessians ``prod (I - alpha H_k)``; it is exact for the
+loss as a function of phi *with the collected samples held fixed*. Three reasons make first-
+order the default: (1) the dependence of D_train's sampling distribution on phi is dropped
+in both modes (correcting it needs DiCE/ProMP-style estimators), so the extra Hessian term
+does not make the estimator unbiased; (2) where the PPO clip is active the surrogate is
+flat and its Hessian term is zero, and the outer loop here takes several clipped epochs;
+(3) it costs memory and time that grow with the inner steps. On this small network time is
+not the argument: rollouts dominate, and 5 meta-iterations on the 24 tasks took 1.25-1.74 s
+each second-order against 1.28-1.29 s first-order (1 and 3 inner steps, shared 2-core
+machine, noisy).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from models.errors import ConfigError
+from policy.buffers import Batch
+from policy.losses import sgd_steps, value_loss
+from policy.ppo_be import PPOBE, PPOBEConfig
+from policy.rollout import Collector, RolloutResult, episode_stats
+
+LossFn = Callable[[dict], torch.Tensor]
+
+
+@dataclass
+class MAMLPPOBEConfig(PPOBEConfig):
+    """Hyperparameters of MAML-PPO-BE (Tables 1, 2 and 6 defaults where given)."""
+
+    total_steps: int = 960_000
+    """Environment steps of meta-training (all tasks, D_train and D_test together)."""
+    meta_batch_tasks: int = 12
+    """Tasks T_A sampled per meta-iteration (of the 24 training tasks)."""
+    task_samples: int = 50
+    """Transitions per task for D_train and again for D_test (paper: 50 samples per task)."""
+    task_envs: int = 10
+    """Parallel envs per task rollout (task_samples must be a multiple of it)."""
+    test_samples: int = 200
+    """Transitions per task for D_test, the outer (meta) loss's data (a multiple of task_envs)."""
+    meta_epochs: int = 4
+    """Outer steps per meta-iteration on the same D_train/D_test (PPO-style, ratio-clipped)."""
+    inner_lr: float = 0.1
+    """Inner SGD step size alpha of Eqs. 10-11 (inner gradients clipped to max_grad_norm)."""
+    inner_steps: int = 1
+    """Inner SGD steps per task during meta-training."""
+    meta_lr: float = 1e-3
+    """Meta step size delta of Eq. 13 (Adam; Table 2 learning rate)."""
+    second_order: bool = False
+    """Differentiate through the inner steps (see the module docstring)."""
+    meta_critic: bool = False
+    """Meta-learn the critic too (paper); default: fit it as a shared baseline (docstring)."""
+    adapt_steps: int = 1
+    """Gradient steps of the few-shot adaptation to a new task."""
+    guide_mode: str = "behaviour"
+    """How O(phi) enters Eq. 5; 'behaviour' here, see the module docstring."""
+
+
+def meta_gradient(
+    phi: dict[str, torch.Tensor],
+    tasks: Sequence[tuple[LossFn, Callable[[dict], torch.Tensor]]],
+    inner_lr: float,
+    inner_steps: int,
+    second_order: bool,
+    max_norm: float | None = None,
+) -> tuple[dict[str, torch.Tensor], list[float]]:
+    """Mean MAML meta-gradient over tasks (Eqs. 10-13).
+
+    Args:
+        phi: Meta-parameters by name (leaf tensors requiring grad).
+        tasks: Per task ``(inner_loss, outer_loss)``; each maps a parameter dict to a scalar.
+            ``outer_loss`` may sample new data with the adapted parameters it receives.
+        inner_lr: alpha.
+        inner_steps: Inner SGD steps.
+        second_order: Differentiate through the inner steps to phi; else first-order.
+        max_norm: Inner-step gradient clip (see ``sgd_steps``); None for none.
+
+    Returns:
+        ``(gradient dict like phi, outer loss per task)``.
+    """
+    names = list(phi)
+    total = {k: torch.zeros_like(v) for k, v in phi.items()}
+    outer_losses = []
+    for inner, outer in tasks:
+        start = phi if second_order else {k: v.detach().clone().requires_grad_(True) for k, v in phi.items()}
+        adapted, _ = sgd_steps(inner, start, inner_steps, inner_lr, second_order, max_norm)
+        loss = outer(adapted)
+        wrt = [phi[k] for k in names] if second_order else [adapted[k] for k in names]
+        grads = torch.autograd.grad(loss, wrt, allow_unused=True)
+        for k, g in zip(names, grads):
+            if g is not None:
+                total[k] += g.detach()
+        outer_losses.append(loss.item())
+    n = max(1, len(tasks))
+    return {k: v / n for k, v in total.items()}, outer_losses
+
+
+class MAMLPPOBE(PPOBE):
+    """Meta-learned PPO-BE initialisation over a set of training tasks (Fig. 3).
+
+    Args:
+        config: Hyperparameters.
+        seed: Seed of initialisation, task sampling, action sampling and shuffles.
+        obs_dim: Observation width.
+        act_dim: Action width.
+    """
+
+    name = "maml-ppo-be"
+    Config = MAMLPPOBEConfig
+
+    def __init__(self, config: MAMLPPOBEConfig | None = None, seed: int = 0, obs_dim=3, act_dim=3):
+        super().__init__(config, seed, obs_dim, act_dim)
+        cfg = self.cfg
+        for name in ("task_samples", "test_samples"):
+            n = getattr(cfg, name)
+            if n % cfg.task_envs or n < cfg.task_envs:
+                raise ConfigError(f"{name} = {n} must be a positive multiple of task_envs = {cfg.task_envs}")
+        if cfg.task_samples > 50:
+            raise ConfigError(f"task_samples = {cfg.task_samples} is out of range; allowed [1, 50] (few-shot)")
+        self.opt_meta = torch.optim.Adam(self.model.parameters(), lr=cfg.meta_lr)
+        self.task_guides: list = []
+        self.task_pools: list = []
+        self.task_opts: list = []
+
+    @property
+    def adapt_lr(self) -> float:
+        """Adaptation uses the meta-trained inner step size alpha."""
+        return self.cfg.inner_lr
+
+    def init_workspace(self, env_factory, tasks) -> list[Collector]:
+        """One persistent collector (and pool, O(phi)) per training task."""
+        cols = []
+        for task in tasks:
+            env = env_factory([task], self.cfg.task_envs, int(self.rng.integers(2**31)))
+            cols.append(Collector(env, self.cfg.gamma))
+            self.task_guides.append(self.new_guide())
+            self.task_pools.append(self.new_pool())
+            self.task_opts.append(torch.optim.Adam(self.task_guides[-1].parameters(), lr=self.cfg.guide_lr))
+        return cols
+
+    def iterations_for(self, total_steps: int) -> int:
+        """Meta-iterations that spend ``total_steps`` env steps."""
+        per = self.cfg.meta_batch_tasks * (self.cfg.task_samples + self.cfg.test_samples)
+        return max(1, -(-int(total_steps) // per))
+
+    def _use_task(self, i: int) -> None:
+        self.guide, self.pool, self.opt_guide = self.task_guides[i], self.task_pools[i], self.task_opts[i]
+
+    def iterate(self, workspace: list[Collector], env_factory=None) -> dict:
+        """One meta-iteration over ``meta_batch_tasks`` sampled tasks; returns statistics."""
+        cfg = self.cfg
+        k = min(cfg.meta_batch_tasks, len(workspace))
+        chosen = [int(i) for i in self.rng.choice(len(workspace), size=k, replace=False)]
+        results = []
+        phi = dict(self.model.named_parameters())
+        test_cache: dict[int, object] = {}
+        batches: list = []
+
+        def task_fns(i: int):
+            self._use_task(i)
+            buf, res = self.collect(workspace[i], cfg.task_samples // cfg.task_envs)
+            results.append((i, res))
+            train_batch = buf.batch()
+
+            def inner(params: dict) -> torch.Tensor:
+                self._use_task(i)
+                return self.loss(train_batch, params)[0]
+
+            batches.append(train_batch)
+
+            def outer(params: dict) -> torch.Tensor:
+                self._use_task(i)
+                if i not in test_cache:  # D_test is sampled once, by the first adapted policy
+                    test_params = {key: v.detach() for key, v in params.items()}
+                    buf_t, res_t = self.collect(workspace[i], cfg.test_samples // cfg.task_envs, test_params)
+                    results.append((i, res_t))
+                    test_cache[i] = buf_t.batch()
+                return self.loss(test_cache[i], params)[0]
+
+            return inner, outer
+
+        fns = [task_fns(i) for i in chosen]
+        outer_losses: list[float] = []
+        for _ in range(cfg.meta_epochs):
+            grads, outer_losses = meta_gradient(
+                phi, fns, cfg.inner_lr, cfg.inner_steps, cfg.second_order, cfg.max_grad_norm
+            )
+            self.opt_meta.zero_grad()
+            for key, p in self.model.named_parameters():
+                p.grad = None if (key.startswith("critic") and not cfg.meta_critic) else grads[key].clone()
+            # clip actor and critic separately, so that large value errors do not mute the policy
+            torch.nn.utils.clip_grad_norm_(self.model.actor_parameters(), cfg.max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(self.model.critic.parameters(), cfg.max_grad_norm)
+            self.opt_meta.step()
+        if not cfg.meta_critic:
+            stats_v = self.fit_critic(batches + list(test_cache.values()))
+        merged = RolloutResult()
+        for i, r in results:  # Table 1 order: networks first, then P_BE admission and O(phi) fit
+            self._use_task(i)
+            self.after_rollout(r)
+            merged.trajectories += r.trajectories
+            merged.episodes += r.episodes
+        self.iteration += 1
+        stats = episode_stats(merged)
+        stats["losses/meta_outer"] = float(np.mean(outer_losses))
+        if not cfg.meta_critic:
+            stats["losses/value"] = stats_v
+        stats["charts/std"] = torch.exp(self.model.log_std).mean().item()
+        return stats
+
+    def fit_critic(self, batches: list) -> float:
+        """Fit the shared critic on all of a meta-iteration's data by Eq. 9 (n_epochs, Adam)."""
+        data = Batch(*(torch.cat(cols) for cols in zip(*batches)))
+        losses = []
+        for _ in range(self.cfg.n_epochs):
+            perm = torch.randperm(len(data), generator=self.gen)
+            for start in range(0, len(data), self.cfg.batch_size):
+                mb = data.select(perm[start : start + self.cfg.batch_size])
+                vl = value_loss(
+                    self.model.value(mb.obs),
+                    mb.values,
+                    mb.returns,
+                    self.cfg.clip_eps,
+                    self.cfg.clip_value,
+                    self.cfg.vf_clip_reduce,
+                )
+                self.opt_critic.zero_grad()
+                vl.backward()
+                torch.nn.utils.clip_grad_norm_(self.model.critic.parameters(), self.cfg.max_grad_norm)
+                self.opt_critic.step()
+                losses.append(vl.item())
+        return float(np.mean(losses))
+
+    def adapt(self, env, max_samples: int | None = None, steps: int | None = None) -> dict:
+        """Few-shot adaptation with a fresh pool and an O(phi) starting at the meta-policy mean."""
+        self.guide = self.new_guide()
+        self.opt_guide = torch.optim.Adam(self.guide.parameters(), lr=self.cfg.guide_lr)
+        return super().adapt(env, max_samples, steps)
+
+    def state_dict(self) -> dict:
+        """PPO-BE's state plus the meta optimiser and the per-task pools and O(phi)."""
+        state = super().state_dict()
+        state.update(
+            opt_meta=self.opt_meta.state_dict(),
+            task_guides=[g.state_dict() for g in self.task_guides],
+            task_opts=[o.state_dict() for o in self.task_opts],
+            task_pools=self.task_pools,
+        )
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore ``state_dict()`` output, building the per-task O(phi) networks if needed."""
+        super().load_state_dict(state)
+        self.opt_meta.load_state_dict(state["opt_meta"])
+        while len(self.task_guides) < len(state["task_guides"]):
+            self.task_guides.append(self.new_guide())
+            self.task_opts.append(torch.optim.Adam(self.task_guides[-1].parameters(), lr=self.cfg.guide_lr))
+        for g, s in zip(self.task_guides, state["task_guides"]):
+            g.load_state_dict(s)
+        for o, s in zip(self.task_opts, state["task_opts"]):
+            o.load_state_dict(s)
+        self.task_pools = list(state["task_pools"])

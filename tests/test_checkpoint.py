@@ -1,0 +1,129 @@
+"""Checkpoints: atomic files, run identity, and kill-and-resume equality with an uninterrupted run."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from models.errors import CheckpointError
+from policy.checkpoint import load_checkpoint, save_checkpoint
+from policy.maml_ppo_be import MAMLPPOBEConfig
+from policy.ppo_be import PPOBEConfig
+from policy.train import train
+
+TESTS = Path(__file__).parent
+BE = PPOBEConfig(n_envs=2, n_steps=10, batch_size=10, n_epochs=2, guide_epochs=1, total_steps=160)
+MAML = MAMLPPOBEConfig(
+    n_envs=2,
+    n_steps=10,
+    batch_size=10,
+    n_epochs=1,
+    guide_epochs=1,
+    total_steps=240,
+    meta_batch_tasks=2,
+    task_samples=10,
+    test_samples=10,
+    task_envs=2,
+    meta_epochs=2,
+)
+
+
+def same_state(a, b) -> bool:
+    sa, sb = a.model.state_dict(), b.model.state_dict()
+    return all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+@pytest.mark.parametrize(("algo", "cfg"), [("ppo-be", BE), ("maml-ppo-be", MAML)])
+def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(algo, cfg, tmp_path, zone_factory, few_tasks):
+    kw = {"seed": 3, "tasks": few_tasks, "env_factory": zone_factory, "progress": False}
+    full = train(algo, cfg, tmp_path / "full", **kw)
+    part = train(algo, cfg, tmp_path / "part", stop_after=3, **kw)
+    assert not part.finished and part.iterations == 3
+    resumed = train(algo, cfg, tmp_path / "part", **kw)
+    assert resumed.finished and resumed.iterations == full.iterations
+    assert same_state(full.learner, resumed.learner)
+    for name in ("charts.csv", "losses.csv"):
+        assert (tmp_path / "full" / name).read_text() == (tmp_path / "part" / name).read_text()
+
+
+CHILD = textwrap.dedent(
+    """
+    import sys, torch
+    sys.path[:0] = [{root!r}, {tests!r}]
+    torch.set_num_threads(1)
+    from conftest import SlowToyEnv
+    from policy.ppo_be import PPOBEConfig
+    from policy.train import train
+    cfg = PPOBEConfig(n_envs=2, n_steps=10, batch_size=10, n_epochs=2, guide_epochs=1, total_steps=400)
+    train("ppo-be", cfg, {out!r}, seed=5, tasks=["a"], progress=False,
+          env_factory=lambda t, n, s: SlowToyEnv(t, n, s, delay_s=0.02))
+    """
+)
+
+
+def test_run_killed_with_sigkill_resumes_to_the_uninterrupted_result(tmp_path):
+    from conftest import SlowToyEnv
+
+    out = tmp_path / "killed"
+    code = CHILD.format(root=str(TESTS.parent), tests=str(TESTS), out=str(out))
+    child = subprocess.Popen([sys.executable, "-c", code])
+    ckpt = out / "checkpoint.pt"
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline:
+            if ckpt.exists() and load_checkpoint(ckpt)["iteration"] >= 3:
+                break
+            assert child.poll() is None, "child finished before it could be killed"
+            time.sleep(0.05)
+        os.kill(child.pid, signal.SIGKILL)
+    finally:
+        child.wait()
+    assert child.returncode == -signal.SIGKILL
+    assert load_checkpoint(ckpt)["iteration"] < 20
+    cfg = PPOBEConfig(n_envs=2, n_steps=10, batch_size=10, n_epochs=2, guide_epochs=1, total_steps=400)
+    kw = {"seed": 5, "tasks": ["a"], "progress": False, "env_factory": lambda t, n, s: SlowToyEnv(t, n, s, delay_s=0.0)}
+    resumed = train("ppo-be", cfg, out, **kw)
+    full = train("ppo-be", cfg, tmp_path / "full", **kw)
+    assert resumed.finished and same_state(full.learner, resumed.learner)
+
+
+def test_checkpoint_of_another_seed_is_refused(tmp_path, env_factory):
+    kw = {"tasks": ["a"], "env_factory": env_factory, "progress": False}
+    train("ppo-be", BE, tmp_path, seed=1, stop_after=1, **kw)
+    with pytest.raises(CheckpointError, match="checkpoint has seed 1; requested 2"):
+        train("ppo-be", BE, tmp_path, seed=2, **kw)
+
+
+def test_checkpoint_holds_config_seed_and_code_version(tmp_path):
+    path = save_checkpoint(tmp_path / "c.pt", {"algo": "x", "seed": 4, "config": {"a": 1}})
+    data = load_checkpoint(path)
+    assert data["seed"] == 4 and data["config"] == {"a": 1}
+    assert set(data["code_version"]) == {"package", "source_sha256"}
+    assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]  # no temporary left behind
+
+
+def test_torn_checkpoint_is_reported(tmp_path):
+    bad = tmp_path / "checkpoint.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="is unreadable"):
+        load_checkpoint(bad)
+
+
+def test_exported_policy_is_small_and_acts_like_its_checkpoint(tmp_path, zone_factory, few_tasks):
+    import numpy as np
+
+    from policy.train import export_policy, load_learner
+
+    run = train(
+        "maml-ppo-be", MAML, tmp_path / "run", seed=3, tasks=few_tasks, env_factory=zone_factory, progress=False
+    )
+    small = export_policy(run.checkpoint, tmp_path / "policy.pt")
+    assert small.stat().st_size < run.checkpoint.stat().st_size
+    obs = np.array([[1.2, 1.0, 0.9], [0.5, 0.6, 1.1]], np.float32)
+    np.testing.assert_array_equal(load_learner(small).act(obs), run.learner.act(obs))

@@ -1,0 +1,51 @@
+"""``grindcell train ALGO`` and ``grindcell evaluate`` at tiny budgets: files written, no NaN."""
+
+import argparse
+import csv
+import json
+import math
+
+import pytest
+
+from policy.cli import field_docs, register
+from policy.maml_ppo_be import MAMLPPOBEConfig
+
+
+def run_cli(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="grindcell")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def test_every_config_field_has_a_docstring():
+    docs = field_docs(MAMLPPOBEConfig)
+    import dataclasses
+
+    missing = [f.name for f in dataclasses.fields(MAMLPPOBEConfig) if not docs.get(f.name)]
+    assert missing == []
+    assert docs["beta"].startswith("Optimization factor beta of Eq. 5")
+
+
+@pytest.mark.parametrize("algo", ["ppo", "maml-ppo-be"])
+def test_train_subcommand_writes_checkpoint_and_curves(algo, tmp_path, capsys):
+    small = ["--total-steps", "200", "--n-envs", "4", "--n-steps", "25", "--batch-size", "50", "--n-epochs", "1"]
+    if algo == "maml-ppo-be":
+        small += ["--meta-batch-tasks", "2", "--test-samples", "50", "--meta-epochs", "1"]
+    rc = run_cli(["train", algo, "--out", str(tmp_path), "--no-progress", "--tasks", "test", *small])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert f"checkpoint: {tmp_path / 'checkpoint.pt'}" in out
+    with open(tmp_path / "losses.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and all(math.isfinite(float(v)) for r in rows for v in r.values() if v)
+
+
+def test_evaluate_subcommand_prints_and_writes_metrics(tmp_path, capsys):
+    rc = run_cli(["evaluate", "model-based", "--zones", "5", "--out", str(tmp_path)])
+    assert rc == 0
+    assert "in band" in capsys.readouterr().out
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    assert len(data["tasks"]) == 5
+    assert 0.0 <= data["summary"]["points_in_band"] <= 1.0
+    assert (tmp_path / "metrics.csv").is_file()

@@ -1,0 +1,86 @@
+"""PPO-BE's guided ratio (Eq. 5) and its reduction to PPO at beta = 0."""
+
+import dataclasses
+
+import pytest
+import torch
+
+from models.errors import ConfigError
+from policy.buffers import Batch
+from policy.ppo import PPO, PPOConfig
+from policy.ppo_be import PPOBE, PPOBEConfig
+
+
+def make_batch(n: int = 32) -> Batch:
+    g = torch.Generator().manual_seed(3)
+    return Batch(
+        torch.rand(n, 3, generator=g),
+        torch.randn(n, 3, generator=g) * 0.3,
+        torch.randn(n, generator=g) - 2.0,
+        torch.randn(n, generator=g),
+        torch.randn(n, generator=g),
+        torch.randn(n, generator=g),
+    )
+
+
+def shared_config(cls, **kw):
+    base = dataclasses.asdict(PPOConfig(vf_clip_reduce="min"))
+    return cls(**base, **kw) if cls is PPOBEConfig else cls(**base)
+
+
+@pytest.mark.parametrize("mode", ["mixture", "mean_shift", "behaviour"])
+def test_ppo_be_loss_with_beta_zero_equals_ppo_loss(mode):
+    ppo = PPO(shared_config(PPOConfig), seed=7)
+    be = PPOBE(shared_config(PPOBEConfig, beta=0.0, guide_mode=mode), seed=7)
+    be.model.load_state_dict(ppo.model.state_dict())
+    batch = make_batch()
+    loss_ppo, _ = ppo.loss(batch)
+    loss_be, _ = be.loss(batch)
+    assert torch.equal(loss_ppo, loss_be)
+    grads_ppo = torch.autograd.grad(loss_ppo, list(ppo.model.parameters()))
+    grads_be = torch.autograd.grad(loss_be, list(be.model.parameters()))
+    assert all(torch.equal(a, b) for a, b in zip(grads_ppo, grads_be))
+
+
+@pytest.mark.parametrize("mode", ["mixture", "mean_shift"])
+def test_ppo_be_loss_with_beta_positive_differs_from_ppo_loss(mode):
+    ppo = PPO(shared_config(PPOConfig), seed=7)
+    be = PPOBE(shared_config(PPOBEConfig, beta=0.2, guide_mode=mode), seed=7)
+    be.model.load_state_dict(ppo.model.state_dict())
+    with torch.no_grad():
+        for p in be.guide.parameters():
+            p.add_(0.5)
+    assert not torch.allclose(ppo.loss(make_batch())[0], be.loss(make_batch())[0])
+
+
+def test_mixture_ratio_matches_eq5_by_hand():
+    be = PPOBE(PPOBEConfig(beta=0.2), seed=1)
+    batch = make_batch(4)
+    out = be.model(batch.obs, batch.actions)
+    pi = torch.exp(out[0])
+    std = torch.exp(out[4])
+    o_phi = be.guide(batch.obs).detach()
+    p_o = torch.exp(torch.distributions.Normal(o_phi, std).log_prob(batch.actions).sum(-1))
+    expected = (pi + 0.2 * (p_o - pi)) / torch.exp(batch.log_probs)
+    got = torch.exp(be.loss_log_prob(out, batch) - batch.log_probs)
+    torch.testing.assert_close(got, expected, rtol=1e-5, atol=0)
+
+
+def test_ppo_be_refuses_beta_of_one():
+    with pytest.raises(ConfigError, match=r"beta = 1.0 is out of range; allowed \[0, 1\)"):
+        PPOBE(PPOBEConfig(beta=1.0))
+
+
+def test_behaviour_mode_samples_the_guided_mixture_and_its_ratio_starts_at_one():
+    be = PPOBE(PPOBEConfig(beta=0.2, guide_mode="behaviour"), seed=2)
+    with torch.no_grad():
+        be.guide.body[-1].bias.fill_(0.8)  # guide far from the policy mean (about 0)
+    obs = torch.rand(2000, 3)
+    actions, log_probs, values = be.policy_step(obs)
+    with torch.no_grad():
+        expected = 0.8 * be.model.mean(obs).mean(0) + 0.2 * be.guide(obs).mean(0)
+    torch.testing.assert_close(actions.mean(0), expected, atol=0.03, rtol=0)
+    batch = Batch(obs, actions, log_probs, values, torch.zeros(2000), torch.zeros(2000))
+    out = be.model(batch.obs, batch.actions)
+    ratio = torch.exp(be.loss_log_prob(out, batch) - batch.log_probs)
+    torch.testing.assert_close(ratio, torch.ones(2000), rtol=1e-5, atol=1e-5)
