@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from cell.hardware.dry_run import DryRunConfig
+from cell.hardware.episode_trajectory import episode_trajectory
 from cell.hardware.limits import load_limits
 from cell.hardware.stack import default_trajectory, dry_run_on_emulators
 
@@ -19,13 +20,21 @@ from cell.hardware.stack import default_trajectory, dry_run_on_emulators
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print its figures.
 
-    Usage: ``PYTHONPATH=. python bench/bench_dry_run.py [--duration-s 60] [--rate-hz 500]``.
-    Prints the run summary, then one JSON line with units in the key names. Goal: p99 cycle
-    time under 2 ms and no deadline miss on an idle machine; the JSON carries the load
-    average before and after, since a shared machine inflates both figures.
+    Usage: ``PYTHONPATH=. python bench/bench_dry_run.py [--episode [CONFIG]] [--twin mujoco]
+    [--duration-s 60] [--rate-hz 500]``. Without ``--episode`` it drives the synthetic raster;
+    with it, the planned episode's first zone(s) at the standoff with the decision maker's
+    set-points, cut to ``--duration-s``. Prints the run summary, then one JSON line with units
+    in the key names. Goal: p99 cycle time under 2 ms and no deadline miss on an idle machine;
+    the JSON carries the load average before and after, since a shared machine inflates both
+    figures.
     """
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration-s", type=float, default=60.0, help="raster duration [s]")
+    ap.add_argument("--duration-s", type=float, default=60.0, help="run duration [s] (raster, or episode cut)")
+    ap.add_argument(
+        "--episode", nargs="?", const="", default=None, metavar="CONFIG", help="dry-run the planned episode"
+    )
+    ap.add_argument("--zones", type=int, default=1, help="with --episode: zones from the first")
+    ap.add_argument("--twin", default="first-order", help="arm emulator twin: first-order, mujoco, module:factory")
     ap.add_argument("--rate-hz", type=float, default=500.0, help="control rate [Hz]")
     ap.add_argument("--modbus-transport", choices=("inline", "thread"), default="inline")
     ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0: normal)")
@@ -41,18 +50,30 @@ def main(argv: list[str] | None = None) -> int:
     limits = load_limits()
     if args.stall_cycles is not None:
         limits = dataclasses.replace(limits, stall_cycles=args.stall_cycles)
-    traj = default_trajectory(args.duration_s, 1.0 / config.rate_hz)
+    period = 1.0 / config.rate_hz
+    if args.episode is None:
+        traj = default_trajectory(args.duration_s, period)
+    else:
+        traj = episode_trajectory(args.episode or None, args.zones, period_s=period, limits=limits)
+        traj = traj.head(args.duration_s)
     load_before = os.getloadavg()
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
         log_path = (args.out or Path(tmp)) / "bench_dry_run.h5"
-        report = dry_run_on_emulators(log_path, traj, limits, config, modbus_transport=args.modbus_transport)
+        extra = {"arm": ("--twin", args.twin)}
+        report = dry_run_on_emulators(log_path, traj, limits, config, None, extra, None, args.modbus_transport)
         print(report.summary())
     wall = time.monotonic() - t0
     load_after = os.getloadavg()
     ct, cp = report.cycle_time_s, report.cycle_period_s
     figures = {
         "status": report.status,
+        "trajectory": report.trajectory.get("source", "synthetic raster"),
+        "zones": [
+            {k: z[k] for k in ("zone", "force_n", "spindle_rpm", "feed_mm_s")}
+            for z in report.trajectory.get("zones", [])
+        ],
+        "twin": args.twin,
         "rate_hz": config.rate_hz,
         "modbus_transport": args.modbus_transport,
         "scheduling": report.scheduling,

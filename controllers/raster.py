@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from models.errors import ConfigError, check_range
 from models.footprint import DiscGeometry, contact_footprint
@@ -41,6 +42,11 @@ class RasterConfig:
         ramp_mm: Outer part of each lead over which the force ramps (0 to F, F to 0) [mm].
         clearance_mm: Approach, transfer and retract height along the normal [mm].
         cross_direction: Normal of the slicing planes in the part frame (lines run across it).
+        margin_mm: How far the rastered area extends beyond the zone [mm]. 0 keeps the lines
+            inside the zone (neighbours get only the footprint's overhang); about half the
+            footprint width makes the removal uniform up to the zone's edge, at the cost of
+            grinding that far into the surroundings (right for a zone bordered by masked or
+            uncoated surface, wrong between zones of different allowance).
     """
 
     overlap: float = 0.58
@@ -49,6 +55,7 @@ class RasterConfig:
     ramp_mm: float = 5.0
     clearance_mm: float = 25.0
     cross_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    margin_mm: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("raster.overlap", self.overlap, 0.0, 0.9)
@@ -56,6 +63,7 @@ class RasterConfig:
         check_range("raster.lead_mm", self.lead_mm, 0.0, 200.0, "mm")
         check_range("raster.ramp_mm", self.ramp_mm, 0.0, self.lead_mm, "mm")
         check_range("raster.clearance_mm", self.clearance_mm, 2.0, 300.0, "mm")
+        check_range("raster.margin_mm", self.margin_mm, 0.0, 100.0, "mm")
 
 
 def line_spacing_mm(cfg: RasterConfig, disc: DiscGeometry | None = None) -> float:
@@ -193,6 +201,9 @@ def plan_zone(
     """
     cfg = cfg or RasterConfig()
     spacing = line_spacing_mm(cfg, disc)
+    if cfg.margin_mm > 0:
+        near = cKDTree(mesh.vertices[zone_vertices]).query(mesh.vertices, distance_upper_bound=cfg.margin_mm)[0]
+        zone_vertices = np.flatnonzero(np.isfinite(near))
     lines = raster_lines(mesh, zone_vertices, spacing, cfg)
     if not lines:
         raise ConfigError(f"zone {zone}: the slicing planes do not cut it; check raster.cross_direction")
@@ -226,3 +237,29 @@ def plan_zone(
     x_axes = x_axes - normals * np.sum(x_axes * normals, axis=1, keepdims=True)
     x_axes /= np.linalg.norm(x_axes, axis=1, keepdims=True)
     return ZonePath(zone, np.asarray(pts), normals, x_axes, np.asarray(kind), np.asarray(lid), spacing, tuple(snake))
+
+
+_SWAP = {KIND_APPROACH: KIND_RETRACT, KIND_RETRACT: KIND_APPROACH, KIND_LEAD_IN: KIND_LEAD_OUT,
+         KIND_LEAD_OUT: KIND_LEAD_IN, KIND_GRIND: KIND_GRIND, KIND_TRANSFER: KIND_TRANSFER}
+
+
+def reversed_path(path: ZonePath) -> ZonePath:
+    """The same pass run backwards: last line first, each line fed the other way.
+
+    Alternating the raster's direction from pass to pass cancels, over pairs of passes, the
+    gradient a wearing or loading paper leaves across the zone (first lines of a pass get the
+    sharper paper). Kinds describe the motion that ends at each point, so they shift by one.
+
+    Args:
+        path: A zone path.
+
+    Returns:
+        The reversed path (same waypoints, tilt and lines).
+    """
+    n = len(path.kinds)
+    kinds = np.empty(n, dtype=path.kinds.dtype)
+    kinds[0] = KIND_APPROACH
+    kinds[1:] = [_SWAP[int(k)] for k in path.kinds[:0:-1]]
+    # points keep their line labels (a lead's outer end is labelled with its line, clearance points -1)
+    return ZonePath(path.zone, path.points_mm[::-1].copy(), path.normals[::-1].copy(), path.x_axes[::-1].copy(),
+                    kinds, path.line[::-1].copy(), path.spacing_mm, path.lines[::-1])

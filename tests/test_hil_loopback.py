@@ -92,7 +92,8 @@ def test_killing_the_spindle_emulator_triggers_the_safe_stop_within_100_ms(tmp_p
     assert report.status == "safe_stop", report.summary()
     trip = report.safe_stop["trigger"]
     assert trip["device"] == "spindle" and trip["kind"] in ("comm_lost", "stall")
-    assert 0.0 <= trip["t_s"] - killed["t"] < 0.100
+    # a trip is stamped with the start of the cycle that saw it, which may begin just before the kill
+    assert -0.002 <= trip["t_s"] - killed["t"] < 0.100
     log = read_log(tmp_path / "log.h5")
     n = report.cycles
     assert log["cycles"]["index"].tolist() == list(range(n))  # every cycle, none lost

@@ -21,6 +21,7 @@ from cell.hardware.supervisor import SafetySupervisor
 from cell.hardware.trajectory import raster_trajectory
 from cell.hardware.twin_backend import TwinBackend
 from cell.hardware.watchdog import SafeStop, Watchdog
+from controllers.safety import SafetyLimits as CellLimits
 from models.errors import ConfigError, HardwareError, SafetyLimitError
 
 ARM = DHArm()
@@ -106,7 +107,7 @@ def test_supervisor_limits_joint_speed_and_holds_a_reference_outside_the_workspa
     sent = sup.check(_command(q + np.array([0.5, 0, 0, 0, 0, 0])), _state(), 1, 0.002)
     assert sent[Q_NAMES[0]] == pytest.approx(q[0] + 1.0 * 0.002)  # 1 rad/s limit on joint 1
     assert sup.events[-1].reason == "joint speed limit" and sup.events[-1].sent == pytest.approx(1.0)
-    low = dataclasses.replace(load_limits(), workspace_min_m=(-0.95, -0.95, 0.4))
+    low = dataclasses.replace(load_limits(), workspace_min_m=(-0.9, -0.9, 0.4))
     sup = SafetySupervisor(low, ARM.tool_position, 0.002)
     sent = sup.check(_command(), _state(), 0, 0.0)  # home tool height is 0.315 m < 0.4 m
     assert sup.events[-1].reason == "tool leaves the workspace box on axis z"
@@ -180,8 +181,29 @@ def test_raster_keeps_the_tool_height_and_joint_speeds_below_the_limits():
 def test_limits_out_of_range_are_refused_naming_the_field(tmp_path):
     bad = tmp_path / "limits.toml"
     bad.write_text("format_version = 1\n[force]\nmin_n = 15.0\nmax_n = 5.0\n")
-    with pytest.raises(ConfigError, match=r"force.max_n = 5.0 N is out of range; allowed \[15, 1000\] N"):
+    with pytest.raises(ConfigError, match=r"force.max_n = 5.0 N is out of range; allowed \[15, 65\] N"):
         load_limits(bad)
+
+
+def test_hardware_limits_derive_from_the_cells_and_may_only_narrow_them(tmp_path):
+    cell, hw = CellLimits(), load_limits()
+    assert (hw.force_min_n, hw.force_max_n) == cell.force_n and hw.spindle_max_rpm == cell.spindle_rpm[1]
+    assert hw.reach_m == cell.reach_m and hw.shoulder_m == cell.shoulder_m
+    assert SafetyLimits().workspace_min_m == (cell.workspace_x_m[0], cell.workspace_y_m[0], cell.workspace_z_m[0])
+    wide = tmp_path / "wide.toml"
+    wide.write_text("format_version = 1\n[spindle]\nmax_rpm = 900.0\n")
+    with pytest.raises(ConfigError, match=r"spindle.max_rpm = 900.0 rpm is out of range; allowed \[100, 600\] rpm"):
+        load_limits(wide)
+    wide.write_text("format_version = 1\n[force]\nmax_force = 50.0\n")
+    with pytest.raises(ConfigError, match=r"unknown key force.max_force; known: max_n, min_n"):
+        load_limits(wide)
+
+
+def test_supervisor_holds_a_reference_whose_tool_leaves_the_reach_shell():
+    sup = SafetySupervisor(load_limits(), lambda q: np.array([0.05, 0.0, 0.2]), 0.002)  # 0.06 m from the shoulder
+    sent = sup.check(_command(), _state(), 0, 0.0)
+    assert [(e.action, e.reason) for e in sup.events] == [("reject", "tool outside the reach 0.2-1.05 m")]
+    assert [sent[n] for n in Q_NAMES] == pytest.approx(list(HOME_Q))
 
 
 def test_hil_log_is_written_atomically_and_reads_back(tmp_path):
@@ -215,5 +237,5 @@ def test_the_arm_twin_is_pluggable_by_module_and_factory_name():
     twin = make_twin("cell.hardware.emulators.twin:FirstOrderJointTwin", HOME_Q)
     twin.step(np.array(HOME_Q) + 0.01, np.zeros(6), 0.1)
     assert twin.q == pytest.approx(np.array(HOME_Q) + 0.01, abs=1e-5)
-    with pytest.raises(ConfigError, match=r"twin 'mujoco' must be 'first-order' or 'package\.module:factory'"):
-        make_twin("mujoco", HOME_Q)
+    with pytest.raises(ConfigError, match=r"twin 'plant' must be 'first-order', 'mujoco' or 'package\.module:factory'"):
+        make_twin("plant", HOME_Q)

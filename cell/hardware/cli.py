@@ -11,7 +11,8 @@ from pathlib import Path
 
 from cell.hardware.dry_run import DryRunConfig, run_dry_run
 from cell.hardware.dry_run_report import DryRunReport
-from cell.hardware.kinematics import make_kinematics
+from cell.hardware.episode_trajectory import STANDOFF_MM, episode_trajectory
+from cell.hardware.kinematics import ControllerKinematics, make_kinematics
 from cell.hardware.limits import load_limits
 from cell.hardware.stack import (
     Endpoints,
@@ -46,10 +47,29 @@ def register(subparsers) -> argparse.ArgumentParser:
         "dry-run",
         help="run the control stack against the cell hardware (or emulators) at a standoff",
         description="Wall-clock paced dry run through the hardware boundary, with the safety "
-        "supervisor and the watchdog; writes an HDF5 log and a JSON report. Without device "
-        "addresses it starts the three emulators on 127.0.0.1.",
+        "supervisor and the watchdog; writes an HDF5 log and a JSON report. With --episode it "
+        "drives the planned episode's zone passes (the decision maker's F, Rs, Ms) with the tool "
+        "at a standoff; otherwise a synthetic raster. Without device addresses it starts the "
+        "three emulators on 127.0.0.1.",
     )
-    p.add_argument("--duration-s", type=float, default=10.0, help="raster duration [s]")
+    p.add_argument(
+        "--episode",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="CONFIG",
+        help="dry-run the planned episode (episode TOML; the shipped default without a value)",
+    )
+    p.add_argument("--zones", type=int, default=1, help="with --episode: zones to dry-run, from the first")
+    p.add_argument(
+        "--standoff-mm", type=float, default=STANDOFF_MM, help="with --episode: tool standoff along the normal [mm]"
+    )
+    p.add_argument(
+        "--duration-s",
+        type=float,
+        default=None,
+        help="raster duration [s] (default 10); with --episode: cut the trajectory to this long",
+    )
     p.add_argument("--rate-hz", type=float, default=500.0, help="control rate [Hz]")
     p.add_argument(
         "--rt-priority", type=int, default=0, help="run the loop under SCHED_FIFO at this priority (1-99); 0: normal"
@@ -58,20 +78,29 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--trajectory", type=Path, default=None, help=".npz with q (N, 6) [rad] and dt_s; default: synthetic raster"
     )
-    p.add_argument("--force-n", type=float, default=40.0, help="raster force set-point [N]")
-    p.add_argument("--spindle-rpm", type=float, default=400.0, help="spindle speed [rpm]")
+    p.add_argument(
+        "--force-n", type=float, default=None, help="force set-point [N] (raster: 40; episode: the decision maker's)"
+    )
+    p.add_argument(
+        "--spindle-rpm", type=float, default=None, help="spindle speed [rpm] (raster: 400; episode: the decision's)"
+    )
+    p.add_argument("--feed-mm-s", type=float, default=None, help="with --episode: feed [mm/s] (the decision's)")
     p.add_argument("--limits", type=Path, default=None, help="safety limits TOML")
     p.add_argument("--registers", type=Path, default=None, help="Modbus register map TOML")
     p.add_argument("--arm", type=_endpoint, default=None, help="arm GJS1 HOST:PORT")
     p.add_argument("--spindle", type=_endpoint, default=None, help="spindle Modbus HOST:PORT")
     p.add_argument("--actuator", type=_endpoint, default=None, help="actuator Modbus HOST:PORT")
-    p.add_argument("--twin", default="first-order", help="arm emulator twin: 'first-order' or 'module:factory'")
+    p.add_argument(
+        "--twin",
+        default="first-order",
+        help="arm emulator twin: 'first-order', 'mujoco' (the plant) or 'module:factory'",
+    )
     p.add_argument("--modbus-transport", choices=("inline", "thread"), default="inline")
     p.add_argument(
         "--kinematics",
         choices=("stand-in", "controller"),
-        default="stand-in",
-        help="robot model of the supervisor and the retract: the DH stand-in or the controller's Pinocchio model",
+        default="controller",
+        help="robot model of the supervisor and the retract: the controller's Pinocchio model or the DH stand-in",
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run_cli)
@@ -91,6 +120,32 @@ def _progress(fraction: float, phase: str) -> None:
     print(f"\rdry run: {phase:9s} {100 * fraction:5.1f} %", end="", file=sys.stderr, flush=True)
 
 
+def _trajectory(args: argparse.Namespace, period: float, arm, limits):
+    """The trajectory the arguments ask for: a saved one, the planned episode, or the raster."""
+    if args.trajectory is not None and args.episode is not None:
+        raise ConfigError("give --trajectory or --episode, not both")
+    if args.trajectory is not None:
+        return load_trajectory(args.trajectory)
+    if args.episode is not None:
+        if not isinstance(arm, ControllerKinematics):
+            raise ConfigError("--episode needs --kinematics controller (the planner's robot model)")
+        print("planning the episode ...", file=sys.stderr)
+        traj = episode_trajectory(
+            args.episode or None,
+            args.zones,
+            args.standoff_mm,
+            period,
+            args.force_n,
+            args.spindle_rpm,
+            args.feed_mm_s,
+            limits,
+        )
+        return traj if args.duration_s is None else traj.head(args.duration_s)
+    force = 40.0 if args.force_n is None else args.force_n
+    rpm = 400.0 if args.spindle_rpm is None else args.spindle_rpm
+    return default_trajectory(10.0 if args.duration_s is None else args.duration_s, period, force, rpm, arm)
+
+
 def run_cli(args: argparse.Namespace) -> int:
     """Run the dry run the parsed arguments describe; print the report and the file paths.
 
@@ -102,10 +157,7 @@ def run_cli(args: argparse.Namespace) -> int:
         period = 1.0 / config.rate_hz
         limits = load_limits(args.limits)
         arm = make_kinematics(args.kinematics)
-        if args.trajectory is not None:
-            traj = load_trajectory(args.trajectory)
-        else:
-            traj = default_trajectory(args.duration_s, period, args.force_n, args.spindle_rpm, arm)
+        traj = _trajectory(args, period, arm, limits)
         out = args.out or Path("runs") / time.strftime("dry-run-%Y%m%d-%H%M%S")
         log_path = out / "dry_run.h5"
         given = [e for e in (args.arm, args.spindle, args.actuator) if e is not None]

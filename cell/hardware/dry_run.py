@@ -14,7 +14,7 @@ import numpy as np
 from cell.hardware.dry_run_report import DryRunReport, build_report
 from cell.hardware.hil_log import PHASES, HilLog
 from cell.hardware.interface import HardwareInterface, joint_names
-from cell.hardware.kinematics import DHArm, ToolKinematics, retract_target
+from cell.hardware.kinematics import ToolKinematics, make_kinematics, retract_target
 from cell.hardware.limits import SafetyLimits
 from cell.hardware.trajectory import StandoffTrajectory, approach
 from cell.hardware.watchdog import SafeStop, Watchdog
@@ -109,14 +109,14 @@ def run_dry_run(
         limits: Safety limits (for the watchdog and the safe stop).
         log_path: HDF5 log to write (atomically, also when the run fails).
         config: Loop settings.
-        arm: Kinematics for the safe stop's retract; the stand-in arm when None.
+        arm: Kinematics for the safe stop's retract; the controller's model when None.
         progress: Called about once a second with (fraction done, phase).
 
     Returns:
         The report (also stored as the log's ``report`` attribute).
     """
     config = config or DryRunConfig()
-    arm = arm or DHArm()
+    arm = arm or make_kinematics()
     period = 1.0 / config.rate_hz
     if abs(traj.dt_s - period) > 1e-9:
         raise ConfigError(f"trajectory dt_s = {traj.dt_s:g} s must equal the period {period:g} s")
@@ -227,6 +227,7 @@ def run_dry_run(
             arm,
             Path(log_path),
             scheduling,
+            traj.meta,
         )
         log.save(log_path, report.event_rows(), {"report": report.to_json()})
     return report

@@ -56,6 +56,8 @@ class DryRunReport:
         safe_stop: Trigger and duration of the safe stop, if any.
         log_path: The HDF5 log.
         scheduling: The loop thread's scheduling (``normal`` or ``SCHED_FIFO <priority>``).
+        trajectory: What was driven (``StandoffTrajectory.meta``: source, standoff, zones
+            with the decision maker's force, spindle speed and feed).
     """
 
     status: str
@@ -73,6 +75,7 @@ class DryRunReport:
     safe_stop: dict | None = None
     log_path: str = ""
     scheduling: str = "normal"
+    trajectory: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """Return the report as JSON-able values."""
@@ -96,6 +99,16 @@ class DryRunReport:
             f"cycle period [ms]: p50 {cp['p50'] * 1e3:.3f}  p99 {cp['p99'] * 1e3:.3f}  max {cp['max'] * 1e3:.3f}",
             f"deadline misses: {self.deadline_misses} (skipped ticks {self.skipped_ticks})",
         ]
+        tr = self.trajectory
+        if tr.get("source"):
+            lines.append(f"trajectory: {tr['source']}, standoff {tr.get('standoff_mm', 0):g} mm")
+        for z in tr.get("zones", []):
+            lines.append(
+                f"zone {z['zone']} ({z['region']}): F {z['force_n']:.1f} N  Rs {z['spindle_rpm']:.0f} rpm  "
+                f"Ms {z['feed_mm_s']:.2f} mm/s ({z['source']}), {z['duration_s']:.1f} s; gauged "
+                f"{z['measured_mm']:.3f} mm, target {z['target_mm']:.3f} mm, predicted removal "
+                f"{1e3 * z['predicted_removal_mm']:.1f} um"
+            )
         for key, t in self.tracking.items():
             if "rms" in t:
                 lines.append(f"tracking {key}: rms {t['rms']:.4g}  max {t['max_abs']:.4g}")
@@ -166,6 +179,7 @@ def build_report(
     arm,
     log_path: Path,
     scheduling: str = "normal",
+    trajectory: dict | None = None,
 ) -> DryRunReport:
     """Compute the report from the in-memory log and the event lists."""
     n = log.n
@@ -196,4 +210,5 @@ def build_report(
         safe_stop=safe,
         log_path=str(log_path),
         scheduling=scheduling,
+        trajectory=dict(trajectory or {}),
     )

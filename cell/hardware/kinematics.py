@@ -1,4 +1,4 @@
-"""Stand-in arm kinematics for the HIL layer: DH forward kinematics, Jacobian, retract IK."""
+"""Arm kinematics of the HIL layer: the controller's model, a DH stand-in, Jacobian, retract IK."""
 
 from __future__ import annotations
 
@@ -36,10 +36,10 @@ class DHArm:
     """A serial arm in standard Denavit-Hartenberg form with a tool offset.
 
     The supervisor needs the tool position (workspace box) and the watchdog a retract along
-    the tool normal; until the Pinocchio model of ``controllers/`` exists these come from a
-    standard-DH 6-DOF arm (UR5e parameters by default, Universal Robots' published DH table).
-    Anything with ``tool_pose(q) -> (p (3,) [m], R (3, 3))`` can replace it; ``ControllerKinematics``
-    wraps the controller's Pinocchio model (same joint convention, the MJCF's own tool offsets).
+    the tool normal. By default these come from ``ControllerKinematics`` (the controller's
+    Pinocchio model, same joint convention, the MJCF's own tool offsets); this standard-DH
+    6-DOF arm (UR5e parameters by default, Universal Robots' published DH table) is the
+    dependency-free stand-in (``--kinematics stand-in``) for arms without an MJCF.
 
     Attributes:
         d: Link offsets (6,) [m].
@@ -93,28 +93,44 @@ class DHArm:
 
 
 class ControllerKinematics:
-    """The controller's Pinocchio model (``controllers.robot_model``, built from the MJCF)."""
+    """The controller's Pinocchio model (``controllers.robot_model``, built from the MJCF).
 
-    def __init__(self, robot=None):
-        """Wrap a ``RobotModel``; the cell's controller model when None (imported lazily)."""
-        if robot is None:
-            try:
+    The tool-centre point is taken with the force actuator's carriage at the stroke the
+    path IK plans at (``controllers.ik.IKConfig.stroke_m``, mid-stroke), so tool positions
+    here are the planner's TCP positions.
+    """
+
+    def __init__(self, robot=None, stroke_m: float | None = None):
+        """Wrap a ``RobotModel``.
+
+        Args:
+            robot: The model; the cell's controller model when None (imported lazily).
+            stroke_m: Carriage stroke of the TCP [m]; the IK's working point when None.
+        """
+        try:
+            if robot is None:
                 from cell.loop import controller_model
-            except ImportError as exc:
-                raise ConfigError(f"the controller's robot model is not available: {exc}") from exc
-            robot = controller_model()
+
+                robot = controller_model()
+            if stroke_m is None:
+                from controllers.ik import IKConfig
+
+                stroke_m = IKConfig().stroke_m
+        except ImportError as exc:
+            raise ConfigError(f"the controller's robot model is not available: {exc}") from exc
         self.robot = robot
+        self.stroke_m = float(stroke_m)
 
     def tool_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
-        rot, pos = self.robot.frame_pose(self.robot.full_q(np.asarray(q, dtype=float), 0.0))
+        rot, pos = self.robot.frame_pose(self.robot.full_q(np.asarray(q, dtype=float), self.stroke_m))
         return pos, rot
 
     def tool_position(self, q) -> np.ndarray:
         return self.tool_pose(q)[0]
 
 
-def make_kinematics(name: str) -> ToolKinematics:
-    """Return ``stand-in`` (the DH arm) or ``controller`` (the Pinocchio model from the MJCF)."""
+def make_kinematics(name: str = "controller") -> ToolKinematics:
+    """Return ``controller`` (the Pinocchio model from the MJCF, the default) or ``stand-in`` (DH arm)."""
     if name == "stand-in":
         return DHArm()
     if name == "controller":

@@ -12,7 +12,7 @@ from cell.hardware.dry_run import DryRunConfig, run_dry_run
 from cell.hardware.dry_run_report import DryRunReport
 from cell.hardware.emulators.launch import EmulatorSet
 from cell.hardware.interface import CompositeBackend, HardwareInterface
-from cell.hardware.kinematics import HOME_Q, DHArm, ToolKinematics
+from cell.hardware.kinematics import HOME_Q, ToolKinematics, make_kinematics
 from cell.hardware.limits import SafetyLimits
 from cell.hardware.modbus_backend import ModbusDeviceBackend
 from cell.hardware.registers import load_device_map
@@ -56,8 +56,8 @@ def network_backend(
 
 
 def supervised(backend, limits: SafetyLimits, period_s: float, arm: ToolKinematics | None = None) -> HardwareInterface:
-    """Wrap ``backend`` in the boundary with a safety supervisor on the stand-in kinematics."""
-    arm = arm or DHArm()
+    """Wrap ``backend`` in the boundary with a safety supervisor on ``arm`` (the controller's model)."""
+    arm = arm or make_kinematics()
     return HardwareInterface(backend, SafetySupervisor(limits, arm.tool_position, period_s))
 
 
@@ -100,14 +100,19 @@ def dry_run_on_emulators(
         limits: Safety limits.
         config: Loop settings.
         registers: Register-map TOML; the shipped one when None.
-        extra: Extra emulator arguments per device (e.g. a twin for the arm).
+        extra: Extra emulator arguments per device (e.g. a twin for the arm). Unless it gives
+            the arm a ``--q0``, the emulated arm starts at the trajectory's first reference (a
+            real arm is brought there by the dry run's approach phase).
         progress: Progress callback, see ``run_dry_run``.
         modbus_transport: ``inline`` or ``thread``.
-        arm: Kinematics of the supervisor and the safe stop; the stand-in arm when None.
+        arm: Kinematics of the supervisor and the safe stop; the controller's model when None.
         on_start: Called with the running ``EmulatorSet`` before the run (e.g. to print ports).
     """
     config = config or DryRunConfig()
     period = 1.0 / config.rate_hz
+    extra = dict(extra or {})
+    if "--q0" not in extra.get("arm", ()):  # the emulated arm starts where the trajectory does
+        extra["arm"] = (*extra.get("arm", ()), "--q0", ",".join(repr(float(v)) for v in traj.q[0]))
     with EmulatorSet(extra) as emus:
         if on_start is not None:
             on_start(emus)

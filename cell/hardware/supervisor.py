@@ -37,7 +37,7 @@ class SupervisorEvent(NamedTuple):
 class SafetySupervisor:
     """Filters commands; ``check`` returns the command that may go on the wire.
 
-    Rules (limits from ``assets/hil/limits.toml``):
+    Rules (limits from ``cell.hardware.limits``: the cell's, narrowed by ``assets/hil/limits.toml``):
 
     - Force set-point: 0 while the actuator is disabled; while enabled 0 (no force) or within
       [force_min_n, force_max_n]. Above the maximum it is clamped to it; a NaN, negative
@@ -49,7 +49,8 @@ class SafetySupervisor:
       position): a non-finite reference is rejected (previous reference held); positions are
       clamped to the joint limits; the step from the previous reference is clamped to
       ``qd_max * dt`` (joint speed); the feed-forward is clamped to ``qd_max``; a reference
-      whose tool-centre point leaves the workspace box is rejected (previous reference held).
+      whose tool-centre point leaves the workspace box or the reach shell about the shoulder
+      is rejected (previous reference held).
 
     Every intervention is a ``SupervisorEvent``. The output always lies inside the limits;
     ``HardwareInterface.write`` sends nothing else.
@@ -74,6 +75,8 @@ class SafetySupervisor:
         self.qd_max = np.asarray(limits.qd_max_rad_s, dtype=float)
         self.box_min = np.asarray(limits.workspace_min_m, dtype=float)
         self.box_max = np.asarray(limits.workspace_max_m, dtype=float)
+        self.shoulder = np.asarray(limits.shoulder_m, dtype=float)
+        self.reach = (float(limits.reach_m[0]), float(limits.reach_m[1]))
         self.events: list[SupervisorEvent] = []
         self._q_names = [f"arm/{j}/position" for j in joint_names()]
         self._qd_names = [f"arm/{j}/velocity" for j in joint_names()]
@@ -177,6 +180,13 @@ class SafetySupervisor:
                 float(p[axis]),
                 float("nan"),
                 f"tool leaves the workspace box on axis {'xyz'[axis]}",
+            )
+            return prev.copy(), np.zeros(6)
+        reach = float(np.linalg.norm(p - self.shoulder))
+        if not self.reach[0] <= reach <= self.reach[1]:
+            lo, hi = self.reach
+            self._event(
+                cycle, t_s, "arm/joints", "reject", reach, float("nan"), f"tool outside the reach {lo:g}-{hi:g} m"
             )
             return prev.copy(), np.zeros(6)
         return q, qd

@@ -1,13 +1,13 @@
-"""Joint trajectories for dry runs: the stand-in raster at a standoff, and loading a saved one."""
+"""Joint trajectories for dry runs: the standoff type, a synthetic raster, and loading a saved one."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from cell.hardware.kinematics import DHArm, ToolKinematics, solve_ik
+from cell.hardware.kinematics import ToolKinematics, make_kinematics, solve_ik
 from models.errors import ConfigError, check_range
 
 
@@ -21,6 +21,8 @@ class StandoffTrajectory:
         normal: Surface normal under the tool (N, 3), unit, pointing away from the part.
         force_n: Force set-point (N,) [N] (0 = none).
         spindle_rpm: Spindle speed set-point (N,) [rpm].
+        meta: What the trajectory is (source, zones and their set-points), JSON-able; copied
+            into the dry-run report.
     """
 
     dt_s: float
@@ -28,6 +30,7 @@ class StandoffTrajectory:
     normal: np.ndarray
     force_n: np.ndarray
     spindle_rpm: np.ndarray
+    meta: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.q)
@@ -38,9 +41,16 @@ class StandoffTrajectory:
                 raise ConfigError(f"trajectory.{name} must be finite of shape {shape}; got {a.shape}")
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+        object.__setattr__(self, "meta", dict(self.meta))
         if n < 2:
             raise ConfigError(f"trajectory needs at least 2 samples; got {n}")
         check_range("trajectory.dt_s", self.dt_s, 1e-5, 1.0, "s")
+
+    def head(self, duration_s: float) -> StandoffTrajectory:
+        """Return the first ``duration_s`` [s] of the trajectory (at least 2 samples)."""
+        n = max(2, min(len(self), round(duration_s / self.dt_s)))
+        meta = {**self.meta, "cut_to_s": n * self.dt_s} if n < len(self) else self.meta
+        return StandoffTrajectory(self.dt_s, self.q[:n], self.normal[:n], self.force_n[:n], self.spindle_rpm[:n], meta)
 
     def __len__(self) -> int:
         return len(self.q)
@@ -66,10 +76,10 @@ def raster_trajectory(
 ) -> StandoffTrajectory:
     """Build a raster over a plane at the standoff pose given by ``q_start``.
 
-    Until the episode planner exists (mink IK + ruckig timing over the zone rasters), the dry
-    run drives a synthetic raster: boustrophedon lines over a plane below the tool, the tool
-    axis held along the plane normal at ``standoff_m`` above it, solved to joint references
-    with the stand-in kinematics and sampled at the control period.
+    The dry run without ``--episode`` drives this synthetic raster (``--episode`` drives the
+    planner's zone passes, see ``episode_trajectory``): boustrophedon lines over a plane
+    below the tool, the tool axis held along the plane normal, solved to joint references
+    with ``arm`` and sampled at the control period.
 
     The tool holds the orientation of ``q_start``; lines run along base x, stepping along
     base y; the first ``spin_up_s`` hold still while the spindle ramps up.
@@ -84,13 +94,13 @@ def raster_trajectory(
         force_n: Force set-point during the raster [N].
         spindle_rpm: Spindle speed set-point [rpm].
         spin_up_s: Initial hold while the spindle ramps [s].
-        arm: Kinematic model; the stand-in UR5e-like arm when None.
+        arm: Kinematic model; the controller's model when None.
         duration_s: If given, repeat the raster back and forth to last this long [s].
 
     Returns:
         The sampled trajectory.
     """
-    arm = arm or DHArm()
+    arm = arm or make_kinematics()
     check_range("raster.feed_m_s", feed_m_s, 1e-4, 0.5, "m/s")
     check_range("raster.spacing_m", spacing_m, 1e-3, 1.0, "m")
     q0 = np.asarray(q_start, dtype=float)

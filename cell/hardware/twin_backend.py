@@ -28,9 +28,8 @@ class TwinBackend(HardwareBackend):
     """The cell's three devices simulated in the calling process, advanced on ``write``.
 
     It exposes exactly the interfaces of the network backends (arm, spindle, actuator), so a
-    controller or the dry run drives it unchanged; it is the template of the MuJoCo plant
-    backend: replace the joint twin, the spindle ramp and the actuator lag with the plant
-    stepped under the controllers of ``controllers/`` and keep ``read``/``write`` as they are.
+    controller or the dry run drives it unchanged. The arm can be the MuJoCo plant
+    (``twin=MujocoJointTwin(q0)``); the spindle and the actuator are the emulators' models.
     """
 
     name = "twin"

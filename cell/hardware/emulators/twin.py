@@ -1,4 +1,4 @@
-"""Pluggable joint twins behind the arm emulator: a first-order one now, the MuJoCo plant later."""
+"""Pluggable joint twins behind the arm emulator: a first-order servo, or the MuJoCo plant."""
 
 from __future__ import annotations
 
@@ -15,12 +15,9 @@ class JointTwin(Protocol):
 
     The hook: anything that satisfies ``JointTwin`` can back the arm emulator. Pass
     ``--twin package.module:factory`` to the emulator; ``factory(q0)`` must return the twin.
-    The MuJoCo plant plugs in with a small adapter (to write once the plant settles):
-    build it with ``cell.scene.build_scene()`` and ``cell.plant.CellPlant``, ``reset(q0)``;
-    ``step`` runs ``round(dt / plant.dt)`` plant steps, each with the arm torque of
-    ``controllers.joint_control.JointController.torque(q, dq, q_ref, qd_ff)`` and the
-    actuator and spindle held at their commands; ``q``/``qd`` read the plant's arm state.
-    The emulator then serves the plant at wall-clock pace (one command = ``dt`` of plant time).
+    ``--twin mujoco`` is the MuJoCo plant (``mujoco_twin.MujocoJointTwin``): the cell's
+    ``CellPlant`` stepped under ``JointController.torque``, one command = ``dt`` of plant
+    time, so the emulator serves the plant at wall-clock pace.
     """
 
     q: np.ndarray
@@ -63,7 +60,7 @@ class FirstOrderJointTwin:
 
 
 def make_twin(spec: str, q0) -> JointTwin:
-    """Build the twin named by ``spec``: ``first-order`` or ``module:factory``.
+    """Build the twin named by ``spec``: ``first-order``, ``mujoco`` or ``module:factory``.
 
     Args:
         spec: Twin selector.
@@ -71,9 +68,11 @@ def make_twin(spec: str, q0) -> JointTwin:
     """
     if spec == "first-order":
         return FirstOrderJointTwin(q0)
+    if spec == "mujoco":
+        spec = "cell.hardware.emulators.mujoco_twin:mujoco_twin"
     mod_name, _, attr = spec.partition(":")
     if not attr:
-        raise ConfigError(f"twin {spec!r} must be 'first-order' or 'package.module:factory'")
+        raise ConfigError(f"twin {spec!r} must be 'first-order', 'mujoco' or 'package.module:factory'")
     try:
         factory = getattr(importlib.import_module(mod_name), attr)
     except (ImportError, AttributeError) as exc:

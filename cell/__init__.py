@@ -1,0 +1,44 @@
+"""The robot cell: scene, plant, contact, control loop, removal in the loop, recordings, summaries."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "SceneConfig": "cell.scene",
+    "CellScene": "cell.scene",
+    "build_scene": "cell.scene",
+    "CellPlant": "cell.plant",
+    "PlantConfig": "cell.plant",
+    "TangentPlane": "cell.contact",
+    "TangentPlaneContact": "cell.contact",
+    "CellLoop": "cell.loop",
+    "LoopLog": "cell.loop",
+    "controller_model": "cell.loop",
+    "joint_reference": "cell.loop",
+    "sweep_reference": "cell.loop",
+    "tool_pose_on_surface": "cell.loop",
+    "RemovalInLoop": "cell.removal_hook",
+    "Episode": "cell.episode",
+    "EpisodeResult": "cell.episode",
+    "EpisodeConfig": "cell.episode_config",
+    "RegionSpec": "cell.episode_config",
+    "load_episode_config": "cell.episode_config",
+    "Recording": "cell.recording",
+    "LoadedRecording": "cell.recording",
+    "load_recording": "cell.recording",
+    "zone_summary": "cell.summary",
+    "format_summary": "cell.summary",
+    "plot_deviations": "cell.summary",
+    "plot_thickness_maps": "cell.summary",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name on first use, so that ``import cell`` does not load MuJoCo."""
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'cell' has no attribute {name!r}")

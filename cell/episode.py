@@ -1,0 +1,256 @@
+"""Full-cell episodes: gauge, zone, plan, then grind zone by zone with the decision maker in the loop.
+
+The run, as a cell would do it:
+  1. the cabin section is generated and its coated regions sprayed (uneven, seeded); each
+     region gets its hidden removal factor (the task's truth, never shown to the decision maker);
+  2. every region is gauged on the 20 mm grid and divided into removal zones of near-equal
+     allowance (models.zoning);
+  3. every zone's raster path is planned and solved with mink, and the whole plan is checked
+     (reach, joint limits, manipulability) before anything moves;
+  4. zone by zone, the decision maker chooses (F, Rs, Ms) from (H, Ha, Ma); the pass is run
+     in the raster direction that has removed less so far (forwards or backwards), so that the
+     gradient a wearing paper leaves along a pass (first lines cut more) evens out; it is timed
+     with ruckig at Ms and run in the MuJoCo cell with the force and spindle loops, the
+     per-vertex field updated from the simulated contact; the zone is gauged again; until the
+     measured mean is in band, below target, or the pass limit; the paper is changed when its
+     usage exceeds the limit;
+  5. the recording, the per-zone summary and the plots are written and their paths printed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from cell.decision_bridge import DecisionBridge
+from cell.episode_config import EpisodeConfig
+from cell.episode_plan import PlannedZone, plan_episode
+from cell.loop import CellLoop, controller_model
+from cell.plant import CellPlant
+from cell.recording import Recording, load_recording
+from cell.removal_hook import RemovalInLoop
+from cell.scene import SceneConfig, build_scene
+from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
+from controllers.raster import reversed_path
+from controllers.timing import TimingConfig, time_path
+from models.field import ThicknessField
+from models.gauge import measure
+from models.process import BAND_MM
+from models.sandpaper import SandpaperState, work_for_usage_kj
+from policy.zone_dynamics import action_to_process
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Files and figures of a finished episode."""
+
+    recording: Path
+    summary: Path
+    plots: tuple[Path, ...]
+    rows: list
+
+
+class Episode:
+    """One full-cell episode; ``run()`` does it and writes the outputs."""
+
+    def __init__(self, config: EpisodeConfig, progress: bool = True):
+        """Build the cell, spray the part and plan every zone (raises before any motion)."""
+        self.cfg = config.validate()
+        self.progress = progress
+        self.rng = np.random.default_rng(self.cfg.seed)
+        scene_cfg = replace(SceneConfig(), min_vertices=self.cfg.cabin_vertices, apex_m=tuple(self.cfg.cabin_apex_m))
+        self.scene = build_scene(scene_cfg)
+        self.robot = controller_model()
+        self.plan = plan_episode(self.scene, self.robot, self.cfg, self.rng)
+        self.field: ThicknessField = self.plan.field
+
+    def run(self) -> EpisodeResult:
+        """Grind every zone; write recording, summary and plots; return their paths."""
+        cfg, plan = self.cfg, self.plan
+        self.plant = CellPlant(self.scene)
+        self.plant.reset(plan.q_home)
+        self.rec = self._new_recording()
+        self.bridge = DecisionBridge(cfg.decision, plan.zone_model, cfg.gauge_sigma_mm)
+        self.timing = TimingConfig(control_dt_s=self.plant.dt)
+        self.decimate = max(1, round(1.0 / (cfg.signal_rate_hz * self.plant.dt)))
+        self.paper, self.changes, self.t_cell = None, 0, 0.0
+        self.bar = tqdm(total=len(plan.zones) * cfg.max_passes, desc="episode", unit="pass", disable=not self.progress)
+        for z in plan.zones:
+            if self.paper is None or self.paper.grit != z.region.grit:
+                self._change_paper(z, f"P{z.region.grit} fitted for region {z.region.name}")
+            passes = self._grind_zone(z)
+            self.bar.update(cfg.max_passes - passes)
+        self.bar.close()
+        for ev in self.field.events:
+            self.rec.event("substrate", self.t_cell, -1, f"{len(ev.vertices)} vertices ground to the substrate")
+        return self._write(self.rec)
+
+    def _change_paper(self, z: PlannedZone, why: str) -> None:
+        self.paper = self._fresh_paper(z.region.grit)
+        self.changes += 1
+        self.rec.event("sandpaper_change", self.t_cell, z.label, why)
+
+    def _grind_zone(self, z: PlannedZone) -> int:
+        """Passes over one zone until its measured mean is in band, below target or at the limit.
+
+        Returns:
+            The number of passes made.
+        """
+        cfg, region, bridge = self.cfg, z.region, self.bridge
+        cat = bridge.catalogue
+        coating, sandpaper = cat.coating(region.coating), cat.sandpaper(region.grit)
+        k_nom, exponent = cat.preston_k(region.coating, region.grit), cat.pressure_exponent(region.coating, region.grit)
+        dm = bridge.maker(region)
+        meas = self.gauge(z)
+        ma = bridge.nominal_rate(region, self.paper)
+        removed_by_direction = [0.0, 0.0]
+        for k in range(cfg.max_passes):
+            if self.paper.usage_s > cfg.paper_usage_limit_s:
+                self._change_paper(z, f"usage limit {cfg.paper_usage_limit_s:g} s")
+                ma = bridge.nominal_rate(region, self.paper)
+            action = dm.act(bridge.observation(region, meas, ma))
+            process = action_to_process(action)[0]
+            f, rs, ms = (float(x) for x in process)
+            noise = max(1.0 + cfg.pass_cv * self.rng.standard_normal(), 0.05)
+            hook = RemovalInLoop(
+                self.scene,
+                self.field,
+                k_nom * z.k_factor * noise,
+                exponent,
+                paper=self.paper,
+                sandpaper=sandpaper,
+                coating=coating,
+            )
+            loop = CellLoop(self.plant, self.robot, removal=hook)
+            backwards = removed_by_direction[1] < removed_by_direction[0]
+            path, q_path = (reversed_path(z.path), z.q[::-1]) if backwards else (z.path, z.q)
+            tp = time_path(
+                path, q_path, ms, self.robot.velocity_limit, q_start=self.plant.q_arm.copy(), cfg=self.timing
+            )
+            loop.spindle.set_speed(rs)
+            log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale)
+            self.paper = hook.paper
+            before, meas = meas, self.gauge(z)
+            removed_by_direction[int(backwards)] += before - meas
+            ma = bridge.updated_rate(region, ma, before - meas, process)
+            next_obs = bridge.observation(region, meas, ma)
+            dev = meas - region.target_mm
+            done_band, over = 0.0 <= dev <= BAND_MM, dev < 0.0
+            # a paper change before the next pass ends the decision maker's episode (its rate
+            # estimate belongs to the old paper); the next pass starts from the new one's nominal
+            last = k == cfg.max_passes - 1 or self.paper.usage_s > cfg.paper_usage_limit_s
+            dm.observe(action, next_obs, np.array([done_band or over]), np.array([last]), {"final_obs": next_obs})
+            self._record(z, k, process, before, meas, tp, log, sandpaper, coating)
+            self.bar.update(1)
+            self.bar.set_postfix(zone=z.label, d_um=f"{1e3 * dev:.0f}")
+            if done_band or over:
+                if over:
+                    self.rec.event("overground", self.t_cell, z.label, f"measured mean {1e3 * dev:.1f} um below target")
+                break
+        return k + 1
+
+    def _record(self, z, k, process, before, meas, tp, log, sandpaper, coating) -> None:
+        duration = float(tp.t_s[-1])
+        f, rs, ms = (float(x) for x in process)
+        row = {
+            "zone": z.label,
+            "pass_index": k,
+            "force_n": f,
+            "spindle_rpm": rs,
+            "feed_mm_s": ms,
+            "measured_before_mm": before,
+            "measured_after_mm": meas,
+            "removed_mm": before - meas,
+            "time_s": self.t_cell,
+            "duration_s": duration,
+            "paper_usage_s": self.paper.usage_s,
+            "paper_capability": self.paper.capability(sandpaper, coating),
+            "sandpaper_changes": self.changes,
+        }
+        self.changes = 0
+        rec = self.rec
+        rec.add_pass(row, self.field.thickness_mm)
+        sl = slice(None, None, self.decimate)
+        rec.add_signals(
+            time_s=self.t_cell + log.time_s[sl] - log.time_s[0],
+            q=tp.q[sl],
+            force_command_n=log.force_command_n[sl],
+            force_measured_n=log.force_measured_n[sl],
+            contact_force_n=log.contact_force_n[sl],
+            spindle_rad_s=log.spindle_rad_s[sl],
+            tcp_m=log.tcp_m[sl],
+            pass_row=np.full(len(log.time_s[sl]), len(rec.passes) - 1),
+        )
+        self.t_cell += duration
+
+    def _fresh_paper(self, grit: int) -> SandpaperState:
+        """A new paper, broken in on a coupon for ``paper_conditioning_s`` before use."""
+        t = self.cfg.paper_conditioning_s
+        return SandpaperState(grit, t, float(work_for_usage_kj(t)), 0.0)
+
+    def gauge(self, z: PlannedZone) -> float:
+        """Measured mean thickness of a zone at its gauge points [mm]."""
+        return float(measure(self.field.thickness_mm[z.gauge], self.rng, self.cfg.gauge_sigma_mm).mean())
+
+    def _new_recording(self) -> Recording:
+        plan, mesh = self.plan, self.scene.mesh_mm
+        attrs = {
+            "seed": self.cfg.seed,
+            "config": _jsonable(asdict(self.cfg)),
+            "code_version": _code_version(),
+            "decision": self.cfg.decision,
+        }
+        for z in plan.zones:
+            attrs[f"zone{z.label}_region"] = z.region.name
+        rec = Recording(
+            attrs,
+            {
+                "vertices_mm": np.asarray(mesh.vertices, np.float32),
+                "faces": np.asarray(mesh.faces, np.int32),
+                "zone": self.field.zone.astype(np.int32),
+                "target_mm": plan.target_mm.astype(np.float32),
+            },
+            self.field.thickness_mm.copy(),
+        )
+        rec.gauge = {
+            "vertex": np.concatenate([z.gauge for z in plan.zones]).astype(np.int32),
+            "zone": np.concatenate([np.full(len(z.gauge), z.label) for z in plan.zones]).astype(np.int32),
+        }
+        return rec
+
+    def _write(self, rec: Recording) -> EpisodeResult:
+        out = Path(self.cfg.out_dir)
+        path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
+        loaded = load_recording(path)
+        rows = zone_summary(loaded)
+        summary = out / "summary.md"
+        tmp = summary.with_suffix(".md.tmp")
+        tmp.write_text(format_summary(rows) + "\n")
+        tmp.replace(summary)
+        plots = (plot_deviations(loaded, out / "deviations.png"), plot_thickness_maps(loaded, out / "thickness.png"))
+        return EpisodeResult(path, summary, plots, rows)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def _code_version() -> str:
+    try:
+        import subprocess
+
+        root = Path(__file__).resolve().parent.parent
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+        return out.stdout.strip() or "unknown"
+    except OSError:
+        return "unknown"
+
+
+__all__ = ["Episode", "EpisodeResult"]

@@ -1,0 +1,260 @@
+"""The cell's control loop at 500 Hz: joint tracking, force loop and spindle loop on the plant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from cell import names
+from cell.plant import CellPlant
+from cell.removal_hook import RemovalInLoop
+from controllers.force_control import ForceController, ForceGains
+from controllers.joint_control import JointController, JointGains
+from controllers.robot_model import RobotModel
+from controllers.safety import SafetyLimits, check_joint_speeds
+from controllers.spindle import SpindleController, SpindleGains
+from models.errors import ConfigError
+
+
+def controller_model() -> RobotModel:
+    """The controller's Pinocchio model of the cell's robot (same MJCF as the plant)."""
+    return RobotModel(names.ROBOT_MJCF, names.ARM_JOINTS, names.TCP_SITE, names.STROKE_JOINT, names.FT_SITE)
+
+
+def joint_reference(times_s: np.ndarray, q_knots: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Sample a clamped cubic spline through joint knots at the control period.
+
+    Args:
+        times_s: Knot times, increasing [s], (K,).
+        q_knots: Arm angles at the knots [rad], (K, 6).
+        dt: Control period [s].
+
+    Returns:
+        References q [rad] and dq/dt [rad/s], each (N, 6), from times_s[0] to times_s[-1].
+    """
+    t = np.asarray(times_s, dtype=float)
+    q = np.asarray(q_knots, dtype=float)
+    if t.ndim != 1 or q.shape != (t.size, 6) or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ConfigError(f"need increasing times (K,) and knots (K, 6), got {t.shape} and {q.shape}")
+    spline = CubicSpline(t, q, bc_type="clamped")
+    ts = np.arange(t[0], t[-1] + 0.5 * dt, dt)
+    return spline(ts), spline(ts, 1)
+
+
+def tool_pose_on_surface(plant: CellPlant, point_m: np.ndarray, feed_dir: np.ndarray) -> tuple:
+    """Tool pose pressing at the surface point nearest ``point_m``, feeding along ``feed_dir``.
+
+    Args:
+        plant: The plant (its tangent-plane index of the surface).
+        point_m: Point near the surface [m], (3,).
+        feed_dir: Desired feed direction, projected on the tangent plane, (3,).
+
+    Returns:
+        Tool rotation (3, 3) (z = -normal, x = feed), surface point [m] (3,), normal (3,).
+    """
+    plane = plant.contact.plane_at(point_m)
+    n = plane.normal
+    p = np.asarray(point_m, dtype=float)
+    p = p - ((p - plane.origin_m) @ n) * n
+    x = np.asarray(feed_dir, dtype=float) - (np.asarray(feed_dir, dtype=float) @ n) * n
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(-n, x), -n]), p, n
+
+
+def sweep_reference(
+    plant: CellPlant,
+    robot: RobotModel,
+    start_m: np.ndarray,
+    feed_dir: np.ndarray,
+    length_m: float,
+    speed_m_s: float,
+    force_n: float,
+    q_arm0: np.ndarray,
+    approach_s: float = 0.6,
+    dwell_s: float = 0.4,
+    ramp_s: float = 0.2,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Joint reference for touch-down, dwell and one straight line over the surface.
+
+    The tool starts 3 mm above the surface with the carriage at its extended stop, comes down
+    in ``approach_s`` until the carriage would sit at mid-stroke with the pad pressed by
+    F / k_pad, dwells, then follows the surface (tangent plane of the nearest vertex every
+    2 mm, IK at each knot, clamped cubic spline) at ``speed_m_s`` with ``ramp_s`` ramps.
+
+    Args:
+        plant: The plant.
+        robot: Controller model (for IK).
+        start_m: Start point near the surface [m], (3,).
+        feed_dir: Feed direction, (3,).
+        length_m: Line length along the surface [m].
+        speed_m_s: Feed speed [m/s].
+        force_n: Force the pressed pose is planned for [N].
+        q_arm0: Initial guess of the arm angles [rad], (6,).
+        approach_s: Duration of the touch-down motion [s].
+        dwell_s: Time held in contact before the line [s].
+        ramp_s: Acceleration and deceleration time of the line [s].
+
+    Returns:
+        q_ref (N, 6) [rad], v_ref (N, 6) [rad/s], the arm angles to reset the plant to, and
+        the index of the first step of the line.
+    """
+    lo, hi = plant.stroke_range_m
+    mid = 0.5 * (lo + hi)
+    press = force_n / plant.scene.config.pad_stiffness_n_m
+    rot, p, n = tool_pose_on_surface(plant, start_m, feed_dir)
+    qa = robot.inverse_kinematics(rot, p + 0.003 * n, q_arm0, hi)
+    qb = robot.inverse_kinematics(rot, p - press * n, qa, mid)
+    total = length_m / speed_m_s + ramp_s
+    tk = np.linspace(0.0, total, max(3, int(np.ceil(length_m / 0.002)) + 1))
+    v = speed_m_s
+    s = np.where(
+        tk < ramp_s,
+        0.5 * v * tk**2 / ramp_s,
+        np.where(tk > total - ramp_s, length_m - 0.5 * v * (total - tk) ** 2 / ramp_s, v * (tk - 0.5 * ramp_s)),
+    )
+    knots, q, point, direction = [], qb, p, rot[:, 0]
+    for ds in np.diff(s, prepend=0.0):
+        rot, point, n = tool_pose_on_surface(plant, point + ds * direction, direction)
+        direction = rot[:, 0]
+        q = robot.inverse_kinematics(rot, point - press * n, q, mid)
+        knots.append(q)
+    dt = plant.dt
+    q1, v1 = joint_reference([0.0, approach_s, approach_s + dwell_s], [qa, qb, qb], dt)
+    q2, v2 = joint_reference(tk, np.array(knots), dt)
+    return np.vstack([q1, q2[1:]]), np.vstack([v1, v2[1:]]), qa, len(q1)
+
+
+@dataclass(frozen=True)
+class LoopLog:
+    """Signals of one run, one row per control step.
+
+    Attributes:
+        time_s: Simulated time at the end of the step [s].
+        force_command_n: Force setpoint: command x scale [N] (0 while released).
+        force_measured_n: Gravity-compensated sensor force along the tool axis [N].
+        contact_force_n: Simulated normal contact force (touch sensor) [N].
+        stroke_m: Carriage position, from the stroke sensor (read at the step's start) [m].
+        spindle_rad_s: Disc speed, from the spindle speed sensor [rad/s].
+        tcp_m: Tool-frame origin [m], (N, 3).
+        q_error_rad: Largest joint tracking error |q_ref - q| [rad].
+    """
+
+    time_s: np.ndarray
+    force_command_n: np.ndarray
+    force_measured_n: np.ndarray
+    contact_force_n: np.ndarray
+    stroke_m: np.ndarray
+    spindle_rad_s: np.ndarray
+    tcp_m: np.ndarray
+    q_error_rad: np.ndarray
+
+
+class CellLoop:
+    """Runs the controllers against the plant, one control step (2 ms) per ``plant.step``."""
+
+    def __init__(
+        self,
+        plant: CellPlant,
+        robot: RobotModel | None = None,
+        limits: SafetyLimits | None = None,
+        joint_gains: JointGains | None = None,
+        force_gains: ForceGains | None = None,
+        spindle_gains: SpindleGains | None = None,
+        removal: RemovalInLoop | None = None,
+    ):
+        """Wire the controllers to a plant.
+
+        Args:
+            plant: The simulated cell.
+            robot: Controller model; built from the MJCF when None.
+            limits: Safety limits for every command.
+            joint_gains: Joint tracking gains.
+            force_gains: Force-loop settings.
+            spindle_gains: Spindle-loop gains.
+            removal: Removal in the loop, or None for none.
+        """
+        self.plant = plant
+        self.robot = robot or controller_model()
+        self.limits = limits or SafetyLimits()
+        dt = plant.dt
+        self.joint = JointController(self.robot, joint_gains, dt)
+        self.force = ForceController(dt, self.robot.tool, force_gains, self.limits)
+        self.spindle = SpindleController(dt, spindle_gains, self.limits)
+        self.removal = removal
+
+    def check_path(self, q_ref: np.ndarray, v_ref: np.ndarray) -> None:
+        """Refuse a joint path too fast for the joints or leaving the workspace (SafetyLimitError).
+
+        Every 10th reference (20 ms; under 1 mm of tool travel at the arm's speeds near the
+        part) and the last one are checked with the controller's forward kinematics.
+        """
+        check_joint_speeds(v_ref, self.robot.velocity_limit, names.ARM_JOINTS)
+        for q in (*q_ref[::10], q_ref[-1]):
+            _, p = self.robot.frame_pose(self.robot.full_q(q, 0.0))
+            self.limits.check_pose(p)
+
+    def run(
+        self,
+        q_ref: np.ndarray,
+        v_ref: np.ndarray,
+        force_n: float | None = None,
+        force_scale: np.ndarray | None = None,
+    ) -> LoopLog:
+        """Track a sampled joint path while the force and spindle loops hold their commands.
+
+        Args:
+            q_ref: Arm angle reference per control step [rad], (N, 6).
+            v_ref: Arm velocity reference [rad/s], (N, 6).
+            force_n: Force command for this run [N] (checked against the safety limits);
+                None keeps the force loop's current command.
+            force_scale: Share of the force command per step, 0-1, (N,) (ramps on the leads;
+                0 retracts the carriage); None applies the whole command throughout.
+
+        Returns:
+            The run's signals.
+        """
+        q_ref = np.asarray(q_ref, dtype=float)
+        v_ref = np.asarray(v_ref, dtype=float)
+        if q_ref.ndim != 2 or q_ref.shape[1] != 6 or v_ref.shape != q_ref.shape:
+            raise ConfigError(f"q_ref and v_ref must be (N, 6) alike, got {q_ref.shape}, {v_ref.shape}")
+        scale = None
+        if force_scale is not None:
+            arr = np.asarray(force_scale, dtype=float)
+            if arr.shape != (len(q_ref),) or not np.all((arr >= 0.0) & (arr <= 1.0)):
+                raise ConfigError(f"force_scale must be (N,) = ({len(q_ref)},) values in [0, 1], got {arr.shape}")
+            scale = arr.tolist()
+        self.check_path(q_ref, v_ref)
+        if force_n is not None:
+            self.force.set_force(force_n)
+        self.force.scale = 1.0 if scale is None else scale[0]
+        p, joint, force, spindle, removal = self.plant, self.joint, self.force, self.spindle, self.removal
+        n = len(q_ref)
+        log = np.empty((n, 6))
+        tcp = np.empty((n, 3))
+        q_log = np.empty((n, 6))
+        qpos, dq, f_local, rot = p.qpos, p.dq_arm, p.force_local, p.tcp_rot
+        sensor, data, touch = p.sensordata, p.data, p.touch
+        i_stroke, i_spin = p.sensor_index_stroke, p.sensor_index_spindle
+        for k in range(n):
+            if scale is not None:
+                force.scale = scale[k]
+            tau = joint.torque(qpos, dq, q_ref[k], v_ref[k])
+            u = force.update(f_local, (rot[2], rot[5], rot[8]), sensor[i_stroke])
+            p.step(tau, u, spindle.torque(sensor[i_spin]))
+            if removal is not None:
+                removal.observe(p)
+            log[k] = (
+                data.time,
+                force.setpoint_n,
+                force.measured_n,
+                touch[0],
+                sensor[i_stroke],
+                sensor[i_spin],
+            )
+            tcp[k] = p.tcp_pos
+            q_log[k] = qpos[:6]
+        if not (np.all(np.isfinite(log)) and np.all(np.isfinite(q_log))):
+            raise FloatingPointError("the simulation produced NaN or inf")
+        return LoopLog(*log.T, tcp_m=tcp, q_error_rad=np.abs(q_ref - q_log).max(axis=1))

@@ -1,0 +1,65 @@
+"""Spindle speed loop: a PI controller on the measured disc speed driving the motor torque."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from controllers.safety import SafetyLimits
+
+
+@dataclass(frozen=True)
+class SpindleGains:
+    """Speed-loop gains.
+
+    Attributes:
+        kp: Proportional gain [N m s/rad].
+        ki: Integral gain [N m/rad].
+        torque_limit_nm: Motor torque limit [N m].
+    """
+
+    kp: float = 0.05
+    ki: float = 0.5
+    torque_limit_nm: float = 3.0
+
+
+class SpindleController:
+    """PI speed loop with clamping anti-windup: tau = kp e + ki int(e), |tau| <= limit."""
+
+    def __init__(self, dt: float, gains: SpindleGains | None = None, limits: SafetyLimits | None = None):
+        """Build the loop.
+
+        Args:
+            dt: Control period [s].
+            gains: Loop gains; defaults to SpindleGains().
+            limits: Safety limits the speed command is checked against.
+        """
+        self.dt = float(dt)
+        self.gains = gains or SpindleGains()
+        self.limits = limits or SafetyLimits()
+        self.command_rad_s = 0.0
+        self._integral = 0.0
+
+    def set_speed(self, spindle_rpm: float) -> None:
+        """Command a spindle speed [rpm], refused outside the safety limits."""
+        self.command_rad_s = self.limits.check_spindle(spindle_rpm) * (2.0 * math.pi / 60.0)
+
+    def stop(self) -> None:
+        """Command zero speed (always allowed)."""
+        self.command_rad_s = 0.0
+
+    def torque(self, speed_rad_s: float) -> float:
+        """One control step.
+
+        Args:
+            speed_rad_s: Measured disc speed [rad/s].
+
+        Returns:
+            Motor torque [N m].
+        """
+        g = self.gains
+        e = self.command_rad_s - speed_rad_s
+        u = g.kp * e + g.ki * self._integral
+        if -g.torque_limit_nm < u < g.torque_limit_nm or (u > 0.0) != (e > 0.0):
+            self._integral += e * self.dt
+        return min(g.torque_limit_nm, max(-g.torque_limit_nm, u))

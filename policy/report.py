@@ -1,0 +1,268 @@
+"""The paper's comparison reproduced: Table 5 and Table 7 analogues over seeds, with CIs.
+
+Table 5 (paper 3.1). The paper's "200 training samples" per TR-48 target are grinding
+experiments that fit its simulator; its learners then train in that simulator for about 200
+"steps", each "a complete state-action-reward sequence". Our simulator is given, so each of
+PPO-BE, PPO and TRPO gets ``t5_steps`` transitions on each target (TR-48, P400, the paper's
+Table 4 ranges) and convergence is counted in zone episodes, Fig. 4's steps. Convergence: the
+first episode after which the moving average (window ``n / 20``, at least 5) of the curve
+stays within 10 % of its range of its final value (mean of its last 10 %). The 10 test samples
+are 10 fresh zones ground by the trained policy without adaptation.
+
+Table 7 (paper 3.2). Every learner trains on the 24 training tasks of its seed with the same
+transition budget (``t7_steps``, MAML-PPO-BE's meta-training default), then each decision
+maker adapts to each of the 5 test tasks from at most 50 transitions and grinds ``zones``
+fresh zones (policy.evaluate). PPO-BE, PPO and SAC train multi-task (one policy over the 24
+tasks) and adapt by fine-tuning; FLC and the model-based controller do not train. The 95 %
+bootstrap intervals resample the per-seed means (the seeds are the independent replications).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policy.checkpoint import load_checkpoint
+from policy.evaluate import evaluate, summary
+from policy.fuzzy import FuzzyController
+from policy.maml_ppo_be import MAMLPPOBEConfig
+from policy.maml_vpg import MAMLVPGConfig
+from policy.model_based import ModelBasedController
+from policy.ppo import PPOConfig
+from policy.ppo_be import PPOBEConfig
+from policy.report_recorders import Recorder, RecordingEnv
+from policy.sb3_baselines import SACConfig, TRPOConfig, train_sb3
+from policy.tasks import K_FACTOR_RANGE, WEAR_FACTOR_RANGE, Task, test_tasks, training_tasks
+from policy.train import train, zone_env_factory
+
+T5_ALGOS = ("ppo-be", "ppo", "trpo")
+T7_ALGOS = ("maml-ppo-be", "maml-vpg", "ppo-be", "sac", "flc", "ppo", "model-based")
+LABELS = {
+    "maml-ppo-be": "MAML-PPO-BE",
+    "maml-vpg": "MAML (VPG)",
+    "ppo-be": "PPO-BE",
+    "ppo": "PPO",
+    "trpo": "TRPO",
+    "sac": "SAC",
+    "flc": "FLC",
+    "model-based": "model-based",
+}
+GRADIENT_ALGOS = ("maml-ppo-be", "maml-vpg", "ppo-be", "sac", "ppo")
+"""Decision makers whose adaptation takes gradient steps (the adaptation curves)."""
+
+
+@dataclass
+class ReportConfig:
+    """Budgets and sizes of the report's experiments."""
+
+    seeds: int = 5
+    """Independent seeds (training, tasks' hidden factors and evaluation)."""
+    t5_targets: tuple[float, ...] = field(default=(0.35, 0.8, 1.2))
+    """TR-48 targets of the Table 5 analogue [mm]."""
+    t5_steps: int = 10_000
+    """Training transitions per target and learner in the Table 5 analogue."""
+    t5_test_zones: int = 10
+    """Test zones per target (the paper's 10 test samples)."""
+    t7_steps: int = 960_000
+    """Training transitions of every learner in the Table 7 analogue."""
+    zones: int = 100
+    """Evaluation zones per test task."""
+    adapt_samples: int = 50
+    """Adaptation budget on a new task [transitions] (DESIGN.md: at most 50)."""
+    adapt_curve_steps: int = 3
+    """Adaptation curves after 0..k gradient steps."""
+    curve_zones: int = 30
+    """Zones per task for the adaptation curves and the train-task gap."""
+    gap_every: int = 4
+    """Every k-th training task is evaluated for the train-task vs test-task gap."""
+    quick: bool = False
+    """Tiny learner configs (smoke test of the whole report)."""
+
+
+def quick_config(**overrides) -> ReportConfig:
+    """One seed, tiny budgets: the whole report in well under a minute."""
+    base = ReportConfig(seeds=1, t5_steps=200, t5_test_zones=4, t7_steps=320, zones=4, quick=True)
+    return replace(base, adapt_curve_steps=1, curve_zones=4, gap_every=12, **overrides)
+
+
+def learner_config(algo: str, steps: int, cfg: ReportConfig, single_task: bool = False):
+    """The config dataclass of a learner for a budget of ``steps`` transitions.
+
+    Args:
+        algo: Learner name (``LABELS``).
+        steps: Training transitions.
+        cfg: Report settings (``quick`` picks tiny rollouts).
+        single_task: Table 5 sizes (8 envs x 50 steps per rollout) instead of the defaults.
+
+    Returns:
+        The config dataclass, or None for the rule-based decision makers.
+    """
+    small = {"n_envs": 4, "n_steps": 25, "batch_size": 50, "n_epochs": 2} if cfg.quick else {}
+    if single_task and not cfg.quick:
+        small = {"n_envs": 8, "n_steps": 50, "batch_size": 100}
+    meta = {"meta_batch_tasks": 2, "task_samples": 20, "test_samples": 20, "task_envs": 4} if cfg.quick else {}
+    if algo == "ppo":
+        return PPOConfig(total_steps=steps, **small)
+    if algo == "ppo-be":
+        return PPOBEConfig(total_steps=steps, **small)
+    if algo == "maml-ppo-be":
+        return MAMLPPOBEConfig(total_steps=steps, **small, **meta, **({"meta_epochs": 1} if cfg.quick else {}))
+    if algo == "maml-vpg":
+        return MAMLVPGConfig(total_steps=steps, **small, **meta)
+    if algo == "trpo":
+        keys = {k: v for k, v in small.items() if k != "n_epochs"}
+        return TRPOConfig(total_steps=steps, **keys)
+    if algo == "sac":
+        return SACConfig(total_steps=steps, **({"learning_starts": 50, "batch_size": 32} if cfg.quick else {}))
+    return None
+
+
+def convergence_episode(curve) -> int:
+    """Episodes until a learning curve settles (module docstring).
+
+    Args:
+        curve: One value per training episode, in training order.
+
+    Returns:
+        The 1-based episode after which the smoothed curve stays within 10 % of its range of
+        its final value.
+    """
+    y = np.asarray(curve, dtype=float)
+    if y.size < 2:
+        return int(y.size)
+    w = max(5, y.size // 20) if y.size >= 10 else 1
+    s = np.convolve(y, np.ones(w) / w, mode="valid")
+    final = s[-max(1, s.size // 10) :].mean()
+    tol = 0.1 * (s.max() - s.min()) + 1e-12
+    outside = np.flatnonzero(np.abs(s - final) > tol)
+    return int((outside[-1] + 1 if outside.size else 0) + w)
+
+
+def transitions_at(records: np.ndarray, episode: int) -> float:
+    """Training transitions spent when the 1-based ``episode`` of ``records`` (``fit``) ended."""
+    if len(records) == 0 or episode < 1:
+        return 0.0
+    return float(records[min(episode, len(records)) - 1, 0])
+
+
+def t5_task(target_mm: float, seed: int) -> Task:
+    """TR-48 with one target, P400 paper and the paper's Table 4 ranges; hidden factors from the seed."""
+    rng = np.random.default_rng([seed, 48, round(target_mm * 100)])
+    thick = (max(0.6, target_mm + 0.4), min(3.0, target_mm + 1.8))
+    return Task(
+        f"TR-48/H{target_mm:g}/P400",
+        "TR-48",
+        target_mm,
+        400,
+        float(np.round(rng.uniform(5.0, 60.0), 1)),
+        thick,
+        float(rng.uniform(*K_FACTOR_RANGE)),
+        float(rng.uniform(*WEAR_FACTOR_RANGE)),
+    )
+
+
+def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False):
+    """Train ``algo`` on ``tasks``, or reuse the finished run in ``out_dir``.
+
+    Args:
+        algo: Learner name (policy.train's or 'trpo' / 'sac').
+        config: Its config dataclass.
+        out_dir: Run folder (checkpoint or model.zip).
+        seed: Seed of the run.
+        tasks: Training tasks.
+        record: Log every training episode (``RecordingEnv``).
+
+    Returns:
+        ``(decision maker, records (E, 4): transitions so far, return, abs(mean d) [mm], share in band)``.
+    """
+    base = zone_env_factory()
+    factory = (lambda t, n, s: RecordingEnv(base(t, n, s))) if record else base
+    if algo in ("trpo", "sac"):
+        dm, env = train_sb3(algo, config, out_dir, seed, tasks, factory)
+        path = out_dir / "records.npy"
+        if env is not None and record:
+            np.save(path, np.asarray(env.records, dtype=float).reshape(-1, 4))
+        return dm, (np.load(path) if record and path.is_file() else np.zeros((0, 4)))
+    run = train(algo, config, out_dir, seed, tasks, factory, checkpoint_every=25, progress=False)
+    if not record:
+        return run.learner, np.zeros((0, 4))
+    workspace = load_checkpoint(run.checkpoint)["workspace"]
+    return run.learner, np.asarray(workspace.env.records, dtype=float).reshape(-1, 4)
+
+
+def run_table5(cfg: ReportConfig, seed: int, root: Path) -> dict:
+    """One seed of the Table 5 analogue.
+
+    Args:
+        cfg: Report settings.
+        seed: Seed of the tasks' hidden factors, the training and the test zones.
+        root: Folder of the training runs.
+
+    Returns:
+        ``{algo: {target: convergence [episodes] and [transitions], final abs(d) [mm], share in band,
+        curves}}``.
+    """
+    out: dict = {a: {} for a in T5_ALGOS}
+    for target in cfg.t5_targets:
+        task = t5_task(target, seed)
+        for algo in T5_ALGOS:
+            conf = learner_config(algo, cfg.t5_steps, cfg, single_task=True)
+            run_dir = root / f"t5-{cfg.t5_steps}" / algo / f"H{target:g}" / f"seed{seed}"
+            dm, rec = fit(algo, conf, run_dir, seed, [task], record=True)
+            row = evaluate(dm, [task], zones=cfg.t5_test_zones, seed=seed, adapt_samples=0)[0]
+            k_ret, k_dev = convergence_episode(rec[:, 1]), convergence_episode(rec[:, 2])
+            out[algo][f"{target:g}"] = {
+                "reward_convergence": k_ret,
+                "deviation_convergence": k_dev,
+                "reward_convergence_transitions": transitions_at(rec, k_ret),
+                "deviation_convergence_transitions": transitions_at(rec, k_dev),
+                "final_deviation_mm": row.mean_abs_dev_mm,
+                "points_in_band": row.points_in_band,
+                "episodes": int(rec.shape[0]),
+                "curve_return": rec[:, 1].tolist(),
+                "curve_deviation_mm": rec[:, 2].tolist(),
+            }
+    return out
+
+
+def make_decision_maker(algo: str, cfg: ReportConfig, seed: int, root: Path):
+    """The trained (or rule-based) decision maker of ``algo`` for the Table 7 analogue."""
+    if algo == "flc":
+        return FuzzyController()
+    if algo == "model-based":
+        return ModelBasedController()
+    conf = learner_config(algo, cfg.t7_steps, cfg)
+    return fit(algo, conf, root / f"t7-{cfg.t7_steps}" / algo / f"seed{seed}", seed, training_tasks(seed))[0]
+
+
+def run_table7(cfg: ReportConfig, seed: int, root: Path, algos=T7_ALGOS) -> dict:
+    """One seed of the Table 7 analogue.
+
+    Args:
+        cfg: Report settings.
+        seed: Seed of the task sets' hidden factors, the training and the evaluation.
+        root: Folder of the training runs.
+        algos: Decision makers to run.
+
+    Returns:
+        ``{algo: {"summary", "tasks", "zones" (raw per zone), "adapt_curve", "train_summary"}}``.
+    """
+    torch.set_num_threads(1)
+    tests, trains = test_tasks(seed), training_tasks(seed)[:: cfg.gap_every]
+    out = {}
+    for algo in algos:
+        dm = make_decision_maker(algo, cfg, seed, root)
+        rec = Recorder(dm)
+        rows = evaluate(rec, tests, zones=cfg.zones, seed=seed, adapt_samples=cfg.adapt_samples)
+        res = {"summary": summary(rows), "tasks": [asdict(r) for r in rows], "zones": rec.sink}
+        if algo in GRADIENT_ALGOS:
+            res["adapt_curve"] = [
+                summary(evaluate(dm, tests, cfg.curve_zones, seed + 100, None, cfg.adapt_samples, k))
+                for k in range(cfg.adapt_curve_steps + 1)
+            ]
+        res["train_summary"] = summary(evaluate(dm, trains, cfg.curve_zones, seed + 200, None, cfg.adapt_samples))
+        out[algo] = res
+    return out

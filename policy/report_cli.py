@@ -1,0 +1,196 @@
+"""``grindcell report``: run the comparison over seeds and write ``report.md`` with its PNG plots."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import torch
+from tqdm.auto import tqdm
+
+from models.errors import ConfigError
+from policy import report
+from policy.checkpoint import code_version
+from policy.fuzzy import rules_text
+from policy.report_compare import default_dm_lines, table5_lines, table7_lines
+from policy.report_write import t5_section, t7_aggregate, t7_section
+
+
+def run_report(
+    cfg: report.ReportConfig, out_dir: str | Path, command: str = "", progress: bool = True, runs_dir=None
+) -> Path:
+    """Run (or reuse the checkpoints of) every experiment and write the report.
+
+    Args:
+        cfg: Budgets and sizes.
+        out_dir: Folder for ``report.md``, the PNGs and ``results.json``.
+        command: The command line that made the report (written into it).
+        progress: Show a progress bar over the seeds.
+        runs_dir: Folder of the training runs (checkpoints, reused when present); ``out_dir/runs`` if None.
+
+    Returns:
+        The path of ``report.md``.
+    """
+    if cfg.seeds < 1:
+        raise ConfigError(f"seeds = {cfg.seeds!r} must be >= 1")
+    torch.set_num_threads(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = Path(runs_dir) if runs_dir is not None else out / "runs"
+    reused = runs.is_dir() and any(runs.rglob("run.json"))
+    version = code_version()  # of the code this process runs (the tree may change while it runs)
+    t0 = time.perf_counter()
+    t5, t7 = [], []
+    for seed in tqdm(range(cfg.seeds), desc="report seeds", disable=not progress):
+        t5.append(report.run_table5(cfg, seed, runs))
+        t7.append(report.run_table7(cfg, seed, runs))
+    wall = time.perf_counter() - t0
+    data = {"config": asdict(cfg), "command": command, "t5": t5, "t7": t7, "wall_s": wall, "runs_reused": reused}
+    data["code_version"] = version
+    (out / "results.json").write_text(json.dumps(data))
+    return write_markdown(cfg, t5, t7, out, command, wall, reused, version)
+
+
+def write_markdown(
+    cfg: report.ReportConfig,
+    t5: list,
+    t7: list,
+    out: Path,
+    command: str,
+    wall_s: float,
+    reused: bool = False,
+    version: dict | None = None,
+) -> Path:
+    """Write ``report.md`` (and the PNGs) from the experiments' results.
+
+    Args:
+        cfg: The settings the results were made with.
+        t5: Per-seed results of ``report.run_table5``.
+        t7: Per-seed results of ``report.run_table7``.
+        out: Output folder.
+        command: Command line that made the results.
+        wall_s: Wall time of the run [s].
+        reused: Whether earlier training runs were reused (then ``wall_s`` excludes their training).
+        version: ``code_version()`` of the code that made the results; the current one if None.
+
+    Returns:
+        The path of ``report.md``.
+    """
+    version = version or code_version()
+    t5_lines, t5_per = t5_section(t5, out)
+    agg = t7_aggregate(t7, list(t7[0]))
+    t7_lines = t7_section(agg, out)
+    seeds = f"{cfg.seeds} seed{'s' if cfg.seeds > 1 else ''}"
+    ci_note = "95 % bootstrap intervals over the seeds" if cfg.seeds > 1 else "one seed: no intervals ([n/a])"
+    lines = [
+        "# grindcell: the paper's comparison, reproduced",
+        "",
+        f"Made by `{command or 'grindcell report'}` in {wall_s:.0f} s of wall time"
+        f"{' (reusing earlier training runs: their training time is not included)' if reused else ''} ({seeds}"
+        f"{', QUICK budgets: a smoke test, not a result' if cfg.quick else ''}); code "
+        f"{version['package']}, source {version['source_sha256']}.",
+        "",
+        "Settings: " + ", ".join(f"{k} = {v}" for k, v in asdict(cfg).items()) + ".",
+        "",
+        *budget_note(cfg),
+        *(line.strip() for line in report.__doc__.strip().splitlines()[1:]),
+        "",
+        f"## Table 5 analogue: PPO-BE vs PPO vs TRPO, TR-48 ({ci_note})",
+        "",
+        *t5_lines,
+        "",
+        f"## Table 7 analogue: after {cfg.adapt_samples}-sample adaptation on the 5 test tasks ({ci_note})",
+        "",
+        "Mean abs(d) is mostly set by where in the band a decision maker stops; read it beside the spread "
+        "about the aim (RMS of zone means about the controller's aim, or about their mean if it has none) "
+        "and the signed mean d. Unfinished: zones that hit the pass limit outside the band.",
+        "",
+        *t7_lines,
+        "",
+        "## Beside the paper: where the ordering reproduces and where not",
+        "",
+        *table5_lines(t5_per),
+        *table7_lines(agg),
+        *default_dm_lines(agg),
+        "## The FLC's rules",
+        "",
+        "```",
+        rules_text(),
+        "```",
+        "",
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def render(out_dir: str | Path, command: str = "", reused: bool | None = None) -> Path:
+    """Rewrite ``report.md`` and the PNGs from the ``results.json`` of an earlier run (no training).
+
+    Args:
+        out_dir: The earlier run's output folder.
+        command: Command line to state; the one stored in the results if empty.
+        reused: Whether that run reused training runs; as stored in the results if None.
+
+    Returns:
+        The path of ``report.md``.
+    """
+    out = Path(out_dir)
+    path = out / "results.json"
+    if not path.is_file():
+        raise ConfigError(f"no results to render: {str(path)!r} does not exist; run the report first")
+    data = json.loads(path.read_text())
+    conf = data["config"]
+    cfg = report.ReportConfig(**{**conf, "t5_targets": tuple(conf["t5_targets"])})
+    cmd = command or data.get("command", "")
+    reused = data.get("runs_reused", False) if reused is None else reused
+    return write_markdown(cfg, data["t5"], data["t7"], out, cmd, data["wall_s"], reused, data.get("code_version"))
+
+
+def budget_note(cfg: report.ReportConfig) -> list[str]:
+    """A warning line when the training budget is below the learners' defaults."""
+    default = report.ReportConfig().t7_steps
+    if cfg.t7_steps >= default:
+        return []
+    return [
+        f"**Budget: every learner trained {cfg.t7_steps} transitions in the Table 7 analogue, "
+        f"{100 * cfg.t7_steps / default:.1f} % of MAML-PPO-BE's default meta-training budget ({default}), "
+        "to fit this machine's time; the learned decision makers are far from converged and these figures "
+        "are not the final word on them.**",
+        "",
+    ]
+
+
+def _report(args: argparse.Namespace) -> int:
+    if args.render_only:
+        path = render(args.out)
+        print(f"report: {path}")
+        return 0
+    cfg = report.quick_config() if args.quick else report.ReportConfig()
+    over = {k: getattr(args, k) for k in ("seeds", "t5_steps", "t7_steps", "zones") if getattr(args, k) is not None}
+    cfg = replace(cfg, **over)
+    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in over.items())
+    quick = " --quick" if args.quick else ""
+    command = f"grindcell report{quick} {flags} --out {args.out} --runs {args.runs}".replace("  ", " ")
+    path = run_report(cfg, args.out, command, progress=args.progress, runs_dir=args.runs)
+    print(f"report: {path}")
+    print(f"plots and results: {path.parent}/*.png, {path.parent / 'results.json'}")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``report`` subcommand to the ``grindcell`` parser."""
+    p = subparsers.add_parser("report", help="reproduce the paper's comparison over seeds (Markdown + PNG)")
+    p.add_argument("--quick", action="store_true", help="one seed, tiny budgets (a smoke test)")
+    p.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5; 1 with --quick)")
+    p.add_argument("--t5-steps", type=int, default=None, help="Table 5 training transitions per target")
+    p.add_argument("--t7-steps", type=int, default=None, help="Table 7 training transitions per learner")
+    p.add_argument("--zones", type=int, default=None, help="evaluation zones per test task")
+    p.add_argument("--out", default="reports", help="output folder")
+    p.add_argument("--runs", default="runs/report", help="folder of the training runs (checkpoints are reused)")
+    p.add_argument("--render-only", action="store_true", help="rewrite report.md from OUT/results.json, no runs")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+    p.set_defaults(func=_report)

@@ -1,0 +1,149 @@
+"""The report's section that sets our figures beside the paper's and says where the ordering holds."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from policy.report import LABELS
+from policy.report_write import MAX_PASSES, PAPER_REDUCTION, PAPER_T5, PAPER_T7
+from policy.stats import bootstrap_ci
+
+
+def _separated(a, b) -> bool | None:
+    """Whether the 95 % intervals of two per-seed samples do not overlap; None without intervals."""
+    ia, ib = bootstrap_ci(a, seed=0), bootstrap_ci(b, seed=0)
+    if not all(np.isfinite([ia.low, ia.high, ib.low, ib.high])):
+        return None
+    return ia.high < ib.low or ib.high < ia.low
+
+
+def _verdict(ours_better: bool, sep: bool | None) -> str:
+    word = "**reproduces**" if ours_better else "**does not reproduce**"
+    if sep is None:
+        return word + " (one seed: untested)"
+    if sep:
+        return word + " (95 % intervals apart)"
+    return word + " (but the 95 % intervals overlap: not resolved)"
+
+
+def _lower(pct: float) -> str:
+    return f"{pct:.1f} % lower" if pct >= 0 else f"{-pct:.1f} % higher"
+
+
+def table5_lines(per: dict) -> list[str]:
+    """PPO-BE against PPO and TRPO on the three Table 5 figures, paper beside ours."""
+    lines = ["### Table 5 (PPO-BE vs PPO vs TRPO on TR-48)", ""]
+    names = ("reward convergence", "deviation convergence", "final deviation")
+    keys = ("reward_convergence", "deviation_convergence", "final_deviation_mm")
+    for i, (name, key) in enumerate(zip(names, keys)):
+        for other in ("ppo", "trpo"):
+            p_be, p_o = PAPER_T5["ppo-be"][i], PAPER_T5[other][i]
+            o_be, o_o = float(np.mean(per["ppo-be"][key])), float(np.mean(per[other][key]))
+            sep = _separated(per["ppo-be"][key], per[other][key])
+            if key == "final_deviation_mm":
+                lines.append(
+                    f"- {name}, PPO-BE vs {LABELS[other]}: paper {p_be * 1000:.1f} vs {p_o * 1000:.1f} um; "
+                    f"ours {o_be * 1000:.1f} vs {o_o * 1000:.1f} um: {_verdict(o_be < o_o, sep)}."
+                )
+                continue
+            line = (
+                f"- {name}, PPO-BE vs {LABELS[other]}: paper {p_be} vs {p_o} steps; ours {o_be:.0f} vs "
+                f"{o_o:.0f} episodes: {_verdict(o_be < o_o, sep)}."
+            )
+            if f"{key}_transitions" in per["ppo-be"]:
+                t_be = float(np.mean(per["ppo-be"][f"{key}_transitions"])) / 1000
+                t_o = float(np.mean(per[other][f"{key}_transitions"])) / 1000
+                line += f" In transitions: {t_be:.1f} k vs {t_o:.1f} k ({'fewer' if t_be < t_o else 'more'})."
+            lines.append(line)
+    return [*lines, ""]
+
+
+def table7_lines(agg: dict) -> list[str]:
+    """MAML-PPO-BE against each baseline, the ranking, the 357/360 figure and data-driven reasons."""
+    me = agg["maml-ppo-be"]
+    d_me = float(np.mean(me["seeds"]["mean_abs_dev_mm"]))
+    lines = ["### Table 7 and Section 4.2 (mean abs(residual - target) on the test tasks)", ""]
+    for a, red in PAPER_REDUCTION.items():
+        if a not in agg:
+            continue
+        d_o = float(np.mean(agg[a]["seeds"]["mean_abs_dev_mm"]))
+        ours = 100.0 * (1.0 - d_me / d_o) if d_o > 0 else float("nan")
+        sep = _separated(me["seeds"]["mean_abs_dev_mm"], agg[a]["seeds"]["mean_abs_dev_mm"])
+        lines.append(
+            f"- MAML-PPO-BE vs {LABELS[a]}: paper {PAPER_T7['maml-ppo-be'][0] * 1000:.1f} vs "
+            f"{PAPER_T7[a][0] * 1000:.1f} um ({red:.1f} % lower); ours {d_me * 1000:.1f} vs {d_o * 1000:.1f} um "
+            f"({_lower(ours)}): {_verdict(ours > 0, sep)}."
+        )
+    paper_rank = sorted(PAPER_T7, key=lambda a: PAPER_T7[a][0])
+    our_rank = sorted((a for a in agg if a in PAPER_T7), key=lambda a: np.mean(agg[a]["seeds"]["mean_abs_dev_mm"]))
+    same = "the same" if paper_rank == our_rank else "a different"
+    lines += [
+        "",
+        f"- Ranking by mean abs(d), best first. Paper: {', '.join(LABELS[a] for a in paper_rank)}. "
+        f"Ours: {', '.join(LABELS[a] for a in our_rank)} ({same} order).",
+    ]
+    if "model-based" in agg:
+        d_mb = float(np.mean(agg["model-based"]["seeds"]["mean_abs_dev_mm"]))
+        lines.append(
+            f"- The model-based controller (not in the paper): {d_mb * 1000:.1f} um against MAML-PPO-BE's "
+            f"{d_me * 1000:.1f} um."
+        )
+    band = float(np.mean(me["seeds"]["points_in_band"]))
+    lines += [
+        f"- The 357/360 experiment: the paper's MAML-PPO-BE put 357 of 360 gauge points (99.2 %) in the band "
+        f"with a mean deviation of 25 um. Ours puts {band * 360:.0f} of 360 in the band ({band * 100:.1f} %, "
+        f"{me['dev'].size} points measured over all seeds) with a mean abs(d) of {d_me * 1000:.1f} um: "
+        f"{'**reproduces**' if band >= 357 / 360 else '**does not reproduce**'}.",
+        "",
+        "Why, from our data:",
+        "",
+        *reasons(agg),
+        "",
+    ]
+    return lines
+
+
+def reasons(agg: dict) -> list[str]:
+    """Measured causes of each decision maker's figure: unfinished zones, over-grinding, where it stops."""
+    out = []
+    for a, g in agg.items():
+        band = float(np.mean(g["seeds"]["points_in_band"]))
+        over = float(np.mean(g["seeds"]["zones_overground"]))
+        spread = float(np.mean(g["seeds"]["aim_spread_mm"]))
+        why = []
+        if g["unfinished"] > 0.1:
+            why.append(
+                f"leaves {g['unfinished'] * 100:.0f} % of zones unfinished at the {MAX_PASSES}-pass limit, so "
+                "its abs(d) counts coating it never ground off"
+            )
+        if over > 0.01:
+            why.append(f"over-grinds {over * 100:.1f} % of zones")
+        if g["signed_mean_mm"] > 0.03 and g["unfinished"] <= 0.1:
+            why.append(
+                f"stops high in the band (mean d {g['signed_mean_mm'] * 1000:.0f} um, spread {spread * 1000:.0f} um), "
+                "so its abs(d) is set by where it stops rather than by its precision"
+            )
+        if not why:
+            why.append(f"finishes its zones ({band * 100:.1f} % of points in band, spread {spread * 1000:.0f} um)")
+        out.append(f"- {LABELS[a]} " + "; ".join(why) + ".")
+    return out
+
+
+def default_dm_lines(agg: dict) -> list[str]:
+    """Whether MAML-PPO-BE beats the model-based controller, i.e. may become the episode default."""
+    if "model-based" not in agg or "maml-ppo-be" not in agg:
+        return []
+    me, mb = agg["maml-ppo-be"]["seeds"], agg["model-based"]["seeds"]
+    better = np.mean(me["points_in_band"]) > np.mean(mb["points_in_band"]) and np.mean(
+        me["zones_overground"]
+    ) <= np.mean(mb["zones_overground"])
+    text = (
+        "MAML-PPO-BE beats the model-based controller on the test tasks (more points in band, no more "
+        "over-ground zones): its checkpoint qualifies as the default of `grindcell episode`."
+        if better
+        else "MAML-PPO-BE does not beat the model-based controller on the test tasks (points in band "
+        f"{np.mean(me['points_in_band']) * 100:.1f} % vs {np.mean(mb['points_in_band']) * 100:.1f} %, over-ground "
+        f"zones {np.mean(me['zones_overground']) * 100:.2f} % vs {np.mean(mb['zones_overground']) * 100:.2f} %), "
+        "so the default decision maker of `grindcell episode` stays model-based."
+    )
+    return ["## Default decision maker", "", text, ""]

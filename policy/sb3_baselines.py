@@ -1,0 +1,264 @@
+"""TRPO (sb3-contrib) and SAC (Stable-Baselines3) on the zone MDP, wrapped as DecisionMakers.
+
+Both learn on the same batched env as the learners (policy.sb3_vecenv presents any batched
+zone env as an SB3 ``VecEnv``, truncation bootstrap included), with the same transition budget,
+the paper's Table 3 networks (128-64 ReLU, separate actor and critic) and otherwise the
+maintained libraries' own defaults, which are their tuned settings: nothing is weakened. The
+few-shot adaptation spends the same at most 50 transitions of the new task as MAML-PPO-BE,
+through each library's own update: TRPO collects them as one rollout and takes ``adapt_steps``
+trust-region steps on it; SAC stores them in a fresh replay buffer and takes ``adapt_steps``
+gradient steps (one per transition, its standard update-to-data ratio). A trained model is
+kept as SB3's zip bytes, so copies are cheap and ``adapt`` can re-load it onto an env with
+another number of parallel zones (the way SB3 documents for that).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.vec_env import VecEnv
+from torch import nn
+
+from models.errors import ConfigError
+from policy.sb3_vecenv import ZoneVecEnv
+
+
+@dataclass
+class TRPOConfig:
+    """Hyperparameters of TRPO (sb3-contrib defaults; rollout as PPO's Table 2 pool)."""
+
+    total_steps: int = 960_000
+    """Environment steps of training (MAML-PPO-BE's meta-training budget)."""
+    n_envs: int = 20
+    """Parallel zone envs per rollout."""
+    n_steps: int = 250
+    """Steps per env per rollout (n_envs * n_steps = 5000, PPO's experience pool)."""
+    batch_size: int = 250
+    """Minibatch size of the critic updates (PPO's Table 1 n; a factor of the rollout)."""
+    learning_rate: float = 1e-3
+    """Critic learning rate (sb3-contrib default; Table 2's eta_c)."""
+    gamma: float = 0.99
+    """Discount factor (Table 2)."""
+    gae_lambda: float = 0.95
+    """GAE lambda (Table 2)."""
+    target_kl: float = 0.01
+    """KL trust-region radius of each policy step (sb3-contrib default)."""
+    cg_max_steps: int = 15
+    """Conjugate-gradient iterations for the natural gradient."""
+    n_critic_updates: int = 10
+    """Critic passes per rollout."""
+    log_std_init: float = -1.0
+    """Initial log std of the Gaussian policy (as the learners)."""
+    hidden: tuple[int, ...] = field(default=(128, 64))
+    """Hidden widths of actor and critic (Table 3)."""
+    adapt_samples: int = 50
+    """Most transitions a few-shot adaptation may collect."""
+    adapt_steps: int = 1
+    """Trust-region steps on the adaptation rollout."""
+
+
+@dataclass
+class SACConfig:
+    """Hyperparameters of SAC (Stable-Baselines3 defaults; Table 3 networks)."""
+
+    total_steps: int = 960_000
+    """Environment steps of training (MAML-PPO-BE's meta-training budget)."""
+    n_envs: int = 4
+    """Parallel zone envs stepped together."""
+    learning_rate: float = 3e-4
+    """Adam learning rate of actor, critics and temperature (SB3 default)."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity [transitions] (SB3 default)."""
+    learning_starts: int = 100
+    """Transitions collected before the first update (SB3 default)."""
+    batch_size: int = 256
+    """Minibatch size (SB3 default)."""
+    tau: float = 0.005
+    """Polyak factor of the target critics (SB3 default)."""
+    gamma: float = 0.99
+    """Discount factor (Table 2)."""
+    updates_per_transition: float = 1.0
+    """Gradient steps per collected transition (SB3's default ratio with one env)."""
+    ent_coef: str = "auto"
+    """Entropy temperature, 'auto' to learn it (SB3 default)."""
+    hidden: tuple[int, ...] = field(default=(128, 64))
+    """Hidden widths of actor and critics (Table 3)."""
+    adapt_samples: int = 50
+    """Most transitions a few-shot adaptation may collect."""
+    adapt_steps: int = 50
+    """Gradient steps on the adaptation transitions (one per transition)."""
+
+
+def _trpo_cls():
+    from sb3_contrib import TRPO
+
+    return TRPO
+
+
+def build_model(algo: str, config, venv: VecEnv, seed: int):
+    """A fresh SB3 model of ``algo`` ('trpo' or 'sac') on ``venv``."""
+    arch = list(config.hidden)
+    if algo == "trpo":
+        return _trpo_cls()(
+            "MlpPolicy",
+            venv,
+            learning_rate=config.learning_rate,
+            n_steps=config.n_steps,
+            batch_size=config.batch_size,
+            gamma=config.gamma,
+            gae_lambda=config.gae_lambda,
+            target_kl=config.target_kl,
+            cg_max_steps=config.cg_max_steps,
+            n_critic_updates=config.n_critic_updates,
+            policy_kwargs={
+                "net_arch": {"pi": arch, "vf": arch},
+                "activation_fn": nn.ReLU,
+                "log_std_init": config.log_std_init,
+            },
+            seed=seed,
+            device="cpu",
+        )
+    if algo == "sac":
+        return SAC(
+            "MlpPolicy",
+            venv,
+            learning_rate=config.learning_rate,
+            buffer_size=config.buffer_size,
+            learning_starts=config.learning_starts,
+            batch_size=config.batch_size,
+            tau=config.tau,
+            gamma=config.gamma,
+            train_freq=1,
+            gradient_steps=max(1, round(config.updates_per_transition * venv.num_envs)),
+            ent_coef=config.ent_coef,
+            policy_kwargs={"net_arch": {"pi": arch, "qf": arch}, "activation_fn": nn.ReLU},
+            seed=seed,
+            device="cpu",
+        )
+    raise ConfigError(f"unknown SB3 baseline {algo!r}; known: sac, trpo")
+
+
+CONFIGS = {"trpo": TRPOConfig, "sac": SACConfig}
+"""Config dataclass of each SB3 baseline."""
+
+
+class SB3DecisionMaker:
+    """A trained SB3 model as a DecisionMaker (policy.decision): deterministic actions.
+
+    Args:
+        algo: 'trpo' or 'sac'.
+        config: Its config dataclass.
+        model: The trained SB3 model.
+        seed: Seed of adaptation runs.
+    """
+
+    aim_mm: float | None = None
+
+    def __init__(self, algo: str, config, model, seed: int = 0) -> None:
+        self.name, self.cfg, self.seed = algo, config, int(seed)
+        buf = io.BytesIO()
+        model.save(buf)
+        self.blob = buf.getvalue()
+        self.model = model
+        self.stats: dict = {}
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["model"] = None  # rebuilt from the zip bytes
+        return state
+
+    def _load(self, venv: VecEnv | None = None, **custom):
+        cls = _trpo_cls() if self.name == "trpo" else SAC
+        return cls.load(io.BytesIO(self.blob), env=venv, device="cpu", custom_objects=custom or None)
+
+    def bind(self, env) -> None:
+        """Learned policies need nothing from the env."""
+
+    def observe(self, *args, **kwargs) -> None:
+        """No per-zone state."""
+
+    def act(self, obs, info=None) -> np.ndarray:
+        """Deterministic normalised actions (N, 3) for observations (N, 3)."""
+        if self.model is None:
+            self.model = self._load()
+        obs = np.clip(np.atleast_2d(np.asarray(obs, np.float32)), 0.0, 10.0)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.clip(np.asarray(action, np.float32), -1.0, 1.0)
+
+    def adapt(self, env, max_samples: int | None = None, steps: int | None = None) -> dict:
+        """Spend at most ``max_samples`` transitions of ``env`` and ``steps`` updates on them."""
+        max_samples = self.cfg.adapt_samples if max_samples is None else int(max_samples)
+        steps = self.cfg.adapt_steps if steps is None else int(steps)
+        venv = ZoneVecEnv(env)
+        per_env = max_samples // venv.num_envs
+        if per_env < 1:
+            raise ConfigError(f"adaptation budget of {max_samples} samples is below one step of {venv.num_envs} envs")
+        if steps <= 0:
+            return {"samples": 0, "updates": 0}
+        n = per_env * venv.num_envs
+        if self.name == "trpo":
+            model = self._load(venv, n_steps=per_env, batch_size=min(self.cfg.batch_size, n))
+            model.set_random_seed(self.seed)
+            model.learn(n, reset_num_timesteps=False)  # one rollout, one trust-region step
+            for _ in range(steps - 1):
+                model.train()
+        else:
+            model = self._load(venv, buffer_size=n, gradient_steps=0, learning_starts=0)
+            model.set_random_seed(self.seed)
+            model.learn(n, reset_num_timesteps=False)  # collect only
+            model.train(gradient_steps=steps, batch_size=min(self.cfg.batch_size, n))
+        self.model = model
+        return {"samples": n, "updates": steps}
+
+
+def train_sb3(algo: str, config=None, out_dir=None, seed: int = 0, tasks=None, env_factory=None, resume=True):
+    """Train an SB3 baseline on ``tasks`` (or reuse the finished run in ``out_dir``).
+
+    Args:
+        algo: 'trpo' or 'sac'.
+        config: Its config dataclass; defaults if None.
+        out_dir: Run folder for ``model.zip`` and ``run.json``; nothing is written if None.
+        seed: Seed of the model and the env.
+        tasks: Training tasks; the 24 training tasks if None.
+        env_factory: (tasks, num_envs, seed) -> batched env; the zone MDP if None.
+        resume: Reuse a finished run of the same algo, seed, config and tasks in ``out_dir``.
+
+    Returns:
+        ``(decision maker, the training env or None when reused)``.
+    """
+    from policy.checkpoint import code_version
+    from policy.tasks import training_tasks
+    from policy.train import zone_env_factory
+
+    if algo not in CONFIGS:
+        raise ConfigError(f"unknown SB3 baseline {algo!r}; known: {', '.join(sorted(CONFIGS))}")
+    cfg = config if config is not None else CONFIGS[algo]()
+    tasks = list(tasks) if tasks is not None else training_tasks(seed)
+    factory = env_factory or zone_env_factory()
+    info = {
+        "algo": algo,
+        "seed": int(seed),
+        "config": asdict(cfg),
+        "tasks": [getattr(t, "name", str(t)) for t in tasks],
+    }
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None and resume and (out / "model.zip").is_file() and (out / "run.json").is_file():
+        saved = json.loads((out / "run.json").read_text())
+        if {k: saved.get(k) for k in info} == json.loads(json.dumps(info)):
+            cls = _trpo_cls() if algo == "trpo" else SAC
+            return SB3DecisionMaker(algo, cfg, cls.load(out / "model.zip", device="cpu"), seed), None
+    torch.set_num_threads(1)
+    env = factory(tasks, cfg.n_envs, seed)
+    model = build_model(algo, cfg, ZoneVecEnv(env), seed)
+    model.learn(cfg.total_steps)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        model.save(out / "model.zip")
+        (out / "run.json").write_text(json.dumps({**info, "code_version": code_version()}, indent=2))
+    return SB3DecisionMaker(algo, cfg, model, seed), env

@@ -1,0 +1,75 @@
+"""Full-cell episodes: a short one runs end to end, reproducibly, and bad plans fail before motion."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cell.episode import Episode
+from cell.episode_config import EpisodeConfig, RegionSpec, load_episode_config
+from cell.recording import load_recording
+from models.errors import ConfigError, UnreachablePose
+
+SMALL = RegionSpec("S", "TR-48", 0.8, 240, (1.05, 1.15), axial_mm=(-40.0, 0.0), arc_mm=(-60.0, -20.0), patches=1)
+
+
+def _config(tmp_path, **kw):
+    base = EpisodeConfig(seed=7, regions=(SMALL,), max_passes=2, cabin_vertices=12_000, out_dir=str(tmp_path))
+    return dataclasses.replace(base, **kw)
+
+
+@pytest.fixture(scope="module")
+def short_episode(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ep")
+    ep = Episode(_config(out), progress=False)
+    return ep, ep.run()
+
+
+def test_short_episode_writes_recording_summary_and_plots(short_episode):
+    _, result = short_episode
+    rec = load_recording(result.recording)
+    assert result.summary.exists() and all(p.exists() and p.stat().st_size > 1000 for p in result.plots)
+    assert len(rec.passes["zone"]) >= 1
+    assert np.all(np.isfinite(rec.after_pass_mm))
+    assert np.all(np.isfinite(rec.signals["contact_force_n"]))
+    assert rec.attrs["seed"] == 7
+    removed = rec.initial_mm - rec.after_pass_mm[-1]
+    assert removed.max() > 0.005 and removed.min() >= 0.0  # the cell ground the zone, nothing grew back
+
+
+def test_force_holds_the_command_while_grinding(short_episode):
+    _, result = short_episode
+    rec = load_recording(result.recording)
+    cmd, meas = rec.signals["force_command_n"], rec.signals["contact_force_n"]
+    full = cmd >= 0.999 * np.max(cmd)
+    err = meas[full][50:] - cmd[full][50:]  # after the touch-down transient
+    assert np.abs(np.median(err)) < 1.0
+
+
+def test_same_seed_gives_an_identical_recording(short_episode, tmp_path):
+    _, first = short_episode
+    again = Episode(_config(tmp_path), progress=False).run()
+    a, b = load_recording(first.recording), load_recording(again.recording)
+    np.testing.assert_array_equal(a.after_pass_mm, b.after_pass_mm)
+    for k in a.passes:
+        np.testing.assert_array_equal(a.passes[k], b.passes[k])
+    np.testing.assert_array_equal(a.signals["q"], b.signals["q"])
+
+
+def test_unreachable_zone_fails_before_motion_naming_zone_line_and_position(tmp_path):
+    pattern = r"^zone 0, line -?\d+, waypoint \d+ at \(-?\d+\.\d, -?\d+\.\d, -?\d+\.\d\) mm: "
+    with pytest.raises(UnreachablePose, match=pattern):
+        Episode(_config(tmp_path, cabin_apex_m=(1.4, 0.0, 0.05)), progress=False)  # beyond the arm's reach
+
+
+def test_shipped_default_episode_config_is_valid():
+    cfg = load_episode_config()
+    assert len(cfg.regions) >= 2 and len({r.coating for r in cfg.regions}) >= 2
+
+
+def test_bad_episode_value_is_named(tmp_path):
+    path = tmp_path / "ep.toml"
+    path.write_text("[episode]\nmax_passes = 0\n[[region]]\nname='a'\ncoating='TR-48'\ntarget_mm=0.8\ngrit=240\n"
+                    "thickness_mm=[1.0, 1.2]\naxial_mm=[0.0, 40.0]\narc_mm=[0.0, 40.0]\n")
+    with pytest.raises(ConfigError, match=r"^episode.max_passes = 0 is out of range; allowed \[1, 200\]$"):
+        load_episode_config(path)
