@@ -138,7 +138,7 @@ class Episode:
             ma = bridge.updated_rate(region, ma, before - meas, process)
             next_obs = bridge.observation(region, meas, ma)
             dev = meas - region.target_mm
-            done_band, over = 0.0 <= dev <= BAND_MM, dev < 0.0
+            done_band, over = self.finished(region, meas)
             # a paper change before the next pass ends the decision maker's episode (its rate
             # estimate belongs to the old paper); the next pass starts from the new one's nominal
             last = k == cfg.max_passes - 1 or self.paper.usage_s > cfg.paper_usage_limit_s
@@ -192,8 +192,22 @@ class Episode:
         return SandpaperState(grit, t, float(work_for_usage_kj(t)), 0.0)
 
     def gauge(self, z: PlannedZone) -> float:
-        """Measured mean thickness of a zone at its gauge points [mm]."""
-        return float(measure(self.field.thickness_mm[z.gauge], self.rng, self.cfg.gauge_sigma_mm).mean())
+        """Measured mean thickness of a zone at its gauge points [mm] (readings kept in ``last_readings``)."""
+        self.last_readings = measure(self.field.thickness_mm[z.gauge], self.rng, self.cfg.gauge_sigma_mm)
+        return float(self.last_readings.mean())
+
+    def finished(self, region, measured_mm: float) -> tuple[bool, bool]:
+        """(in band, over-ground) of a zone after a pass, by the config's stop rule.
+
+        ``"mean"`` stops as the zone MDP does, when the measured mean is in band; ``"all_points"``
+        (a process engineer's rule) stops when every gauge reading is in band, or when a reading
+        is already below the target (another pass could only deepen it).
+        """
+        dev = measured_mm - region.target_mm
+        if self.cfg.stop_rule == "mean":
+            return 0.0 <= dev <= BAND_MM, dev < 0.0
+        d = self.last_readings - region.target_mm
+        return bool(d.min() >= 0.0 and d.max() <= BAND_MM), bool(dev < 0.0 or d.min() < 0.0)
 
     def _new_recording(self) -> Recording:
         plan, mesh = self.plan, self.scene.mesh_mm

@@ -49,6 +49,9 @@ class EpisodeConfig:
         regions: The coated regions.
         decision: ``"model-based"`` or the path of a ``grindcell train`` checkpoint.
         max_passes: Pass limit per zone.
+        stop_rule: ``"mean"`` (a zone is done when its measured mean is in band, as in the zone
+            MDP) or ``"all_points"`` (when every gauge reading is; on the default part it
+            lands closer to the aim but over-grinds a zone whose spread is near the band).
         paper_usage_limit_s: The paper is changed before a pass once its usage exceeds this [s].
         paper_conditioning_s: A new paper is broken in on a coupon this long before use [s]
             (a fresh paper loses 30-40 % of its cut in its first tens of seconds).
@@ -68,6 +71,7 @@ class EpisodeConfig:
     regions: tuple[RegionSpec, ...] = ()
     decision: str = "model-based"
     max_passes: int = 12
+    stop_rule: str = "mean"
     paper_usage_limit_s: float = 900.0
     paper_conditioning_s: float = 60.0
     zone_spread_fraction: float = 0.5
@@ -97,6 +101,8 @@ class EpisodeConfig:
                 lo, hi = getattr(r, name)
                 check_range(f"{f}.{name}[1]", hi, lo + 20.0, 1e4, "mm")
         check_range("episode.max_passes", self.max_passes, 1, 200)
+        if self.stop_rule not in ("all_points", "mean"):
+            raise ConfigError(f"episode.stop_rule = {self.stop_rule!r}; allowed: all_points, mean")
         check_range("episode.paper_usage_limit_s", self.paper_usage_limit_s, 10.0, 3600.0, "s")
         check_range("episode.paper_conditioning_s", self.paper_conditioning_s, 0.0, 600.0, "s")
         check_range("episode.zone_spread_fraction", self.zone_spread_fraction, 0.05, 2.0)
