@@ -53,13 +53,36 @@ class EpisodeResult:
     rows: list
 
 
+class LiveTap:
+    """Wraps the removal hook so that the live viewer gets the state every control step.
+
+    LiveViewer.update only stores references (well under a microsecond); its own thread pushes
+    to the browser at a capped rate, so the simulation is not held up by the browser.
+    """
+
+    def __init__(self, hook: RemovalInLoop, live, field: ThicknessField, process: dict):
+        self.hook, self.live, self.field, self.process = hook, live, field, process
+
+    def observe(self, plant: CellPlant) -> None:
+        """Removal of this control step, then hand the state over."""
+        self.hook.observe(plant)
+        self.live.update(self.field.thickness_mm, plant.q_arm, self.process, self.hook.paper, plant.data.time)
+
+
 class Episode:
     """One full-cell episode; ``run()`` does it and writes the outputs."""
 
-    def __init__(self, config: EpisodeConfig, progress: bool = True):
-        """Build the cell, spray the part and plan every zone (raises before any motion)."""
+    def __init__(self, config: EpisodeConfig, progress: bool = True, live=None):
+        """Build the cell, spray the part and plan every zone (raises before any motion).
+
+        Args:
+            config: Episode settings.
+            progress: Show a progress bar.
+            live: A ``cell.viewer.LiveViewer`` fed every control step, or None.
+        """
         self.cfg = config.validate()
         self.progress = progress
+        self.live = live
         self.rng = np.random.default_rng(self.cfg.seed)
         scene_cfg = replace(SceneConfig(), min_vertices=self.cfg.cabin_vertices, apex_m=tuple(self.cfg.cabin_apex_m))
         self.scene = build_scene(scene_cfg)
@@ -124,7 +147,12 @@ class Episode:
                 sandpaper=sandpaper,
                 coating=coating,
             )
-            loop = CellLoop(self.plant, self.robot, removal=hook)
+            tap = (
+                hook
+                if self.live is None
+                else LiveTap(hook, self.live, self.field, {"F_N": f, "Rs_rpm": rs, "Ms_mm_s": ms})
+            )
+            loop = CellLoop(self.plant, self.robot, removal=tap)
             backwards = removed_by_direction[1] < removed_by_direction[0]
             path, q_path = (reversed_path(z.path), z.q[::-1]) if backwards else (z.path, z.q)
             tp = time_path(

@@ -20,12 +20,25 @@ def _episode(args: argparse.Namespace) -> int:
         overrides["out_dir"] = args.out
     cfg = load_episode_config(args.config, **overrides)
     t0 = time.perf_counter()
-    episode = Episode(cfg, progress=not args.quiet)
+    live = None
+    if args.view:
+        from cell.viewer import LiveViewer
+
+        episode = Episode(cfg, progress=not args.quiet)
+        live = LiveViewer(episode.scene, episode.plan.target_mm, episode.field.zone, host=args.host, port=args.port)
+        print(f"live viewer at {live.url}")
+        episode.live = live
+    else:
+        episode = Episode(cfg, progress=not args.quiet)
     print(
         f"planned {len(episode.plan.zones)} zones in {len(cfg.regions)} regions "
         f"({time.perf_counter() - t0:.1f} s); grinding with {cfg.decision}"
     )
-    result = episode.run()
+    try:
+        result = episode.run()
+    finally:
+        if live is not None:
+            live.close()
     print(result.summary.read_text())
     print(f"wall time {time.perf_counter() - t0:.1f} s")
     print(f"recording: {result.recording}")
@@ -43,4 +56,7 @@ def register(sub) -> None:
     p.add_argument("--decision", default=None, help="'model-based' or a checkpoint from `grindcell train`")
     p.add_argument("--out", default=None, help="output folder (default: the config's out_dir)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--view", action="store_true", help="show the running episode in a browser (viser)")
+    p.add_argument("--host", default="127.0.0.1", help="viewer interface (default loopback only)")
+    p.add_argument("--port", type=int, default=8080, help="viewer port")
     p.set_defaults(func=_episode)

@@ -112,7 +112,7 @@ def write_markdown(
         "",
         "## Beside the paper: where the ordering reproduces and where not",
         "",
-        *table5_lines(t5_per),
+        *table5_lines(t5_per, cfg.t5_steps),
         *table7_lines(agg),
         *default_dm_lines(agg),
         "## The FLC's rules",

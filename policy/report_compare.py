@@ -23,15 +23,23 @@ def _verdict(ours_better: bool, sep: bool | None) -> str:
         return word + " (one seed: untested)"
     if sep:
         return word + " (95 % intervals apart)"
-    return word + " (but the 95 % intervals overlap: not resolved)"
+    return word + (" (but the" if ours_better else " (the") + " 95 % intervals overlap: not resolved)"
 
 
 def _lower(pct: float) -> str:
     return f"{pct:.1f} % lower" if pct >= 0 else f"{-pct:.1f} % higher"
 
 
-def table5_lines(per: dict) -> list[str]:
-    """PPO-BE against PPO and TRPO on the three Table 5 figures, paper beside ours."""
+def table5_lines(per: dict, budget: int | None = None) -> list[str]:
+    """PPO-BE against PPO and TRPO on the three Table 5 figures, paper beside ours.
+
+    Args:
+        per: Per algorithm and figure, the per-seed values (``report_write.t5_section``).
+        budget: Training transitions per target, to flag curves that do not settle within it.
+
+    Returns:
+        Markdown lines.
+    """
     lines = ["### Table 5 (PPO-BE vs PPO vs TRPO on TR-48)", ""]
     names = ("reward convergence", "deviation convergence", "final deviation")
     keys = ("reward_convergence", "deviation_convergence", "final_deviation_mm")
@@ -46,14 +54,22 @@ def table5_lines(per: dict) -> list[str]:
                     f"ours {o_be * 1000:.1f} vs {o_o * 1000:.1f} um: {_verdict(o_be < o_o, sep)}."
                 )
                 continue
-            line = (
-                f"- {name}, PPO-BE vs {LABELS[other]}: paper {p_be} vs {p_o} steps; ours {o_be:.0f} vs "
-                f"{o_o:.0f} episodes: {_verdict(o_be < o_o, sep)}."
-            )
+            verdict = _verdict(o_be < o_o, sep)
+            extra = ""
             if f"{key}_transitions" in per["ppo-be"]:
                 t_be = float(np.mean(per["ppo-be"][f"{key}_transitions"])) / 1000
                 t_o = float(np.mean(per[other][f"{key}_transitions"])) / 1000
-                line += f" In transitions: {t_be:.1f} k vs {t_o:.1f} k ({'fewer' if t_be < t_o else 'more'})."
+                if budget and min(t_be, t_o) > 0.9 * budget / 1000:
+                    verdict = "**not resolved**: neither curve settles before the last 10 % of the budget"
+                    extra = f" (in transitions {t_be:.1f} k vs {t_o:.1f} k of {budget / 1000:g} k)"
+                else:
+                    extra = f" In transitions: {t_be:.1f} k vs {t_o:.1f} k ({'fewer' if t_be < t_o else 'more'})."
+            line = (
+                f"- {name}, PPO-BE vs {LABELS[other]}: paper {p_be} vs {p_o} steps; ours {o_be:.0f} vs "
+                f"{o_o:.0f} episodes: {verdict}{'' if extra.startswith(' (') else '.'}{extra}"
+            )
+            if extra.startswith(" ("):
+                line += "."
             lines.append(line)
     return [*lines, ""]
 

@@ -73,3 +73,21 @@ def test_bad_episode_value_is_named(tmp_path):
                     "thickness_mm=[1.0, 1.2]\naxial_mm=[0.0, 40.0]\narc_mm=[0.0, 40.0]\n")
     with pytest.raises(ConfigError, match=r"^episode.max_passes = 0 is out of range; allowed \[1, 200\]$"):
         load_episode_config(path)
+
+
+def test_live_viewer_follows_a_running_episode(tmp_path):
+    import socket
+
+    from cell.viewer import LiveViewer
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    ep = Episode(_config(tmp_path, max_passes=1), progress=False)
+    live = LiveViewer(ep.scene, ep.plan.target_mm, ep.field.zone, port=port)
+    ep.live = live
+    try:
+        ep.run()
+        assert live.pushes >= 3  # pushed at up to 10 Hz of wall time while the pass runs (seconds)
+    finally:
+        live.close()
