@@ -24,7 +24,6 @@ from policy.buffers import Batch
 from policy.losses import evaluate
 from policy.maml_ppo_be import MAMLPPOBE, MAMLPPOBEConfig
 from policy.rollout import RolloutResult
-from policy.train import ALGORITHMS
 
 
 @dataclass
@@ -72,6 +71,3 @@ class MAMLVPG(MAMLPPOBE):
     def after_rollout(self, result: RolloutResult) -> dict:
         """No better-experience pool: nothing to do after a rollout."""
         return {}
-
-
-ALGORITHMS.setdefault(MAMLVPG.name, MAMLVPG)  # so that policy.train can train, resume and load it

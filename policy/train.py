@@ -23,10 +23,11 @@ from policy.checkpoint import (
     save_checkpoint,
 )
 from policy.maml_ppo_be import MAMLPPOBE
+from policy.maml_vpg import MAMLVPG
 from policy.ppo import PPO
 from policy.ppo_be import PPOBE
 
-ALGORITHMS: dict[str, type[PPO]] = {"ppo": PPO, "ppo-be": PPOBE, "maml-ppo-be": MAMLPPOBE}
+ALGORITHMS: dict[str, type[PPO]] = {"ppo": PPO, "ppo-be": PPOBE, "maml-ppo-be": MAMLPPOBE, MAMLVPG.name: MAMLVPG}
 """Learners by CLI name."""
 GROUPS = ("charts", "losses", "process")
 """Curve groups; each is written to ``<run>/<group>.csv``."""
