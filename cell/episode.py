@@ -8,8 +8,9 @@ The run, as a cell would do it:
   3. every zone's raster path is planned and solved with mink, and the whole plan is checked
      (reach, joint limits, manipulability) before anything moves;
   4. zone by zone, the decision maker chooses (F, Rs, Ms) from (H, Ha, Ma); the pass is run
-     in the raster direction that has removed less so far (forwards or backwards), so that the
-     gradient a wearing paper leaves along a pass (first lines cut more) evens out; it is timed
+     forwards or backwards, whichever works against the removal gradient the gauge has seen
+     across the zone so far (a wearing or loading paper cuts more on a pass's first lines, so
+     the gradient is fitted to the measured per-point removal of every pass); it is timed
      with ruckig at Ms and run in the MuJoCo cell with the force and spindle loops, the
      per-vertex field updated from the simulated contact; the zone is gauged again; until the
      measured mean is in band, below target, or the pass limit; the paper is changed when its
@@ -34,7 +35,7 @@ from cell.recording import Recording, load_recording
 from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
-from controllers.raster import reversed_path
+from controllers.raster import RasterConfig, reversed_path
 from controllers.timing import TimingConfig, time_path
 from models.field import ThicknessField
 from models.gauge import measure
@@ -129,7 +130,10 @@ class Episode:
         dm = bridge.maker(region)
         meas = self.gauge(z)
         ma = bridge.nominal_rate(region, self.paper)
-        removed_by_direction = [0.0, 0.0]
+        # position of the gauge points along the raster's progression (forward passes start low)
+        across = self.field.vertices_mm[z.gauge] @ np.asarray(RasterConfig().cross_direction, dtype=float)
+        across = across - across.mean()
+        slope = 0.0  # accumulated d(removal)/d(across) measured so far [mm/mm]
         for k in range(cfg.max_passes):
             if self.paper.usage_s > cfg.paper_usage_limit_s:
                 self._change_paper(z, f"usage limit {cfg.paper_usage_limit_s:g} s")
@@ -153,7 +157,7 @@ class Episode:
                 else LiveTap(hook, self.live, self.field, {"F_N": f, "Rs_rpm": rs, "Ms_mm_s": ms})
             )
             loop = CellLoop(self.plant, self.robot, removal=tap)
-            backwards = removed_by_direction[1] < removed_by_direction[0]
+            backwards = slope < 0.0  # more removed at the end forward passes start from
             path, q_path = (reversed_path(z.path), z.q[::-1]) if backwards else (z.path, z.q)
             tp = time_path(
                 path, q_path, ms, self.robot.velocity_limit, q_start=self.plant.q_arm.copy(), cfg=self.timing
@@ -161,8 +165,10 @@ class Episode:
             loop.spindle.set_speed(rs)
             log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale)
             self.paper = hook.paper
+            readings_before = self.last_readings
             before, meas = meas, self.gauge(z)
-            removed_by_direction[int(backwards)] += before - meas
+            removed = readings_before - self.last_readings
+            slope += float(across @ (removed - removed.mean()) / max(across @ across, 1e-9))
             ma = bridge.updated_rate(region, ma, before - meas, process)
             next_obs = bridge.observation(region, meas, ma)
             dev = meas - region.target_mm
