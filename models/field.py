@@ -12,6 +12,17 @@ from models.removal import StrokeTable
 from models.surface import VertexIndex, vertex_areas
 
 
+def _stroke_frame(start_mm, end_mm, normal):
+    """Start point, unit normal, unit feed direction (end - start in the tangent plane), length [mm]."""
+    p0 = np.asarray(start_mm, dtype=float)
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    d = np.asarray(end_mm, dtype=float) - p0
+    d = d - n * (d @ n)
+    length = float(np.linalg.norm(d))
+    return p0, n, (d / length if length >= 1e-9 else d), length
+
+
 @dataclass(frozen=True)
 class SubstrateEvent:
     """Vertices ground through to the substrate by one stroke.
@@ -100,17 +111,10 @@ class ThicknessField:
         Returns:
             Removed volume [mm^3].
         """
-        p0 = np.asarray(start_mm, dtype=float)
-        n = np.asarray(normal, dtype=float)
-        n = n / np.linalg.norm(n)
-        d = np.asarray(end_mm, dtype=float) - p0
-        d = d - n * (d @ n)
-        length = float(np.linalg.norm(d))
+        p0, n, eu, length = _stroke_frame(start_mm, end_mm, normal)
         if length < 1e-9:
             return 0.0
-        eu = d / length
-        ew = np.cross(n, eu)
-        idx, u, w = self._candidates(p0, eu, ew, n, table, length, normal_tolerance_mm)
+        idx, u, w = self._candidates(p0, eu, np.cross(n, eu), n, table, length, normal_tolerance_mm)
         if idx.size == 0:
             return 0.0
         depth = table.stroke_depth(u, w, length)
@@ -151,15 +155,9 @@ class ThicknessField:
         Returns:
             A StrokeLine that applies strokes between arc lengths of this line.
         """
-        p0 = np.asarray(start_mm, dtype=float)
-        n = np.asarray(normal, dtype=float)
-        n = n / np.linalg.norm(n)
-        d = np.asarray(end_mm, dtype=float) - p0
-        d = d - n * (d @ n)
-        length = float(np.linalg.norm(d))
+        p0, n, eu, length = _stroke_frame(start_mm, end_mm, normal)
         if length < 1e-9:
             raise ConfigError("a stroke line needs distinct start and end points")
-        eu = d / length
         idx, u, w = self._candidates(p0, eu, np.cross(n, eu), n, table, length, normal_tolerance_mm)
         order = np.argsort(u, kind="stable")
         return StrokeLine(self, idx[order], u[order], w[order], length)

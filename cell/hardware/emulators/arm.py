@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from cell.hardware import joint_stream as gjs
-from cell.hardware.emulators.faults import Faults, check_bind_host, start_control_port
+from cell.hardware.emulators.faults import Faults, check_bind_host, run_emulator, start_control_port
 from cell.hardware.emulators.twin import JointTwin, make_twin
 from cell.hardware.kinematics import HOME_Q
 from models.errors import ConfigError, HardwareError
@@ -165,14 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--delay-s", type=float, default=0.0, help="reply delay [s]")
     ap.add_argument("--drop-prob", type=float, default=0.0, help="reply drop probability")
     args = ap.parse_args(argv)
-    try:
-        asyncio.run(serve(args))
-    except KeyboardInterrupt:
-        return 0
-    except Exception as exc:  # report any start-up failure on one line for the launcher
-        print(f"FAILED {type(exc).__name__}: {exc}", flush=True)
-        return 2
-    return 0
+    return run_emulator(serve, args)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,35 @@ import math
 FAULT_NONE, FAULT_INJECTED, FAULT_REQUEST, FAULT_COMM = 0, 1, 2, 3
 
 
-class SpindleModel:
+class _CommandedDevice:
+    """What both devices share: set-point, enable, fault code and the command timeout.
+
+    Subclasses define ``advance(now_s)``, which moves their state to ``now_s``.
+    """
+
+    def __init__(self, comm_timeout_s: float, now_s: float):
+        self.comm_timeout = comm_timeout_s
+        self.setpoint = 0.0
+        self.enabled = False
+        self.fault_code = FAULT_NONE
+        self.t = now_s
+        self.last_cmd_t = now_s
+
+    def target(self) -> float:
+        """Return the set-point the device regulates to (0 when disabled, faulted or timed out)."""
+        live = self.t - self.last_cmd_t <= self.comm_timeout
+        return self.setpoint if (self.enabled and live and not self.fault_code) else 0.0
+
+    def advance(self, now_s: float) -> None:
+        raise NotImplementedError
+
+    def command(self, enable: bool, setpoint: float, now_s: float) -> None:
+        """Apply a command block at ``now_s`` [s]."""
+        self.advance(now_s)
+        self.enabled, self.setpoint, self.last_cmd_t = enable, setpoint, now_s
+
+
+class SpindleModel(_CommandedDevice):
     """A spindle drive: the speed slews to the set-point within ramp limits.
 
     Like the actuator it is advanced lazily to the time of each request (closed form over
@@ -26,18 +54,9 @@ class SpindleModel:
             comm_timeout_s: Without a command for this long the drive ramps down [s].
             now_s: Start time [s].
         """
-        self.accel, self.decel, self.comm_timeout = accel_rpm_s, decel_rpm_s, comm_timeout_s
+        super().__init__(comm_timeout_s, now_s)
+        self.accel, self.decel = accel_rpm_s, decel_rpm_s
         self.speed = 0.0
-        self.setpoint = 0.0
-        self.enabled = False
-        self.fault_code = FAULT_NONE
-        self.t = now_s
-        self.last_cmd_t = now_s
-
-    def target(self) -> float:
-        """Return the speed the drive ramps to [rpm]."""
-        live = self.t - self.last_cmd_t <= self.comm_timeout
-        return self.setpoint if (self.enabled and live and not self.fault_code) else 0.0
 
     def advance(self, now_s: float) -> None:
         """Advance the ramp to ``now_s`` [s]."""
@@ -47,17 +66,12 @@ class SpindleModel:
         step = min(err, self.accel * dt) if err > 0 else max(err, -self.decel * dt)
         self.speed += step
 
-    def command(self, enable: bool, setpoint_rpm: float, now_s: float) -> None:
-        """Apply a command block at ``now_s`` [s]."""
-        self.advance(now_s)
-        self.enabled, self.setpoint, self.last_cmd_t = enable, setpoint_rpm, now_s
-
     def at_setpoint(self) -> bool:
         """Return True when the speed is within 1 rpm of its target."""
         return abs(self.target() - self.speed) < 1.0
 
 
-class ForceActuatorModel:
+class ForceActuatorModel(_CommandedDevice):
     """A force-controlled, spring-loaded compliant axis in free air (the dry run's standoff).
 
     The actuator force follows the set-point with a first-order lag,
@@ -76,20 +90,10 @@ class ForceActuatorModel:
             comm_timeout_s: Without a command for this long the force goes to zero [s].
             now_s: Start time [s].
         """
+        super().__init__(comm_timeout_s, now_s)
         self.tau, self.stroke, self.speed = tau_s, stroke_m, speed_m_s
-        self.comm_timeout = comm_timeout_s
         self.force = 0.0
         self.position = 0.0
-        self.setpoint = 0.0
-        self.enabled = False
-        self.fault_code = FAULT_NONE
-        self.t = now_s
-        self.last_cmd_t = now_s
-
-    def target(self) -> float:
-        """Return the force the loop regulates to [N]."""
-        live = self.t - self.last_cmd_t <= self.comm_timeout
-        return self.setpoint if (self.enabled and live and not self.fault_code) else 0.0
 
     def advance(self, now_s: float) -> None:
         """Advance the force lag and the piston to ``now_s`` [s]."""
@@ -100,11 +104,6 @@ class ForceActuatorModel:
         goal = self.stroke if f_set > 0.0 else 0.0
         move = self.speed * dt
         self.position += max(-move, min(move, goal - self.position))
-
-    def command(self, enable: bool, setpoint_n: float, now_s: float) -> None:
-        """Apply a command block at ``now_s`` [s]."""
-        self.advance(now_s)
-        self.enabled, self.setpoint, self.last_cmd_t = enable, setpoint_n, now_s
 
     def at_setpoint(self) -> bool:
         """Return True when the force is within 0.5 N of its target."""

@@ -159,3 +159,21 @@ def control_request(port: int, payload: dict, timeout_s: float = 2.0) -> dict:
     if not reply.get("ok"):
         raise HardwareError(f"emulator refused {payload}: {reply.get('error')}")
     return reply
+
+
+def run_emulator(serve, args) -> int:
+    """Run an emulator's ``serve(args)`` coroutine; report a start-up failure on one line.
+
+    Returns:
+        The process exit code: 0 on a clean stop (Ctrl-C included), 2 on a failure.
+    """
+    import asyncio
+
+    try:
+        asyncio.run(serve(args))
+    except KeyboardInterrupt:
+        return 0
+    except Exception as exc:  # report any start-up failure on one line for the launcher
+        print(f"FAILED {type(exc).__name__}: {exc}", flush=True)
+        return 2
+    return 0

@@ -18,7 +18,7 @@ from cell.hardware.emulators.devices import (
     ForceActuatorModel,
     SpindleModel,
 )
-from cell.hardware.emulators.faults import Faults, WireStats, check_bind_host, start_control_port
+from cell.hardware.emulators.faults import Faults, WireStats, check_bind_host, run_emulator, start_control_port
 from cell.hardware.registers import DeviceMap, load_device_map
 
 _SETPOINT = {"spindle": "speed_setpoint", "actuator": "force_setpoint"}
@@ -160,14 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--drop-prob", type=float, default=0.0, help="reply drop probability")
     args = ap.parse_args(argv)
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
-    try:
-        asyncio.run(serve(args))
-    except KeyboardInterrupt:
-        return 0
-    except Exception as exc:  # report any start-up failure on one line for the launcher
-        print(f"FAILED {type(exc).__name__}: {exc}", flush=True)
-        return 2
-    return 0
+    return run_emulator(serve, args)
 
 
 if __name__ == "__main__":
