@@ -21,12 +21,12 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print its figures.
 
     Usage: ``PYTHONPATH=. python bench/bench_dry_run.py [--episode [CONFIG]] [--twin mujoco]
-    [--duration-s 60] [--rate-hz 500]``. Without ``--episode`` it drives the synthetic raster;
-    with it, the planned episode's first zone(s) at the standoff with the decision maker's
-    set-points, cut to ``--duration-s``. Prints the run summary, then one JSON line with units
-    in the key names. Goal: p99 cycle time under 2 ms and no deadline miss on an idle machine;
-    the JSON carries the load average before and after, since a shared machine inflates both
-    figures.
+    [--duration-s 60] [--rate-hz 500] [--rt-priority N] [--emulator-rt-priority N]``.
+    Without ``--episode`` it drives the synthetic raster; with it, the planned episode's first
+    zone(s) at the standoff with the decision maker's set-points, cut to ``--duration-s``.
+    Prints the run summary, then one JSON line with units in the key names. Goal: p99 cycle
+    time under 2 ms and no deadline miss on an idle machine; the JSON carries the load average
+    before and after, since a shared machine inflates both figures.
     """
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration-s", type=float, default=60.0, help="run duration [s] (raster, or episode cut)")
@@ -38,6 +38,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate-hz", type=float, default=500.0, help="control rate [Hz]")
     ap.add_argument("--modbus-transport", choices=("inline", "thread"), default="inline")
     ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0: normal)")
+    ap.add_argument(
+        "--emulator-rt-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority of the emulator processes (0: normal); they stand for devices on their own CPUs",
+    )
     ap.add_argument(
         "--stall-cycles",
         type=int,
@@ -61,7 +67,19 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         log_path = (args.out or Path(tmp)) / "bench_dry_run.h5"
         extra = {"arm": ("--twin", args.twin)}
-        report = dry_run_on_emulators(log_path, traj, limits, config, None, extra, None, args.modbus_transport)
+        emulators = {}
+        report = dry_run_on_emulators(
+            log_path,
+            traj,
+            limits,
+            config,
+            None,
+            extra,
+            None,
+            args.modbus_transport,
+            on_start=lambda emus: emulators.update(scheduling=emus.scheduling),
+            emulator_rt_priority=args.emulator_rt_priority,
+        )
         print(report.summary())
     wall = time.monotonic() - t0
     load_after = os.getloadavg()
@@ -77,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         "rate_hz": config.rate_hz,
         "modbus_transport": args.modbus_transport,
         "scheduling": report.scheduling,
+        "emulator_scheduling": emulators.get("scheduling", "normal"),
         "stall_cycles": limits.stall_cycles,
         "cycles": report.cycles,
         "run_duration_s": round(report.duration_s, 3),

@@ -6,15 +6,19 @@ that reads and discards every message, as a browser tab would, median over repea
 reference the same colours through trimesh's GLB export, the path viser's add_mesh_trimesh
 takes. (2) ``mujoco.mj_step`` on the cell model in 1 s segments, alternately alone and
 calling ``LiveViewer.update`` every step (new joint angles each step, a new thickness field
-every 50 steps) while the live view pushes at 10 Hz; the slowdown is the drop in steps per
-second. Thickness fields come either as a pass makes them (a footprint moving over the
-part, so a push resends the few tiles under it) or changed everywhere (the worst case).
-Goals (issue 7): push < 20 ms, slowdown < 10 %. The last line is one JSON object.
+every 50 steps) while the live view pushes at its default rate; the slowdown is the drop in steps per
+second, against the alone segments of the same run. The live view's push process (viser,
+colours, GLB, websocket) is timed by its own CPU, read from /proc, since it holds no GIL of
+the simulation's process but does take a core. Thickness fields come either as a pass makes
+them (a footprint moving over the part, so a push resends the few tiles under it) or changed
+everywhere (the worst case). (3) The same for the full cell loop. Goals (issue 7): push
+< 20 ms, slowdown < 10 %, at least 10 pushes a second. The last line is one JSON object.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -31,9 +35,9 @@ N_VERTICES = 100_000
 REPEATS = 30
 PROCESS = {"force_n": 40.0, "spindle_rpm": 300.0, "feed_mm_s": 6.0}
 CELL_Q_GUESS = np.array([0.0, -1.6, 1.6, -1.6, -1.57, 0.0])
-CELL_RUNS = 3
-SEGMENTS = 8
-SEGMENT_STEPS = 60_000
+CELL_RUNS = 4
+SEGMENTS = 16
+SEGMENT_STEPS = 30_000
 
 
 DRAIN = """
@@ -85,17 +89,37 @@ class Whole:
         return self.fields[self.k % len(self.fields)]
 
 
+def process_cpu_s(pid: int | None) -> float:
+    """CPU time (user + system) process ``pid`` has used so far [s], 10 ms resolution; 0 for None."""
+    if pid is None:
+        return 0.0
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 class Meter:
-    """Wall time, this thread's CPU and the other threads' CPU over one measured run."""
+    """Wall time, this thread's CPU, the other threads' CPU and the push process's CPU over one run.
+
+    Args:
+        live: The live view whose push process is metered, or None.
+    """
+
+    def __init__(self, live: LiveViewer | None = None) -> None:
+        self.pid = None if live is None else live.pid
+        self.live = live
 
     def __enter__(self) -> Meter:
         self.w, self.m, self.p = time.perf_counter(), time.thread_time(), time.process_time()
+        self.c, self.n = process_cpu_s(self.pid), 0 if self.live is None else self.live.pushes
         return self
 
     def __exit__(self, *exc) -> None:
         self.wall_s = time.perf_counter() - self.w
         self.main_s = time.thread_time() - self.m
         self.other_s = time.process_time() - self.p - self.main_s
+        self.push_process_s = process_cpu_s(self.pid) - self.c
+        self.pushes = 0 if self.live is None else self.live.pushes - self.n
 
 
 def update_cost_s(n: int = 200_000) -> float:
@@ -116,16 +140,18 @@ def _toll(runs: list[tuple[int, Meter, Meter]], update_s: float) -> dict:
 
     The wall figure is what this machine showed; on a shared machine it also holds the
     others' load (on the 2-core machine of these figures, +-15 % between equal runs). The
-    estimate is s_live - s_alone + u / c: s the other threads' CPU per wall second (push
-    thread, viser's event loop), u the CPU of one update call, c the simulation's CPU per
-    step alone, medians over the runs: the loss if the viewer's threads took the GIL from
-    the simulation for all their CPU time and had free cores otherwise.
+    estimate is s_live - s_alone + u / c: s the other threads' CPU per wall second (the
+    thread handing frames to the push process), u the CPU of one update call, c the
+    simulation's CPU per step alone, medians over the runs: the loss if those threads took
+    the GIL from the simulation for all their CPU time and had free cores otherwise. The
+    push process's CPU and the pushes are summed over the live runs, per wall second.
     """
     wall = np.median([a.wall_s / b.wall_s for _, a, b in runs])
     c_alone = np.median([a.main_s / n for n, a, _ in runs])
     c_live = np.median([b.main_s / n for n, _, b in runs])
     s_alone = np.median([a.other_s / a.wall_s for _, a, _ in runs])
     s_live = np.median([b.other_s / b.wall_s for _, _, b in runs])
+    live_s = sum(b.wall_s for _, _, b in runs)
     est = s_live - s_alone + update_s / c_alone
     return {
         "steps_per_s_alone": float(np.median([n / a.wall_s for n, a, _ in runs])),
@@ -134,13 +160,15 @@ def _toll(runs: list[tuple[int, Meter, Meter]], update_s: float) -> dict:
         "slowdown_gil_estimate_percent": round(100 * float(est), 2),
         "main_cpu_per_step_us": (round(1e6 * float(c_alone), 3), round(1e6 * float(c_live), 3)),
         "viewer_threads_cpu_share_percent": round(100 * float(s_live - s_alone), 2),
+        "push_process_cpu_share_percent": round(100 * sum(b.push_process_s for _, _, b in runs) / live_s, 2),
+        "pushes_per_s": round(sum(b.pushes for _, _, b in runs) / live_s, 2),
     }
 
 
 def _steps(model, data, live: LiveViewer | None, source, n: int) -> Meter:
     """``n`` mj_steps with a new thickness field every 50 steps, optionally fed to the live view."""
     th = source.next()
-    with Meter() as m:
+    with Meter(live) as m:
         for k in range(n):
             mujoco.mj_step(model, data)
             if k % 50 == 49:
@@ -164,8 +192,8 @@ class Watched:
 
 
 def _with_live(scene, target, port: int):
-    live = LiveViewer(scene, target, port=port, rate_hz=10.0)
-    client = _drain(live.viewer.server.get_port())
+    live = LiveViewer(scene, target, port=port)  # at the default rate, as `grindcell episode --view`
+    client = _drain(live.port)
     time.sleep(2.0)
     return live, client
 
@@ -192,13 +220,19 @@ def _cell_toll(scene, target, update_s: float) -> dict:
         loop = CellLoop(plant, robot, removal=Watched(hook, viewer))
         loop.force.set_force(40.0)
         loop.spindle.set_speed(400.0)
-        with Meter() as m:
+        with Meter(viewer) as m:
             loop.run(q_ref, v_ref)
         shape = hook._shape
         return m
 
     run(None)  # the first run builds the footprint tables
-    pairs = [(len(q_ref), run(None), run(live)) for _ in range(CELL_RUNS)]
+    pairs = []
+    for i in range(CELL_RUNS):  # alternate as _live_toll does
+        if i % 2 == 0:
+            pairs.append((len(q_ref), run(None), run(live)))
+        else:
+            with_live = run(live)
+            pairs.append((len(q_ref), run(None), with_live))
     live.close()
     client.wait(timeout=10)
     return _toll(pairs, update_s)
@@ -209,16 +243,17 @@ def _live_toll(scene, target, source, update_s: float) -> dict:
     model = scene.model
     data = mujoco.MjData(model)
     live, client = _with_live(scene, target, 8472)
-    pairs, rates = [], []
-    for _ in range(SEGMENTS):  # alternate, so that the other load on the machine hits both alike
-        alone = _steps(model, data, None, source, SEGMENT_STEPS)
-        pushes0 = live.pushes
-        with_live = _steps(model, data, live, source, SEGMENT_STEPS)
-        rates.append((live.pushes - pushes0) / with_live.wall_s)
-        pairs.append((SEGMENT_STEPS, alone, with_live))
+    pairs = []
+    for i in range(SEGMENTS):  # alternate (alone, live, live, alone, ...): the others' load hits both alike
+        if i % 2 == 0:
+            alone = _steps(model, data, None, source, SEGMENT_STEPS)
+            pairs.append((SEGMENT_STEPS, alone, _steps(model, data, live, source, SEGMENT_STEPS)))
+        else:
+            with_live = _steps(model, data, live, source, SEGMENT_STEPS)
+            pairs.append((SEGMENT_STEPS, _steps(model, data, None, source, SEGMENT_STEPS), with_live))
     live.close()
     client.wait(timeout=10)
-    return {**_toll(pairs, update_s), "pushes_per_s": round(float(np.median(rates)), 2)}
+    return _toll(pairs, update_s)
 
 
 def main() -> None:
@@ -268,7 +303,8 @@ def main() -> None:
             f"{name}: {r['steps_per_s_alone']:.0f} steps/s alone, {r['steps_per_s_live']:.0f} with the live view; "
             f"slowdown {r['slowdown_wall_percent']:.1f} % by wall clock, {r['slowdown_gil_estimate_percent']:.1f} % "
             f"GIL-bound estimate (sim CPU/step {r['main_cpu_per_step_us'][0]:.2f} -> {r['main_cpu_per_step_us'][1]:.2f}"
-            f" us, viewer threads {r['viewer_threads_cpu_share_percent']:.1f} % CPU)"
+            f" us, viewer threads {r['viewer_threads_cpu_share_percent']:.1f} % CPU, push process "
+            f"{r['push_process_cpu_share_percent']:.1f} % CPU, {r['pushes_per_s']:.2f} pushes/s)"
         )
     result = {
         "vertices": nv,
@@ -280,6 +316,9 @@ def main() -> None:
         "live_update_call_us": round(1e6 * update_s, 3),
         "live_pushes_per_s": foot["pushes_per_s"],
         "viewer_threads_cpu_share_percent": foot["viewer_threads_cpu_share_percent"],
+        "push_process_cpu_share_percent": foot["push_process_cpu_share_percent"],
+        "whole_field_live_pushes_per_s": whole["pushes_per_s"],
+        "cell_loop_live_pushes_per_s": cell["pushes_per_s"],
         "mj_step_live_slowdown_wall_percent": foot["slowdown_wall_percent"],
         "mj_step_live_slowdown_gil_estimate_percent": foot["slowdown_gil_estimate_percent"],
         "mj_step_whole_field_live_slowdown_wall_percent": whole["slowdown_wall_percent"],

@@ -74,6 +74,10 @@ class DecisionBridge:
         cap = paper.capability(cat.sandpaper(region.grit), cat.coating(region.coating))
         return cat.preston_k(region.coating, region.grit) * cap * self._unit_depth(region, REFERENCE_ACTION)
 
+    def predicted_depth(self, region: RegionSpec, ma: float, process) -> float:
+        """Zone depth of a pass with ``process`` = (F, Rs, Ms) at the running rate estimate ``ma`` [mm]."""
+        return ma * self._unit_depth(region, process) / self._unit_depth(region, REFERENCE_ACTION)
+
     def expected_depth(self, region: RegionSpec, paper: SandpaperState, process) -> float:
         """Nominal zone depth of a pass with ``process`` = (F, Rs, Ms) on the fitted paper [mm]."""
         ma = self.nominal_rate(region, paper)

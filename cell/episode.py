@@ -7,14 +7,16 @@ The run, as a cell would do it:
      allowance (models.zoning);
   3. every zone's raster path is planned and solved with mink, and the whole plan is checked
      (reach, joint limits, manipulability) before anything moves;
-  4. zone by zone, the decision maker chooses (F, Rs, Ms) from (H, Ha, Ma); the pass is run
-     forwards or backwards, whichever works against the removal gradient the gauge has seen
-     across the zone so far (a wearing or loading paper cuts more on a pass's first lines, so
-     the gradient is fitted to the measured per-point removal of every pass); it is timed
-     with ruckig at Ms and run in the MuJoCo cell with the force and spindle loops, the
-     per-vertex field updated from the simulated contact; the zone is gauged again; until the
-     measured mean is in band, below target, or the pass limit; the paper is changed when its
-     usage exceeds the limit;
+  4. zone by zone, the decision maker chooses (F, Rs, Ms) from (H, Ha, Ma); the pass takes
+     the planned raster variant (shifted by a fraction of the line spacing) that cancels the
+     ripple the passes before left, and runs forwards or backwards, whichever works against
+     the removal gradient the gauge has seen across the zone so far (fitted to the measured
+     per-point removal of every pass); it is timed with ruckig at Ms, its spindle speed is
+     trimmed along it by the paper's predicted capability (cell.wear_trim), and it is run in
+     the MuJoCo cell with the force and spindle loops, the per-vertex field updated from the
+     simulated contact; the zone is gauged again; until the stop rule is met (every reading
+     in band or one below target; or the measured mean in band) or the pass limit; the paper
+     is changed when its usage exceeds the limit;
   5. the recording, the per-zone summary and the plots are written and their paths printed.
 """
 
@@ -35,6 +37,7 @@ from cell.recording import Recording, load_recording
 from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
+from cell.wear_trim import spindle_trim
 from controllers.raster import RasterConfig, reversed_path
 from controllers.timing import TimingConfig, time_path
 from models.field import ThicknessField
@@ -57,8 +60,9 @@ class EpisodeResult:
 class LiveTap:
     """Wraps the removal hook so that the live viewer gets the state every control step.
 
-    LiveViewer.update only stores references (well under a microsecond); its own thread pushes
-    to the browser at a capped rate, so the simulation is not held up by the browser.
+    LiveViewer.update only stores references (well under a microsecond); its own thread hands
+    the newest state at a capped rate to a separate process that pushes it to the browser, so
+    the simulation is not held up by the viewer or the browser.
     """
 
     def __init__(self, hook: RemovalInLoop, live, field: ThicknessField, process: dict):
@@ -134,6 +138,7 @@ class Episode:
         across = self.field.vertices_mm[z.gauge] @ np.asarray(RasterConfig().cross_direction, dtype=float)
         across = across - across.mean()
         slope = 0.0  # accumulated d(removal)/d(across) measured so far [mm/mm]
+        ripple = np.zeros(2, complex)  # raster ripple so far, harmonics 1 and 2: pass depths [mm] at their phases
         for k in range(cfg.max_passes):
             if self.paper.usage_s > cfg.paper_usage_limit_s:
                 self._change_paper(z, f"usage limit {cfg.paper_usage_limit_s:g} s")
@@ -158,17 +163,26 @@ class Episode:
             )
             loop = CellLoop(self.plant, self.robot, removal=tap)
             backwards = slope < 0.0  # more removed at the end forward passes start from
-            path, q_path = (reversed_path(z.path), z.q[::-1]) if backwards else (z.path, z.q)
+            phase, path, q_path = self._variant(z, ripple, bridge.predicted_depth(region, ma, process))
+            if backwards:
+                path, q_path = reversed_path(path), q_path[::-1]
             tp = time_path(
                 path, q_path, ms, self.robot.velocity_limit, q_start=self.plant.q_arm.copy(), cfg=self.timing
             )
             loop.spindle.set_speed(rs)
-            log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale)
+            trim = None
+            if cfg.wear_trim:
+                k_est = k_nom * ma / bridge.nominal_rate(region, self.paper)
+                paper_model = (self.paper, sandpaper, coating)
+                zone_model = (k_est, exponent, self.plan.zone_model)
+                trim = spindle_trim(tp, process, *paper_model, *zone_model, hook.disc.radius_mm, hook.mu)
+            log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale, spindle_scale=trim)
             self.paper = hook.paper
             readings_before = self.last_readings
             before, meas = meas, self.gauge(z)
             removed = readings_before - self.last_readings
             slope += float(across @ (removed - removed.mean()) / max(across @ across, 1e-9))
+            ripple += (before - meas) * np.exp(2j * np.pi * np.array([1.0, 2.0]) * phase)
             ma = bridge.updated_rate(region, ma, before - meas, process)
             next_obs = bridge.observation(region, meas, ma)
             dev = meas - region.target_mm
@@ -185,6 +199,26 @@ class Episode:
                     self.rec.event("overground", self.t_cell, z.label, f"measured mean {1e3 * dev:.1f} um below target")
                 break
         return k + 1
+
+    @staticmethod
+    def _variant(z: PlannedZone, ripple: complex, depth_mm: float) -> tuple:
+        """The zone's planned raster variant whose phase best cancels the ripple so far.
+
+        A pass leaves a ripple with the line spacing as period whose amplitude grows with its
+        depth; its first two harmonics are the phasors ``depth * exp(2 pi i h phase)``, h = 1, 2.
+        The variant taken is the one that brings the accumulated phasors nearest zero for the
+        pass's predicted depth.
+
+        Returns:
+            (phase, path, q) of the variant.
+        """
+        if len(z.variants) < 2:
+            return 0.0, z.path, z.q
+        cost = [
+            sum(abs(ripple[h] + depth_mm * np.exp(2j * np.pi * (h + 1) * ph)) ** 2 for h in (0, 1))
+            for ph, *_ in z.variants
+        ]
+        return z.variants[int(np.argmin(cost))]
 
     def _record(self, z, k, process, before, meas, tp, log, sandpaper, coating) -> None:
         duration = float(tp.t_s[-1])

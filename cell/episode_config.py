@@ -49,9 +49,10 @@ class EpisodeConfig:
         regions: The coated regions.
         decision: ``"model-based"`` or the path of a ``grindcell train`` checkpoint.
         max_passes: Pass limit per zone.
-        stop_rule: ``"mean"`` (a zone is done when its measured mean is in band, as in the zone
-            MDP) or ``"all_points"`` (when every gauge reading is; on the default part it
-            lands closer to the aim but over-grinds a zone whose spread is near the band).
+        stop_rule: ``"all_points"`` (a zone is done when every gauge reading is in band, or
+            when one is already below the target) or ``"mean"`` (when its measured mean is in
+            band, as in the zone MDP: a mean that lands high in the band leaves the zone's
+            upper points above it).
         paper_usage_limit_s: The paper is changed before a pass once its usage exceeds this [s].
         paper_conditioning_s: A new paper is broken in on a coupon this long before use [s]
             (a fresh paper loses 30-40 % of its cut in its first tens of seconds).
@@ -62,6 +63,11 @@ class EpisodeConfig:
         signal_rate_hz: Rate the recording keeps the control signals at [Hz].
         cabin_vertices: Fewest vertices of the generated cabin surface.
         raster_margin_mm: How far each zone's raster extends beyond it [mm] (controllers.raster).
+        raster_phases: Raster variants planned per zone, shifted by 1/n of the line spacing
+            each; every pass takes the one that best cancels the ripple of the passes before
+            (1: every pass on the same lines).
+        wear_trim: Trim the spindle speed along each pass by the paper's predicted capability
+            (cell.wear_trim), so the first lines do not cut deeper than the last.
         cabin_apex_m: World point of the top centre of the section's bounding box [m]
             (the robot base is the world origin).
         out_dir: Folder the outputs are written to.
@@ -71,7 +77,7 @@ class EpisodeConfig:
     regions: tuple[RegionSpec, ...] = ()
     decision: str = "model-based"
     max_passes: int = 12
-    stop_rule: str = "mean"
+    stop_rule: str = "all_points"
     paper_usage_limit_s: float = 900.0
     paper_conditioning_s: float = 60.0
     zone_spread_fraction: float = 0.5
@@ -81,6 +87,8 @@ class EpisodeConfig:
     signal_rate_hz: float = 50.0
     cabin_vertices: int = 50_000
     raster_margin_mm: float = 0.0
+    raster_phases: int = 2
+    wear_trim: bool = True
     cabin_apex_m: tuple[float, float, float] = (0.5, 0.0, 0.05)
     out_dir: str = "runs/episode"
 
@@ -112,6 +120,11 @@ class EpisodeConfig:
         check_range("episode.k_factor_range[1]", self.k_factor_range[1], self.k_factor_range[0], 5.0)
         check_range("episode.signal_rate_hz", self.signal_rate_hz, 1.0, 1000.0, "Hz")
         check_range("episode.cabin_vertices", self.cabin_vertices, 1000, 5e6)
+        check_range("episode.raster_phases", self.raster_phases, 1, 16)
+        if int(self.raster_phases) != self.raster_phases:
+            raise ConfigError(f"episode.raster_phases = {self.raster_phases!r} must be a whole number in [1, 16]")
+        if not isinstance(self.wear_trim, bool):
+            raise ConfigError(f"episode.wear_trim = {self.wear_trim!r}; allowed: true, false")
         return self
 
 

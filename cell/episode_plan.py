@@ -36,6 +36,8 @@ class PlannedZone:
         path: The raster pass (part frame, mm).
         q: Arm joint angles per path waypoint [rad], (P, 6).
         k_factor: The region's hidden removal factor (simulator truth; not for the decision maker).
+        variants: The pass at every raster phase of the config, (phase, path, q) each; the
+            first is ``path`` and ``q`` (phase 0).
     """
 
     label: int
@@ -45,6 +47,7 @@ class PlannedZone:
     path: ZonePath
     q: np.ndarray
     k_factor: float
+    variants: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,12 @@ def _merge_small(zones: list[Zone], min_points: int, vertices: np.ndarray) -> li
     return zones
 
 
+def raster_phases(n: int) -> list[float]:
+    """``n`` raster phases 1/n of a line spacing apart, centred on 0 (each raster stays within
+    (n - 1) / 2n of a spacing of the centred one, so the zone's edges keep their coverage)."""
+    return [(j - 0.5 * (n - 1)) / n for j in range(n)]
+
+
 def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator, min_gauge_points: int = 4) -> EpisodePlan:
     """Spray, gauge and zone the part, and plan and check every zone's raster pass.
 
@@ -146,9 +155,13 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator, min
     )
     planned, q = [], Q_GUESS
     for i, (r, z) in enumerate(zones):
-        path = plan_zone(mesh, i, z.vertices, RasterConfig(margin_mm=cfg.raster_margin_mm))
-        qs = ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)
-        q = qs[-1]
-        planned.append(PlannedZone(i, r, z.vertices, z.gauge, path, qs, hidden[r.name]))
+        variants = []
+        for phase in raster_phases(cfg.raster_phases):
+            path = plan_zone(mesh, i, z.vertices, RasterConfig(margin_mm=cfg.raster_margin_mm, phase=phase))
+            qs = ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)
+            variants.append((phase, path, qs))
+        q = variants[0][2][-1]
+        _, path, qs = variants[0]
+        planned.append(PlannedZone(i, r, z.vertices, z.gauge, path, qs, hidden[r.name], tuple(variants)))
     q_home = planned[0].q[0]
     return EpisodePlan(field, planned, target, q_home, ZonePassModel(planned[0].path.spacing_mm))

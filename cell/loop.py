@@ -1,4 +1,4 @@
-"""The cell's control loop at 500 Hz: joint tracking, force loop and spindle loop on the plant."""
+"""The cell's control loop at 500 Hz: joint tracking, force loop and spindle loop through the hardware boundary."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from cell import names
+from cell.hardware.plant_backend import CONFIGURATION, TCP_POSITION, PlantBackend
 from cell.plant import CellPlant
 from cell.removal_hook import RemovalInLoop
 from controllers.force_control import ForceController, ForceGains
@@ -152,11 +153,18 @@ class LoopLog:
 
 
 class CellLoop:
-    """Runs the controllers against the plant, one control step (2 ms) per ``plant.step``."""
+    """Runs the controllers against the plant, one control step (2 ms) per backend write.
+
+    The controllers see the cell only through the hardware boundary: each claims its state
+    and command interfaces once (``assign``) from the plant's backend
+    (``cell.hardware.plant_backend.PlantBackend``, zero-copy views into MuJoCo's memory), and
+    every step is the ros2_control cycle read - update - write. The loop itself reads its
+    log from the same state interfaces.
+    """
 
     def __init__(
         self,
-        plant: CellPlant,
+        plant: CellPlant | PlantBackend,
         robot: RobotModel | None = None,
         limits: SafetyLimits | None = None,
         joint_gains: JointGains | None = None,
@@ -167,7 +175,8 @@ class CellLoop:
         """Wire the controllers to a plant.
 
         Args:
-            plant: The simulated cell.
+            plant: The simulated cell, or its backend (whose removal hook ``removal`` replaces
+                when given).
             robot: Controller model; built from the MJCF when None.
             limits: Safety limits for every command.
             joint_gains: Joint tracking gains.
@@ -175,14 +184,40 @@ class CellLoop:
             spindle_gains: Spindle-loop gains.
             removal: Removal in the loop, or None for none.
         """
-        self.plant = plant
+        if isinstance(plant, PlantBackend):
+            hw = plant
+            if removal is not None:
+                hw.removal = removal
+        else:
+            hw = PlantBackend(plant, removal)
+        self.hardware = hw
+        """The boundary the controllers talk to."""
+        self.plant = hw.plant
         self.robot = robot or controller_model()
         self.limits = limits or SafetyLimits()
-        dt = plant.dt
+        dt = hw.dt
         self.joint = JointController(self.robot, joint_gains, dt)
         self.force = ForceController(dt, self.robot.tool, force_gains, self.limits)
         self.spindle = SpindleController(dt, spindle_gains, self.limits)
-        self.removal = removal
+        for c in (self.joint, self.force, self.spindle):
+            c.assign(hw.state.view, hw.command.view)
+        view = hw.state.view
+        self._log_views = (
+            view(*CONFIGURATION[:6]),
+            view("disc/contact_force"),
+            view("actuator/position"),
+            view("spindle/velocity"),
+            view(*TCP_POSITION),
+        )
+
+    @property
+    def removal(self) -> RemovalInLoop | None:
+        """Removal in the loop (the backend's), or None."""
+        return self.hardware.removal
+
+    @removal.setter
+    def removal(self, removal: RemovalInLoop | None) -> None:
+        self.hardware.removal = removal
 
     def check_path(self, q_ref: np.ndarray, v_ref: np.ndarray) -> None:
         """Refuse a joint path too fast for the joints or leaving the workspace (SafetyLimitError).
@@ -201,6 +236,7 @@ class CellLoop:
         v_ref: np.ndarray,
         force_n: float | None = None,
         force_scale: np.ndarray | None = None,
+        spindle_scale: np.ndarray | None = None,
     ) -> LoopLog:
         """Track a sampled joint path while the force and spindle loops hold their commands.
 
@@ -211,6 +247,9 @@ class CellLoop:
                 None keeps the force loop's current command.
             force_scale: Share of the force command per step, 0-1, (N,) (ramps on the leads;
                 0 retracts the carriage); None applies the whole command throughout.
+            spindle_scale: Multiplier of the spindle speed command per step, > 0, (N,) (the
+                paper-wear trim along a pass; the trimmed speeds are checked against the
+                safety limits); None holds the command set before the run.
 
         Returns:
             The run's signals.
@@ -225,36 +264,38 @@ class CellLoop:
             if arr.shape != (len(q_ref),) or not np.all((arr >= 0.0) & (arr <= 1.0)):
                 raise ConfigError(f"force_scale must be (N,) = ({len(q_ref)},) values in [0, 1], got {arr.shape}")
             scale = arr.tolist()
+        spin = None
+        if spindle_scale is not None:
+            arr = np.asarray(spindle_scale, dtype=float)
+            if arr.shape != (len(q_ref),) or not np.all(arr > 0.0):
+                raise ConfigError(f"spindle_scale must be (N,) = ({len(q_ref)},) values > 0, got {arr.shape}")
+            rpm = self.spindle.command_rad_s * 60.0 / (2.0 * np.pi)
+            self.limits.check_spindle(rpm * float(arr.max()))
+            spin = (arr * self.spindle.command_rad_s).tolist()
         self.check_path(q_ref, v_ref)
         if force_n is not None:
             self.force.set_force(force_n)
         self.force.scale = 1.0 if scale is None else scale[0]
-        p, joint, force, spindle, removal = self.plant, self.joint, self.force, self.spindle, self.removal
+        hw, joint, force, spindle = self.hardware, self.joint, self.force, self.spindle
+        read, write, data = hw.read_slots, hw.write_slots, hw.plant.data
+        q, touch, stroke, speed, tcp_pos = self._log_views
         n = len(q_ref)
         log = np.empty((n, 6))
         tcp = np.empty((n, 3))
         q_log = np.empty((n, 6))
-        qpos, dq, f_local, rot = p.qpos, p.dq_arm, p.force_local, p.tcp_rot
-        sensor, data, touch = p.sensordata, p.data, p.touch
-        i_stroke, i_spin = p.sensor_index_stroke, p.sensor_index_spindle
         for k in range(n):
             if scale is not None:
                 force.scale = scale[k]
-            tau = joint.torque(qpos, dq, q_ref[k], v_ref[k])
-            u = force.update(f_local, (rot[2], rot[5], rot[8]), sensor[i_stroke])
-            p.step(tau, u, spindle.torque(sensor[i_spin]))
-            if removal is not None:
-                removal.observe(p)
-            log[k] = (
-                data.time,
-                force.setpoint_n,
-                force.measured_n,
-                touch[0],
-                sensor[i_stroke],
-                sensor[i_spin],
-            )
-            tcp[k] = p.tcp_pos
-            q_log[k] = qpos[:6]
+            if spin is not None:
+                spindle.command_rad_s = spin[k]
+            read()
+            joint.control(q_ref[k], v_ref[k])
+            force.control()
+            spindle.control()
+            write()
+            log[k] = (data.time, force.setpoint_n, force.measured_n, touch[0], stroke[0], speed[0])
+            tcp[k] = tcp_pos
+            q_log[k] = q
         if not (np.all(np.isfinite(log)) and np.all(np.isfinite(q_log))):
             raise FloatingPointError("the simulation produced NaN or inf")
         return LoopLog(*log.T, tcp_m=tcp, q_error_rad=np.abs(q_ref - q_log).max(axis=1))

@@ -80,13 +80,24 @@ class CellPlant:
         self.q_arm = d.qpos[qadr[0] : qadr[0] + 6]
         self.dq_arm = d.qvel[dadr[0] : dadr[0] + 6]
         self.qpos = d.qpos
+        """All joint coordinates (a view)."""
+        self.qvel = d.qvel
+        """All joint velocities (a view)."""
+        self.arm_qpos_index, self.arm_qvel_index = qadr[0], dadr[0]
         self._ctrl = d.ctrl
+        self.ctrl = d.ctrl
+        """All actuator commands, applied by the next ``advance`` (a view)."""
         arm_u = [int(m.actuator(a).id) for a in names.ARM_JOINTS]
         if arm_u != list(range(arm_u[0], arm_u[0] + 6)):
             raise ConfigError("arm motors must be contiguous in ctrl")
         self._arm_ctrl = d.ctrl[arm_u[0] : arm_u[0] + 6]
         self._fca_u = int(m.actuator(names.FORCE_ACTUATOR).id)
         self._spin_u = int(m.actuator(names.SPINDLE_ACTUATOR).id)
+        self.ctrl_index_arm, self.ctrl_index_force, self.ctrl_index_spindle = arm_u[0], self._fca_u, self._spin_u
+        """Positions in ``ctrl`` of the first arm motor, the force actuator and the spindle motor."""
+        self.qpos_index_stroke = self._stroke_q
+        self.qpos_index_spindle = int(m.jnt_qposadr[m.joint(names.SPINDLE_JOINT).id])
+        """Positions in ``qpos`` of the carriage and the disc coordinates."""
         self.stroke_range_m = tuple(float(x) for x in m.jnt_range[m.joint(names.STROKE_JOINT).id])
 
         def sensor(name: str) -> np.ndarray:
@@ -103,6 +114,9 @@ class CellPlant:
         """All sensor readings, computed at the start of the last step (a view)."""
         self.sensor_index_stroke = int(m.sensor(names.SENSOR_STROKE).adr[0])
         self.sensor_index_spindle = int(m.sensor(names.SENSOR_SPINDLE_SPEED).adr[0])
+        self.sensor_index_force = int(m.sensor(names.SENSOR_FORCE).adr[0])
+        self.sensor_index_torque = int(m.sensor(names.SENSOR_TORQUE).adr[0])
+        self.sensor_index_touch = int(m.sensor(names.SENSOR_TOUCH).adr[0])
         self._tcp = int(m.site(names.TCP_SITE).id)
         self.tcp_pos = d.site_xpos[self._tcp]
         """Tool-frame origin in the world [m] (a view)."""
@@ -188,6 +202,15 @@ class CellPlant:
         self._arm_ctrl[:] = arm_torque
         ctrl[self._fca_u] = actuator_force_n
         ctrl[self._spin_u] = spindle_torque_nm
+        self.advance()
+
+    def advance(self) -> None:
+        """Advance one control period under the commands already in ``ctrl``.
+
+        The disc's friction wrench is set from the last step's touch force and the disc
+        speed, then MuJoCo steps ``substeps`` times; the proxy plane follows the tool every
+        ``refresh_steps`` calls.
+        """
         fn = self._touch[0]
         if fn > 0.0:
             spin = self.data.qvel[self._spin_v]

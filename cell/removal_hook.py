@@ -151,10 +151,22 @@ class RemovalInLoop:
         self._apply(start, end, rot @ plane.normal, feed_dir, plane.vertex, force, omega, dt)
 
     def _apply(self, start, end, normal, feed_dir, vertex, force, omega, dt) -> None:
-        """Remove one segment through models/ and advance the paper."""
-        seg = end - start
-        seg -= (seg @ normal) * normal
-        length = float(np.sqrt(seg @ seg))
+        """Remove one segment through models/ and advance the paper.
+
+        The stroke runs along the tool's x axis (the footprint is fixed to the tool, and that
+        axis is the planned feed direction), over the travel's component along it. The
+        chord's own direction would swing with the few-micrometre sideways jitter of the
+        tracked tool (several mrad over a 0.4 mm segment), and with it the stroke frame of
+        the footprint's outer columns, 15 mm off the line: the segment integrals would then
+        no longer telescope and leave a 1-2 % pattern along each line. The sideways part of
+        the travel moves the next segment's start, not this stroke.
+        """
+        eu = feed_dir - (feed_dir @ normal) * normal
+        eu /= np.sqrt(eu @ eu)
+        length = float((end - start) @ eu)
+        if length < 0.0:  # travelling against the tool's x (a reversed lead): stroke along -x
+            eu, length = -eu, -length
+        end = start + length * eu
         rpm = abs(omega) * 60.0 / (2.0 * math.pi)
         work = self.mu * force * abs(omega) * self.disc.radius_mm * dt * 1e-6  # N mm -> kJ
         self.contact_s += dt

@@ -6,11 +6,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controllers.joint_control import InterfaceView
 from controllers.robot_model import ToolParams
 from controllers.safety import SafetyLimits
 
 GRAVITY_M_S2 = 9.81
 """Standard gravity [m/s^2] (world -z)."""
+SENSOR_FORCE = ("ft_sensor/force.x", "ft_sensor/force.y", "ft_sensor/force.z")
+"""State interfaces of the force sensor, sensor frame [N]."""
+TOOL_Z = ("tcp/rotation.xz", "tcp/rotation.yz", "tcp/rotation.zz")
+"""State interfaces of the actuator axis in the world: the tool frame's z column."""
+STROKE = "actuator/position"
+"""State interface of the stroke sensor [m]."""
+EFFORT = "actuator/effort"
+"""Command interface of the actuator's valve force [N]."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +77,29 @@ class ForceController:
         self.active = False
         self.scale = 1.0
         """Share of the command applied now, 0-1 (ramps on lead-in and lead-out); 0 retracts."""
+        self._views: tuple[np.ndarray, ...] = ()
+
+    def state_interfaces(self) -> tuple[str, ...]:
+        """Names of the state interfaces ``control`` reads: sensor force, tool axis, stroke."""
+        return (*SENSOR_FORCE, *TOOL_Z, STROKE)
+
+    def command_interfaces(self) -> tuple[str, ...]:
+        """Names of the command interfaces ``control`` writes: the valve force."""
+        return (EFFORT,)
+
+    def assign(self, state: InterfaceView, command: InterfaceView) -> None:
+        """Claim the interfaces of the hardware boundary, once.
+
+        Args:
+            state: Claims state interfaces as a view, ``state(*names)``.
+            command: Claims command interfaces as a view, ``command(*names)``.
+        """
+        self._views = (state(*SENSOR_FORCE), state(*TOOL_Z), state(STROKE), command(EFFORT))
+
+    def control(self) -> None:
+        """One control step on the assigned interfaces (see ``update``)."""
+        f, z, stroke, u = self._views
+        u[0] = self.update(f, z, stroke[0])
 
     @property
     def setpoint_n(self) -> float:

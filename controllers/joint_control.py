@@ -2,12 +2,25 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from controllers.robot_model import RobotModel
 from models.errors import ConfigError
+
+ARM_JOINTS = tuple(f"joint_{k}" for k in range(1, 7))
+"""Arm joint names at the hardware boundary, base to flange."""
+CONFIGURATION = (*(f"arm/{j}/position" for j in ARM_JOINTS), "arm/stroke/position", "arm/rotor/position")
+"""State interfaces of the robot model's configuration: arm angles, carriage, disc angle."""
+VELOCITY = tuple(f"arm/{j}/velocity" for j in ARM_JOINTS)
+"""State interfaces of the arm joint rates [rad/s]."""
+EFFORT = tuple(f"arm/{j}/effort" for j in ARM_JOINTS)
+"""Command interfaces of the arm joint torques [N m]."""
+
+InterfaceView = Callable[..., np.ndarray]
+"""``view(*names)``: claims interfaces of the hardware boundary as one numpy view."""
 
 
 @dataclass(frozen=True)
@@ -19,13 +32,16 @@ class JointGains:
         kd: Damping per joint [N m s/rad], (6,).
         ki: Integral gain per joint [N m/(rad s)], (6,): takes out the steady joint error
             that process forces (contact and friction at the disc) leave under PD.
-        integral_limit_nm: Largest torque the integral term may contribute [N m], (6,).
+        integral_limit_nm: Largest torque the integral term may contribute [N m], (6,). The
+            wrist's must hold the process load: 65 N on the pad and its friction, some 15-20 cm
+            from the wrist axes, take 10-15 N m (at a 10 N m clamp the tool sat 1.2 mm off the
+            line at 65 N).
     """
 
     kp: tuple[float, ...] = (6000.0, 6000.0, 4000.0, 1000.0, 1000.0, 600.0)
     kd: tuple[float, ...] = (150.0, 150.0, 100.0, 20.0, 20.0, 10.0)
     ki: tuple[float, ...] = (30000.0, 30000.0, 20000.0, 5000.0, 5000.0, 3000.0)
-    integral_limit_nm: tuple[float, ...] = (40.0, 40.0, 40.0, 10.0, 10.0, 10.0)
+    integral_limit_nm: tuple[float, ...] = (60.0, 60.0, 60.0, 25.0, 25.0, 25.0)
 
 
 class JointController:
@@ -58,12 +74,47 @@ class JointController:
         self._neg_limit = -self._limit
         self._integral = np.zeros(6)
         self._e = np.zeros(6)
+        self._t1, self._t2 = np.zeros(6), np.zeros(6)
+        self._q: np.ndarray | None = None
+        self._dq: np.ndarray | None = None
+        self._tau: np.ndarray | None = None
+
+    def state_interfaces(self) -> tuple[str, ...]:
+        """Names of the state interfaces ``control`` reads: the configuration, then the arm rates."""
+        return (*CONFIGURATION, *VELOCITY)
+
+    def command_interfaces(self) -> tuple[str, ...]:
+        """Names of the command interfaces ``control`` writes: the arm joint torques."""
+        return EFFORT
+
+    def assign(self, state: InterfaceView, command: InterfaceView) -> None:
+        """Claim the interfaces of the hardware boundary, once (ros2_control's ``assign_interfaces``).
+
+        Args:
+            state: Claims state interfaces as a view, ``state(*names)``.
+            command: Claims command interfaces as a view, ``command(*names)``.
+        """
+        q = state(*CONFIGURATION)
+        if q.shape != (self.robot.model.nq,):
+            raise ConfigError(f"the robot model has {self.robot.model.nq} coordinates; the boundary {q.shape[0]}")
+        self._q, self._dq, self._tau = q, state(*VELOCITY), command(*EFFORT)
 
     def reset(self) -> None:
         """Clear the integral term."""
         self._integral[:] = 0.0
 
-    def torque(self, q: np.ndarray, dq_arm: np.ndarray, q_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
+    def control(self, q_ref: np.ndarray, v_ref: np.ndarray) -> None:
+        """One control step on the assigned interfaces: read q and dq, write the torques.
+
+        Args:
+            q_ref: Reference arm angles [rad], (6,).
+            v_ref: Reference arm velocities [rad/s], (6,).
+        """
+        self.torque(self._q, self._dq, q_ref, v_ref, out=self._tau)
+
+    def torque(
+        self, q: np.ndarray, dq_arm: np.ndarray, q_ref: np.ndarray, v_ref: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """One control step.
 
         Args:
@@ -71,15 +122,17 @@ class JointController:
             dq_arm: Measured arm joint velocities [rad/s], (6,).
             q_ref: Reference arm angles [rad], (6,).
             v_ref: Reference arm velocities [rad/s], (6,).
+            out: Array the torques are written to, (6,); a new one when None.
 
         Returns:
-            Arm joint torques [N m], (6,), a new array.
+            Arm joint torques [N m], (6,): ``out`` or a new array.
         """
         e = np.subtract(q_ref, q[:6], out=self._e)
+        t1, t2 = self._t1, self._t2  # scratch: no allocation per step
         i = self._integral
-        i += self._ki_dt * e
+        i += np.multiply(self._ki_dt, e, out=t1)
         np.minimum(np.maximum(i, self._neg_i_limit, out=i), self._i_limit, out=i)
-        tau = self.robot.gravity(q)[:6] + i
-        tau += self.kp * e
-        tau += self.kd * (v_ref - dq_arm)
+        tau = np.add(self.robot.gravity(q)[:6], i, out=np.empty(6) if out is None else out)
+        tau += np.multiply(self.kp, e, out=t1)
+        tau += np.multiply(self.kd, np.subtract(v_ref, dq_arm, out=t2), out=t2)
         return np.minimum(np.maximum(tau, self._neg_limit, out=tau), self._limit, out=tau)

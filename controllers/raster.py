@@ -47,6 +47,10 @@ class RasterConfig:
             footprint width makes the removal uniform up to the zone's edge, at the cost of
             grinding that far into the surroundings (right for a zone bordered by masked or
             uncoated surface, wrong between zones of different allowance).
+        phase: Shift of every slicing plane along the cross direction, in line spacings,
+            -0.5 to 0.5. Overlapping footprints leave a ripple with the line spacing as period
+            (a few % of a pass's depth); passes whose rasters are shifted against each other
+            cancel it instead of deepening it at the same places (cell.episode picks them).
     """
 
     overlap: float = 0.58
@@ -56,6 +60,7 @@ class RasterConfig:
     clearance_mm: float = 25.0
     cross_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
     margin_mm: float = 0.0
+    phase: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("raster.overlap", self.overlap, 0.0, 0.9)
@@ -64,6 +69,7 @@ class RasterConfig:
         check_range("raster.ramp_mm", self.ramp_mm, 0.0, self.lead_mm, "mm")
         check_range("raster.clearance_mm", self.clearance_mm, 2.0, 300.0, "mm")
         check_range("raster.margin_mm", self.margin_mm, 0.0, 100.0, "mm")
+        check_range("raster.phase", self.phase, -0.5, 0.5)
 
 
 def line_spacing_mm(cfg: RasterConfig, disc: DiscGeometry | None = None) -> float:
@@ -163,7 +169,7 @@ def raster_lines(mesh: trimesh.Trimesh, zone_vertices: np.ndarray, spacing_mm: f
     proj = mesh.vertices[zone_vertices] @ cross
     lo, hi = float(proj.min()), float(proj.max())
     n_lines = max(1, int(np.ceil((hi - lo) / spacing_mm - 1e-9)))
-    offsets = 0.5 * (lo + hi) + spacing_mm * (np.arange(n_lines) - 0.5 * (n_lines - 1))
+    offsets = 0.5 * (lo + hi) + spacing_mm * (np.arange(n_lines) - 0.5 * (n_lines - 1) + cfg.phase)
     lines, ref = [], None
     for off in offsets:
         seg, faces = trimesh.intersections.mesh_plane(sub, cross, cross * off, return_faces=True)
@@ -239,8 +245,14 @@ def plan_zone(
     return ZonePath(zone, np.asarray(pts), normals, x_axes, np.asarray(kind), np.asarray(lid), spacing, tuple(snake))
 
 
-_SWAP = {KIND_APPROACH: KIND_RETRACT, KIND_RETRACT: KIND_APPROACH, KIND_LEAD_IN: KIND_LEAD_OUT,
-         KIND_LEAD_OUT: KIND_LEAD_IN, KIND_GRIND: KIND_GRIND, KIND_TRANSFER: KIND_TRANSFER}
+_SWAP = {
+    KIND_APPROACH: KIND_RETRACT,
+    KIND_RETRACT: KIND_APPROACH,
+    KIND_LEAD_IN: KIND_LEAD_OUT,
+    KIND_LEAD_OUT: KIND_LEAD_IN,
+    KIND_GRIND: KIND_GRIND,
+    KIND_TRANSFER: KIND_TRANSFER,
+}
 
 
 def reversed_path(path: ZonePath) -> ZonePath:
@@ -261,5 +273,13 @@ def reversed_path(path: ZonePath) -> ZonePath:
     kinds[0] = KIND_APPROACH
     kinds[1:] = [_SWAP[int(k)] for k in path.kinds[:0:-1]]
     # points keep their line labels (a lead's outer end is labelled with its line, clearance points -1)
-    return ZonePath(path.zone, path.points_mm[::-1].copy(), path.normals[::-1].copy(), path.x_axes[::-1].copy(),
-                    kinds, path.line[::-1].copy(), path.spacing_mm, path.lines[::-1])
+    return ZonePath(
+        path.zone,
+        path.points_mm[::-1].copy(),
+        path.normals[::-1].copy(),
+        path.x_axes[::-1].copy(),
+        kinds,
+        path.line[::-1].copy(),
+        path.spacing_mm,
+        path.lines[::-1],
+    )

@@ -5,7 +5,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from controllers.joint_control import InterfaceView
 from controllers.safety import SafetyLimits
+
+SPEED = "spindle/velocity"
+"""State interface of the disc speed sensor [rad/s]."""
+EFFORT = "spindle/effort"
+"""Command interface of the spindle motor torque [N m]."""
 
 
 @dataclass(frozen=True)
@@ -39,6 +45,29 @@ class SpindleController:
         self.limits = limits or SafetyLimits()
         self.command_rad_s = 0.0
         self._integral = 0.0
+        self._views: tuple = ()
+
+    def state_interfaces(self) -> tuple[str, ...]:
+        """Names of the state interfaces ``control`` reads: the disc speed."""
+        return (SPEED,)
+
+    def command_interfaces(self) -> tuple[str, ...]:
+        """Names of the command interfaces ``control`` writes: the motor torque."""
+        return (EFFORT,)
+
+    def assign(self, state: InterfaceView, command: InterfaceView) -> None:
+        """Claim the interfaces of the hardware boundary, once.
+
+        Args:
+            state: Claims state interfaces as a view, ``state(*names)``.
+            command: Claims command interfaces as a view, ``command(*names)``.
+        """
+        self._views = (state(SPEED), command(EFFORT))
+
+    def control(self) -> None:
+        """One control step on the assigned interfaces (see ``torque``)."""
+        speed, tau = self._views
+        tau[0] = self.torque(speed[0])
 
     def set_speed(self, spindle_rpm: float) -> None:
         """Command a spindle speed [rpm], refused outside the safety limits."""

@@ -90,3 +90,30 @@ class SandpaperState:
             self.work_kj + float(work_kj),
             self.loaded_mm3 + float(removed_mm3),
         )
+
+
+def capability_along(
+    paper: Sandpaper,
+    coating: Coating,
+    state: SandpaperState,
+    dt_s: np.ndarray,
+    work_kj: np.ndarray,
+    volume_mm3: np.ndarray,
+) -> np.ndarray:
+    """Capability the paper is predicted to have at each sample of a planned pass [-].
+
+    Args:
+        paper: Catalogue entry of the fitted paper.
+        coating: Catalogue entry of the coating.
+        state: The paper's state at the pass start.
+        dt_s: Contact time of each sample (0 off contact) [s], (N,).
+        work_kj: Abrasion work of each sample [kJ], (N,).
+        volume_mm3: Coating volume removed in each sample [mm^3], (N,).
+
+    Returns:
+        Capability at the start of every sample, (N,).
+    """
+    before = [np.concatenate([[0.0], np.cumsum(x)[:-1]]) for x in (dt_s, work_kj, volume_mm3)]
+    return capability(
+        paper, coating, state.usage_s + before[0], state.work_kj + before[1], state.loaded_mm3 + before[2]
+    )

@@ -111,6 +111,35 @@ def test_removal_in_the_loop_matches_the_models_pass_integral_within_5_percent(c
     assert hook.paper.work_kj > 0
 
 
+def test_removal_along_a_line_is_even_out_to_the_footprints_edge(convex):
+    """A steady stroke removes the same depth all along the line at every offset across it.
+
+    Each removal segment's stroke frame follows the tool's feed axis; a frame that followed the
+    jittering chord of the tracked tool left a 1-2 % pattern at 12 mm off the line.
+    """
+    plant, robot = convex
+    scene = plant.scene
+    field = ThicknessField.from_mesh(scene.mesh_mm, 5.0)
+    hook = RemovalInLoop(scene, field, k_eff=1e-4, exponent=1.0)
+    start = np.asarray(scene.config.apex_m) + np.array([-0.03, 0.0, 0.0])
+    q_ref, v_ref, q0, _ = sweep_reference(plant, robot, start, [1, 0, 0], 0.06, 0.002, 65.0, Q_GUESS)
+    plant.reset(q0)
+    loop = CellLoop(plant, robot, removal=hook)
+    loop.force.set_force(65.0)
+    loop.spindle.set_speed(600)
+    loop.run(q_ref, v_ref)
+    v = field.vertices_mm
+    p0 = scene.to_cabin_mm(start)
+    feed = scene.rotation.T @ np.array([1.0, 0.0, 0.0])
+    across = np.cross([0.0, 0.0, 1.0], feed)
+    u, w = (v - p0) @ feed, (v - p0) @ across
+    removed = 5.0 - field.thickness_mm
+    for w0 in (0.0, 6.0, 12.0):
+        line = removed[(np.abs(w - w0) < 1.1) & (u > 15.0) & (u < 45.0)]  # the vertex columns 2 mm apart
+        assert line.size >= 10 and line.min() > 0.0
+        assert line.std() / line.mean() < 0.003, f"{w0} mm across: {100 * line.std() / line.mean():.2f} %"
+
+
 def test_removal_does_not_depend_on_the_contact_penetration():
     removed = []
     for stiffness in (2.0e4, 4.0e4):  # the pad sinks in twice as far with the softer one

@@ -320,8 +320,8 @@ def test_live_update_returns_at_once_and_pushes_at_a_capped_rate(recording):
         elapsed = time.monotonic() - t0
         time.sleep(0.25)
         assert 1 <= live.pushes <= 10.0 * (elapsed + 0.25) + 2 < n
-        assert "force_n = 30" in live.status_md.content and "usage_s = 12" in live.status_md.content
-        assert "| 1 |" in live.zones_md.content
+        assert "force_n = 30" in live.status_text and "usage_s = 12" in live.status_text  # as the push process shows
+        assert "| 1 |" in live.zones_text
         live.update(q=np.zeros(5))  # a bad state stops the pusher; the next update says why
         time.sleep(0.3)
         with pytest.raises(ConfigError, match="the live view stopped on a bad state: expected 6 finite joint angles"):

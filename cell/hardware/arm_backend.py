@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import operator
 import socket
 import time
 from collections.abc import Mapping
-
-import numpy as np
 
 from cell.hardware import joint_stream as gjs
 from cell.hardware.interface import (
@@ -45,6 +44,7 @@ class JointStreamBackend(HardwareBackend):
         self._connected = False
         self._q_names = [f"arm/{j}/position" for j in joint_names()]
         self._qd_names = [f"arm/{j}/velocity" for j in joint_names()]
+        self._q_of, self._qd_of = operator.itemgetter(*self._q_names), operator.itemgetter(*self._qd_names)
         self.stats = {"sent": 0, "received": 0, "stale_dropped": 0, "malformed": 0}
         self.last_rtt_s = float("nan")
 
@@ -74,7 +74,7 @@ class JointStreamBackend(HardwareBackend):
 
     def read(self, state: dict[str, float], now_s: float) -> None:
         newest: gjs.JointState | None = None
-        sock = self._sock
+        sock, stats = self._sock, self.stats
         while sock is not None:
             try:
                 data = sock.recv(512)
@@ -86,15 +86,17 @@ class JointStreamBackend(HardwareBackend):
             try:
                 msg = gjs.unpack_state(data)
             except HardwareError:
-                self.stats["malformed"] += 1
+                stats["malformed"] += 1
                 continue
-            self.stats["received"] += 1
+            stats["received"] += 1
             if gjs.seq_newer(msg.echo_seq, self._last_echo) and (
                 newest is None or gjs.seq_newer(msg.echo_seq, newest.echo_seq)
             ):
                 newest = msg
+                if msg.echo_seq == self._seq:
+                    break  # answers the latest command: nothing newer can be queued
             else:
-                self.stats["stale_dropped"] += 1
+                stats["stale_dropped"] += 1
         state["arm/fresh"] = 0.0
         if newest is not None and ((self._seq - newest.echo_seq) & 0xFFFFFFFF) > 1:
             self.stats["stale_dropped"] += 1  # answers a command older than the last two
@@ -103,10 +105,8 @@ class JointStreamBackend(HardwareBackend):
         if newest is not None:
             self._connected = True
             self._last_echo = newest.echo_seq
-            for name, v in zip(self._q_names, newest.q):
-                state[name] = v
-            for name, v in zip(self._qd_names, newest.qd):
-                state[name] = v
+            state.update(zip(self._q_names, newest.q))
+            state.update(zip(self._qd_names, newest.qd))
             state["arm/status"] = float(newest.status)
             state["arm/fault"] = 1.0 if newest.status & gjs.STATUS_FAULT else 0.0
             state["arm/fresh"] = 1.0
@@ -117,10 +117,10 @@ class JointStreamBackend(HardwareBackend):
         if self._sock is None:
             raise HardwareError("the GJS1 link is not open; call connect() first")
         self._seq = (self._seq + 1) & 0xFFFFFFFF
-        q = np.fromiter((command[n] for n in self._q_names), float, len(self._q_names))
-        qd = np.fromiter((command[n] for n in self._qd_names), float, len(self._qd_names))
         flags = gjs.FLAG_ENABLE if command["arm/enable"] >= 0.5 else 0
-        data = gjs.pack_command(flags, self._seq, time.monotonic_ns(), self.period_us, q, qd)
+        data = gjs.pack_command(
+            flags, self._seq, time.monotonic_ns(), self.period_us, self._q_of(command), self._qd_of(command)
+        )
         try:
             self._sock.send(data)
             self.stats["sent"] += 1

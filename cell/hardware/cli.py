@@ -74,6 +74,12 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--rt-priority", type=int, default=0, help="run the loop under SCHED_FIFO at this priority (1-99); 0: normal"
     )
+    p.add_argument(
+        "--emulator-rt-priority",
+        type=int,
+        default=0,
+        help="run the emulators under SCHED_FIFO at this priority (1-99; they stand for devices on their own CPUs)",
+    )
     p.add_argument("--out", type=Path, default=None, help="output folder (runs/dry-run-<time>)")
     p.add_argument(
         "--trajectory", type=Path, default=None, help=".npz with q (N, 6) [rad] and dt_s; default: synthetic raster"
@@ -181,6 +187,7 @@ def run_cli(args: argparse.Namespace) -> int:
                 args.modbus_transport,
                 arm,
                 _print_emulators,
+                emulator_rt_priority=args.emulator_rt_priority,
             )
     except GrindcellError as exc:
         print(f"\ndry-run failed: {exc}", file=sys.stderr)

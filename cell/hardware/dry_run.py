@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import time
@@ -76,12 +77,17 @@ def _qvec(state) -> np.ndarray:
     return np.fromiter((state[n] for n in Q_NAMES), float, 6)
 
 
-def _arm_cmd(q: np.ndarray, qd: np.ndarray, enable: float) -> dict[str, float]:
-    cmd = {"arm/enable": enable}
-    for i in range(6):
-        cmd[Q_NAMES[i]] = float(q[i])
-        cmd[QD_NAMES[i]] = float(qd[i])
+def _arm_cmd(q, qd, enable: float) -> dict[str, float]:
+    """Arm command map from joint references ``q`` [rad] and feed-forward ``qd`` [rad/s] (lists)."""
+    cmd = dict(zip(Q_NAMES, q))
+    cmd.update(zip(QD_NAMES, qd))
+    cmd["arm/enable"] = enable
     return cmd
+
+
+def _rows(a: np.ndarray) -> list:
+    """Rows of ``a`` as Python floats: per-cycle reads then cost no numpy call."""
+    return np.asarray(a, dtype=float).tolist()
 
 
 def run_dry_run(
@@ -128,9 +134,23 @@ def run_dry_run(
     finish_t = 0.0
     misses = skipped = 0
     status, error = "running", ""
-    q_last = np.zeros(6)
+    # the trajectory as per-cycle Python floats, converted once (feed-forward: forward difference)
+    q_rows = _rows(traj.q)
+    qd_rows = _rows(np.vstack([np.diff(traj.q, axis=0) / period, np.zeros((1, 6))]))
+    rpm_rows, force_rows = _rows(traj.spindle_rpm), _rows(traj.force_n)
+    zeros, n_traj = [0.0] * 6, len(traj)
+    fresh_names = [f"{d}/fresh" for d in devices]
+    sent: dict[str, float] = {}
     old_switch = sys.getswitchinterval()
     sys.setswitchinterval(config.switch_interval_s)
+    # The cyclic garbage collector is paused for the loop: its passes stop the loop for
+    # milliseconds (a full one over the heap for tens of them), while the loop's per-cycle
+    # objects (command maps, floats) hold no cycles and are freed by reference counting.
+    # What exists now is frozen out of later passes; the collector resumes after the loop.
+    gc_was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
     scheduling, previous_policy = _enter_realtime(config.rt_priority)
     t0 = time.monotonic()
     next_t, next_progress, cycle = t0, t0 + 1.0, 0
@@ -142,11 +162,10 @@ def run_dry_run(
             start = time.monotonic()
             state = hw.read(start)
             if phase == "handshake":
-                seen.update(d for d in devices if state[f"{d}/fresh"] >= 0.5)
+                seen.update(d for d, f in zip(devices, fresh_names) if state[f] >= 0.5)
                 if len(seen) == len(devices):
                     phase, idx = "approach", 0
-                    path_q = approach(_qvec(state), traj.q[0], period, limits.qd_max_rad_s)
-                    q_last = _qvec(state)
+                    path_q = _rows(approach(_qvec(state), traj.q[0], period, limits.qd_max_rad_s))
                 elif start - t0 > config.handshake_timeout_s:
                     missing = ", ".join(d for d in devices if d not in seen)
                     raise HardwareError(
@@ -156,32 +175,28 @@ def run_dry_run(
                 trip = wd.update(state, cycle, start)
                 if trip is not None and phase != "safe_stop":
                     phase = "safe_stop"
-                    stop.start(q_last, _qvec(state), traj.normal[min(idx, len(traj) - 1)], start)
+                    q_last = np.array([sent[n] for n in Q_NAMES])  # the last reference sent
+                    stop.start(q_last, _qvec(state), traj.normal[min(idx, n_traj - 1)], start)
             cycle_phase = phase
-            if phase == "handshake":
-                cmd = _arm_cmd(np.zeros(6), np.zeros(6), 0.0) | PROCESS_OFF
+            if phase == "run":
+                cmd = _arm_cmd(q_rows[idx], qd_rows[idx], 1.0)
+                cmd["spindle/enable"] = 1.0
+                cmd["spindle/speed"] = rpm_rows[idx]
+                cmd["actuator/enable"] = 1.0
+                cmd["actuator/force"] = force_rows[idx]
+                idx += 1
+                if idx == n_traj:
+                    phase, finish_t = "finish", start
+            elif phase == "handshake":
+                cmd = _arm_cmd(zeros, zeros, 0.0) | PROCESS_OFF
             elif phase == "approach":
-                cmd = _arm_cmd(path_q[idx], np.zeros(6), 1.0) | PROCESS_OFF
+                cmd = _arm_cmd(path_q[idx], zeros, 1.0) | PROCESS_OFF
                 idx += 1
                 if idx == len(path_q):
                     phase, idx = "run", 0
-            elif phase == "run":
-                nxt = traj.q[min(idx + 1, len(traj) - 1)]
-                cmd = _arm_cmd(traj.q[idx], (nxt - traj.q[idx]) / period, 1.0)
-                cmd.update(
-                    {
-                        "spindle/enable": 1.0,
-                        "spindle/speed": float(traj.spindle_rpm[idx]),
-                        "actuator/enable": 1.0,
-                        "actuator/force": float(traj.force_n[idx]),
-                    }
-                )
-                idx += 1
-                if idx == len(traj):
-                    phase, finish_t = "finish", start
             elif phase == "finish":
                 spinning = abs(state["spindle/speed"]) > limits.spindle_stopped_rpm
-                cmd = _arm_cmd(traj.q[-1], np.zeros(6), 1.0) | PROCESS_OFF
+                cmd = _arm_cmd(q_rows[-1], zeros, 1.0) | PROCESS_OFF
                 cmd["spindle/enable"] = 1.0 if spinning else 0.0  # the drive ramps down while enabled
                 if not spinning or start - finish_t > config.finish_timeout_s:
                     status = "completed"
@@ -193,7 +208,6 @@ def run_dry_run(
             log.append(start - t0, start, PHASES[cycle_phase], state, cmd, sent)
             hw.send(sent, start)  # last: it wakes the I/O threads
             end = time.monotonic()
-            q_last = np.fromiter((sent[n] for n in Q_NAMES), float, 6)
             log.set_work(end - start)
             next_t += period
             if end > next_t:
@@ -203,7 +217,7 @@ def run_dry_run(
                     skipped += 1
             if progress is not None and end >= next_progress:
                 next_progress += 1.0
-                done = {"handshake": 0.0, "approach": 0.0, "run": idx / len(traj)}.get(phase, 1.0)
+                done = {"handshake": 0.0, "approach": 0.0, "run": idx / n_traj}.get(phase, 1.0)
                 progress(done, phase)
             if status != "running":
                 break
@@ -212,6 +226,9 @@ def run_dry_run(
         status, error = "error", f"{type(exc).__name__}: {exc}"
         raise
     finally:
+        if gc_was_enabled:
+            gc.enable()
+        gc.unfreeze()
         sys.setswitchinterval(old_switch)
         _leave_realtime(previous_policy)
         report = build_report(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import operator
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -48,6 +49,8 @@ class HilLog:
         self.state_specs, self.command_specs = tuple(state_specs), tuple(command_specs)
         self.state_names = [s.name for s in self.state_specs]
         self.command_names = [s.name for s in self.command_specs]
+        self._state_row = operator.itemgetter(*self.state_names)
+        self._command_row = operator.itemgetter(*self.command_names)
         self.n = 0
         self._alloc(capacity)
 
@@ -81,9 +84,12 @@ class HilLog:
             self._alloc(2 * self.n)
         i, c = self.n, self.cols
         c["t_s"][i], c["t_mono_s"][i], c["phase"][i] = t_s, t_mono_s, phase
-        c["state"][i] = [state[n] for n in self.state_names]
-        c["requested"][i] = [requested.get(n, np.nan) for n in self.command_names]
-        c["sent"][i] = [sent[n] for n in self.command_names]
+        c["state"][i] = self._state_row(state)
+        try:
+            c["requested"][i] = self._command_row(requested)
+        except KeyError:  # a partial request: the missing interfaces kept their last value
+            c["requested"][i] = [requested.get(n, np.nan) for n in self.command_names]
+        c["sent"][i] = self._command_row(sent)
         self.n += 1
 
     def set_work(self, work_s: float) -> None:

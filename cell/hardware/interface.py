@@ -192,7 +192,12 @@ class HardwareInterface:
     """The boundary controllers talk to: ``read()`` the state, ``write()`` commands.
 
     Every command goes through the safety supervisor before it reaches a backend, so a
-    value outside the cell's limits can never be sent on the wire.
+    value outside the cell's limits can never be sent on the wire. This is the set-point
+    level of the cell (joint references, force set-point, spindle speed, enables), where the
+    network devices close their own loops. One level down, a backend may also export its
+    interfaces as zero-copy slots (``cell.hardware.slots``): the MuJoCo plant does
+    (``cell.hardware.plant_backend``), and the cell's joint, force and spindle controllers
+    run against those in ``cell.loop.CellLoop`` and in the MuJoCo twin of the arm emulator.
     """
 
     def __init__(self, backend: HardwareBackend, supervisor: CommandFilter):
@@ -228,10 +233,12 @@ class HardwareInterface:
             cycle: Index of the control cycle.
             now_s: Monotonic time of the cycle [s].
         """
-        unknown = set(command) - self._command_names
-        if unknown:
-            raise unknown_name("command interface", sorted(unknown)[0], self._command_names)
-        return self.supervisor.check({**self.last_command, **command}, self.state, cycle, now_s)
+        if not self._command_names.issuperset(command):
+            unknown = sorted(set(command) - self._command_names)
+            raise unknown_name("command interface", unknown[0], self._command_names)
+        full = self.last_command.copy()
+        full.update(command)
+        return self.supervisor.check(full, self.state, cycle, now_s)
 
     def send(self, sent: Mapping[str, float], now_s: float) -> None:
         """Send a command map returned by ``check`` to the backends.
@@ -244,7 +251,7 @@ class HardwareInterface:
             self.backend.write(sent, now_s)
         except OSError as exc:
             raise HardwareError(f"write failed on the hardware link: {exc}") from exc
-        self.last_command = dict(sent)
+        self.last_command = sent.copy() if isinstance(sent, dict) else dict(sent)
 
     def write(self, command: Mapping[str, float], cycle: int, now_s: float) -> dict[str, float]:
         """Check ``command`` with the supervisor and send what it lets through.

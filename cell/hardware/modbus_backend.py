@@ -56,6 +56,12 @@ class ModbusDeviceBackend(HardwareBackend):
         self._echo = device_map.state_register("sequence_echo")
         self._status = device_map.state_register("status_word")
         self._seq = 0
+        # per-cycle decoding without building dicts: (interface, register, word index)
+        at = {r.name: i for i, r in enumerate(device_map.state)}
+        self._decoders = [(r.interface, r, at[r.name]) for r in self._state_regs]
+        self._echo_at, self._status_at, self._n_state = at[self._echo.name], at[self._status.name], len(at)
+        self._key_fault, self._key_fresh = f"{component}/fault", f"{component}/fresh"
+        self._key_connected, self._key_enable = f"{component}/connected", f"{component}/enable"
 
     @property
     def stats(self) -> dict[str, int]:
@@ -85,22 +91,22 @@ class ModbusDeviceBackend(HardwareBackend):
 
     def read(self, state: dict[str, float], now_s: float) -> None:
         words = self.link.poll()
-        c = self.name
         fresh = False
         if words is not None:
-            values = self.map.decode_state(words)
-            fresh = int(values["sequence_echo"]) == self._seq
-            for r in self._state_regs:
-                state[r.interface] = values[r.name]
-            status = int(values["status_word"])
-            state[f"{c}/fault"] = 1.0 if status & self._fault_mask else 0.0
-        state[f"{c}/fresh"] = 1.0 if fresh else 0.0
-        state[f"{c}/connected"] = 1.0 if self.link.connected else 0.0
+            if len(words) != self._n_state:
+                self.map.decode_state(words)  # raises, naming the sizes
+            fresh = int(self._echo.decode(words[self._echo_at])) == self._seq
+            for name, reg, at in self._decoders:
+                state[name] = reg.decode(words[at])
+            status = int(self._status.decode(words[self._status_at]))
+            state[self._key_fault] = 1.0 if status & self._fault_mask else 0.0
+        state[self._key_fresh] = 1.0 if fresh else 0.0
+        state[self._key_connected] = 1.0 if self.link.connected else 0.0
 
     def write(self, command: Mapping[str, float], now_s: float) -> None:
         seq = (self._seq + 1) & 0xFFFF
         values = {
-            "control_word": 1.0 if command[f"{self.name}/enable"] >= 0.5 else 0.0,
+            "control_word": 1.0 if command[self._key_enable] >= 0.5 else 0.0,
             self._setpoint.name: command[self._setpoint.interface],
             "sequence": float(seq),
         }

@@ -49,6 +49,14 @@ class InlineModbusLink:
         self.in_flight_since: float | None = None
         self._rx = b""
         self.stats = {"requests": 0, "replies": 0, "errors": 0, "abandoned": 0}
+        m = device_map
+        self._request = ReadWriteMultipleRegistersRequest(
+            read_address=m.read_address,
+            read_count=len(m.state),
+            write_address=m.write_address,
+            write_registers=[0] * len(m.command),
+            dev_id=m.device_id,
+        )
 
     def connect(self) -> None:
         """Open the TCP connection (blocking, 1 s), then switch to non-blocking."""
@@ -76,15 +84,10 @@ class InlineModbusLink:
                 return False
             self.stats["abandoned"] += 1
         self.tid = self.tid % 0xFFFF + 1
-        m = self.map
-        req = ReadWriteMultipleRegistersRequest(
-            read_address=m.read_address,
-            read_count=len(m.state),
-            write_address=m.write_address,
-            write_registers=words,
-            dev_id=m.device_id,
-            transaction_id=self.tid,
-        )
+        req = self._request  # one request object, reused: the block's size never changes
+        if len(words) != req.write_count:
+            raise HardwareError(f"{self.map.name} command block is {req.write_count} registers; got {len(words)}")
+        req.write_registers, req.transaction_id = words, self.tid
         frame = self.framer.buildFrame(req)
         try:
             sent = self.sock.send(frame)
@@ -102,11 +105,15 @@ class InlineModbusLink:
 
     def poll(self) -> list[int] | None:
         """Return the state block of the reply to the request in flight, if it arrived."""
-        if self.sock is None:
+        sock = self.sock
+        if sock is None:
             return None
+        # One recv normally holds the whole reply (one request in flight, a 20-odd byte
+        # frame); read again only while the reply to the request in flight is incomplete.
+        latest = None
         while True:
             try:
-                data = self.sock.recv(4096)
+                data = sock.recv(4096)
             except BlockingIOError:
                 break
             except OSError:
@@ -116,7 +123,14 @@ class InlineModbusLink:
                 self.connected = False
                 break
             self._rx += data
-        latest = None
+            got, latest = self._parse(latest)
+            if got:
+                break
+        return latest
+
+    def _parse(self, latest: list[int] | None) -> tuple[bool, list[int] | None]:
+        """Take the complete frames from the receive buffer; True once the awaited reply came."""
+        got = False
         while self._rx:
             used, pdu = self.framer.handleFrame(self._rx, 0, 0)
             self._rx = self._rx[used:]
@@ -124,13 +138,13 @@ class InlineModbusLink:
                 break
             if pdu.transaction_id != self.tid:
                 continue  # reply to an abandoned request
-            self.in_flight_since = None
+            self.in_flight_since, got = None, True
             if pdu.isError() or len(pdu.registers) != len(self.map.state):
                 self.stats["errors"] += 1
                 continue
             self.stats["replies"] += 1
             latest = list(pdu.registers)
-        return latest
+        return got, latest
 
 
 class ThreadModbusLink:

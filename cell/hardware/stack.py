@@ -91,6 +91,7 @@ def dry_run_on_emulators(
     modbus_transport: str = "inline",
     arm: ToolKinematics | None = None,
     on_start=None,
+    emulator_rt_priority: int = 0,
 ) -> DryRunReport:
     """Start the three emulators on loopback, dry-run ``traj`` against them, stop them.
 
@@ -107,13 +108,15 @@ def dry_run_on_emulators(
         modbus_transport: ``inline`` or ``thread``.
         arm: Kinematics of the supervisor and the safe stop; the controller's model when None.
         on_start: Called with the running ``EmulatorSet`` before the run (e.g. to print ports).
+        emulator_rt_priority: SCHED_FIFO priority of the emulator processes (0: normal), see
+            ``EmulatorSet``.
     """
     config = config or DryRunConfig()
     period = 1.0 / config.rate_hz
     extra = dict(extra or {})
     if "--q0" not in extra.get("arm", ()):  # the emulated arm starts where the trajectory does
         extra["arm"] = (*extra.get("arm", ()), "--q0", ",".join(repr(float(v)) for v in traj.q[0]))
-    with EmulatorSet(extra) as emus:
+    with EmulatorSet(extra, emulator_rt_priority) as emus:
         if on_start is not None:
             on_start(emus)
         ep = Endpoints(*(("127.0.0.1", emus[d].port) for d in ("arm", "spindle", "actuator")))

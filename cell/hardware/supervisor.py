@@ -80,8 +80,14 @@ class SafetySupervisor:
         self.events: list[SupervisorEvent] = []
         self._q_names = [f"arm/{j}/position" for j in joint_names()]
         self._qd_names = [f"arm/{j}/velocity" for j in joint_names()]
-        self._q_prev: np.ndarray | None = None
+        self._q_prev: list[float] | None = None
         self._arm_was_enabled = False
+        # the same limits as plain floats, for the per-cycle checks
+        self._q_lo, self._q_hi = self.q_min.tolist(), self.q_max.tolist()
+        self._qd_lim = self.qd_max.tolist()
+        self._step_max = (self.qd_max * period_s).tolist()
+        self._box_min, self._box_max = self.box_min.tolist(), self.box_max.tolist()
+        self._shoulder = self.shoulder.tolist()
 
     def _event(self, cycle, t_s, interface, action, requested, sent, reason) -> None:
         self.events.append(SupervisorEvent(cycle, t_s, interface, action, float(requested), float(sent), reason))
@@ -107,6 +113,9 @@ class SafetySupervisor:
     ) -> dict[str, float]:
         """Return ``command`` with every value inside the limits, recording each change.
 
+        Per-cycle work is plain float arithmetic on the 6 joints (no small numpy arrays, which
+        cost more in call overhead than they save at this size), plus one forward kinematics.
+
         Args:
             command: Full command map by interface name.
             state: Latest state map (the measured q is sent while the arm is disabled).
@@ -118,43 +127,51 @@ class SafetySupervisor:
         """
         lim = self.limits
         out = dict(command)
+        isfinite = math.isfinite
         for flag in ("arm/enable", "spindle/enable", "actuator/enable"):
             v = out.get(flag, 0.0)
-            out[flag] = 1.0 if (math.isfinite(v) and v >= 0.5) else 0.0
+            out[flag] = 1.0 if (isfinite(v) and v >= 0.5) else 0.0
         self._process(out, "actuator/force", out["actuator/enable"] > 0, lim.force_min_n, lim.force_max_n, cycle, t_s)
         self._process(out, "spindle/speed", out["spindle/enable"] > 0, 0.0, lim.spindle_max_rpm, cycle, t_s)
-        q = np.fromiter((out[n] for n in self._q_names), float, 6)
-        qd = np.fromiter((out[n] for n in self._qd_names), float, 6)
-        measured = np.fromiter((state.get(n, 0.0) for n in self._q_names), float, 6)
+        get = state.get
+        measured = [float(get(n, 0.0)) for n in self._q_names]
         if self._q_prev is None or not self._arm_was_enabled:
             self._q_prev = measured  # speed limit relative to where a re-enabled arm stands
-        self._arm_was_enabled = out["arm/enable"] > 0.0
-        if out["arm/enable"] == 0.0:
-            q, qd = measured, np.zeros(6)
+        enabled = out["arm/enable"] > 0.0
+        self._arm_was_enabled = enabled
+        if not enabled:
+            q, qd = measured, [0.0] * 6
         else:
+            q = [float(out[n]) for n in self._q_names]
+            qd = [float(out[n]) for n in self._qd_names]
             q, qd = self._check_joints(q, qd, cycle, t_s)
         self._q_prev = q
-        for i in range(6):
-            out[self._q_names[i]] = float(q[i])
-            out[self._qd_names[i]] = float(qd[i])
+        for name, v in zip(self._q_names, q):
+            out[name] = v
+        for name, v in zip(self._qd_names, qd):
+            out[name] = v
         return out
 
-    def _check_joints(self, q, qd, cycle, t_s) -> tuple[np.ndarray, np.ndarray]:
+    def _check_joints(self, q: list[float], qd: list[float], cycle, t_s) -> tuple[list[float], list[float]]:
         prev = self._q_prev
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        isfinite = math.isfinite
+        if not (all(map(isfinite, q)) and all(map(isfinite, qd))):
             self._event(cycle, t_s, "arm/joints", "reject", float("nan"), 0.0, "not finite")
-            return prev.copy(), np.zeros(6)
-        over = (q < self.q_min) | (q > self.q_max)
-        if np.any(over):
-            i = int(np.argmax(over))
+            return list(prev), [0.0] * 6
+        lo, hi = self._q_lo, self._q_hi
+        over = [i for i in range(6) if q[i] < lo[i] or q[i] > hi[i]]
+        if over:
+            i = over[0]
             req = q[i]
-            q = np.clip(q, self.q_min, self.q_max)
+            q = [min(max(v, a), b) for v, a, b in zip(q, lo, hi)]
             self._event(cycle, t_s, self._q_names[i], "clamp", req, q[i], "joint limit")
-        step_max = self.qd_max * self.period_s
-        step = q - prev
-        if np.any(np.abs(step) > step_max * (1 + 1e-9)):
-            i = int(np.argmax(np.abs(step) / step_max))
-            q = prev + np.clip(step, -step_max, step_max)
+        step_max = self._step_max
+        step = [a - b for a, b in zip(q, prev)]
+        ratio = [abs(d) / m for d, m in zip(step, step_max)]
+        worst = max(ratio)
+        if worst > 1 + 1e-9:
+            i = ratio.index(worst)
+            q = [b + min(max(d, -m), m) for b, d, m in zip(prev, step, step_max)]
             self._event(
                 cycle,
                 t_s,
@@ -164,29 +181,36 @@ class SafetySupervisor:
                 (q[i] - prev[i]) / self.period_s,
                 "joint speed limit",
             )
-        if np.any(np.abs(qd) > self.qd_max):
-            i = int(np.argmax(np.abs(qd) / self.qd_max))
+        qd_max = self._qd_lim
+        ratio = [abs(v) / m for v, m in zip(qd, qd_max)]
+        worst = max(ratio)
+        if worst > 1.0:
+            i = ratio.index(worst)
             req = qd[i]
-            qd = np.clip(qd, -self.qd_max, self.qd_max)
+            qd = [min(max(v, -m), m) for v, m in zip(qd, qd_max)]
             self._event(cycle, t_s, self._qd_names[i], "clamp", req, qd[i], "feed-forward limit")
-        p = self.tool_position(q)
-        if np.any(p < self.box_min) or np.any(p > self.box_max):
-            axis = int(np.argmax(np.maximum(self.box_min - p, p - self.box_max)))
+        x, y, z = (float(c) for c in self.tool_position(np.array(q)))
+        bmin, bmax = self._box_min, self._box_max
+        if not (bmin[0] <= x <= bmax[0] and bmin[1] <= y <= bmax[1] and bmin[2] <= z <= bmax[2]):
+            p = (x, y, z)
+            excess = [max(a - v, v - b) for v, a, b in zip(p, bmin, bmax)]
+            axis = excess.index(max(excess))
             self._event(
                 cycle,
                 t_s,
                 "arm/joints",
                 "reject",
-                float(p[axis]),
+                p[axis],
                 float("nan"),
                 f"tool leaves the workspace box on axis {'xyz'[axis]}",
             )
-            return prev.copy(), np.zeros(6)
-        reach = float(np.linalg.norm(p - self.shoulder))
+            return list(prev), [0.0] * 6
+        sx, sy, sz = self._shoulder
+        reach = math.sqrt((x - sx) ** 2 + (y - sy) ** 2 + (z - sz) ** 2)
         if not self.reach[0] <= reach <= self.reach[1]:
-            lo, hi = self.reach
+            lo_r, hi_r = self.reach
             self._event(
-                cycle, t_s, "arm/joints", "reject", reach, float("nan"), f"tool outside the reach {lo:g}-{hi:g} m"
+                cycle, t_s, "arm/joints", "reject", reach, float("nan"), f"tool outside the reach {lo_r:g}-{hi_r:g} m"
             )
-            return prev.copy(), np.zeros(6)
+            return list(prev), [0.0] * 6
         return q, qd

@@ -55,6 +55,7 @@ class Watchdog:
         self.devices, self.stall_cycles = devices, stall_cycles
         self.missed = dict.fromkeys(devices, 0)
         self._active = dict.fromkeys(devices, "")
+        self._keys = [(d, f"{d}/fresh", f"{d}/connected", f"{d}/fault", f"{d}/status") for d in devices]
         self.events: list[WatchdogEvent] = []
         self.trip: WatchdogEvent | None = None
 
@@ -67,28 +68,29 @@ class Watchdog:
             t_s: Cycle time [s].
         """
         new_trip = None
-        for d in self.devices:
-            if state.get(f"{d}/fresh", 0.0) >= 0.5:
-                if self.missed[d]:
-                    self._log(cycle, t_s, d, "recovered", self.missed[d], "readback resumed")
-                self.missed[d] = 0
+        get, missed, active = state.get, self.missed, self._active
+        for d, fresh, connected, fault, status in self._keys:
+            if get(fresh, 0.0) >= 0.5:
+                if missed[d]:
+                    self._log(cycle, t_s, d, "recovered", missed[d], "readback resumed")
+                missed[d] = 0
             else:
-                self.missed[d] += 1
-                if self.missed[d] == 1:
+                missed[d] += 1
+                if missed[d] == 1:
                     self._log(cycle, t_s, d, "late", 1, "no fresh readback this cycle")
             kind, detail = "", ""
-            if state.get(f"{d}/connected", 0.0) < 0.5:
+            if get(connected, 0.0) < 0.5:
                 kind, detail = "comm_lost", "link to the device is down"
-            elif state.get(f"{d}/fault", 0.0) >= 0.5:
-                status = int(state.get(f"{d}/status", 0.0))
-                kind, detail = "fault", f"device reports a fault (status word {status:#06x})"
-            elif self.missed[d] > self.stall_cycles:
-                kind, detail = "stall", f"no fresh readback for {self.missed[d]} cycles"
-            if kind and self._active[d] != kind:
-                ev = self._log(cycle, t_s, d, kind, self.missed[d], detail)
+            elif get(fault, 0.0) >= 0.5:
+                word = int(get(status, 0.0))
+                kind, detail = "fault", f"device reports a fault (status word {word:#06x})"
+            elif missed[d] > self.stall_cycles:
+                kind, detail = "stall", f"no fresh readback for {missed[d]} cycles"
+            if kind and active[d] != kind:
+                ev = self._log(cycle, t_s, d, kind, missed[d], detail)
                 if self.trip is None:
                     self.trip = new_trip = ev
-            self._active[d] = kind
+            active[d] = kind
         return new_trip
 
     def _log(self, cycle, t_s, device, kind, missed, detail) -> WatchdogEvent:

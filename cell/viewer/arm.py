@@ -42,6 +42,14 @@ def geom_mesh(model: mujoco.MjModel, g: int) -> trimesh.Trimesh | None:
     return None
 
 
+def joint_angles(q) -> np.ndarray:
+    """The six arm joint angles as a float array, (6,) [rad]; a ConfigError unless there are six finite ones."""
+    q = np.asarray(q, dtype=float).ravel()
+    if q.shape != (6,) or not np.all(np.isfinite(q)):
+        raise ConfigError(f"expected 6 finite joint angles [rad]; got {q!r}")
+    return q
+
+
 class ArmDrawing:
     """Every drawable geom of the cell model as a viser mesh, re-posed from joint angles.
 
@@ -97,10 +105,7 @@ class ArmDrawing:
             q: The six arm joint angles, base to wrist 3 [rad].
             stroke_m: Force-actuator carriage stroke [m] (0 = retracted).
         """
-        q = np.asarray(q, dtype=float).ravel()
-        if q.shape != (6,) or not np.all(np.isfinite(q)):
-            raise ConfigError(f"expected 6 finite joint angles [rad]; got {q!r}")
-        self.data.qpos[self._qadr] = q
+        self.data.qpos[self._qadr] = joint_angles(q)
         self.data.qpos[self._stroke_adr] = float(stroke_m)
         mujoco.mj_kinematics(self.model, self.data)
         with self.server.atomic():

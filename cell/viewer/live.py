@@ -1,8 +1,9 @@
-"""Live view of a running episode: ``update`` hands over the state, a thread pushes it at a capped rate."""
+"""Live view of a running episode: ``update`` hands over the state, a separate process pushes it."""
 
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
 import threading
 import time
 from collections.abc import Mapping
@@ -10,12 +11,19 @@ from collections.abc import Mapping
 import numpy as np
 
 from cell.scene import CellScene
-from cell.viewer.server import DEFAULT_HOST, DEFAULT_PORT, CellViewer
-from models.errors import ConfigError, check_range
+from cell.viewer.arm import joint_angles
+from cell.viewer.live_push import Frame, serve
+from cell.viewer.server import DEFAULT_HOST, DEFAULT_PORT, check_thickness
+from models.errors import ConfigError, GrindcellError, check_range
 from models.process import BAND_MM
 
-DEFAULT_RATE_HZ = 10.0
-"""Pushes per second to the browser by default (arm, heatmap and panel together)."""
+DEFAULT_RATE_HZ = 12.0
+"""Pushes per second to the browser by default (arm, heatmap and panel together): above the 10
+the view must keep up, so that a late or skipped frame does not take it below."""
+START_TIMEOUT_S = 120.0
+"""Longest wait for the push process to import, build the scene and listen [s]."""
+STOP_TIMEOUT_S = 10.0
+"""Longest wait for the push process to show the last frame and stop [s]."""
 
 
 def _fields(obj) -> dict:
@@ -35,17 +43,36 @@ def _format(values: dict) -> str:
     return " · ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in values.items())
 
 
+def status_markdown(s: dict) -> str:
+    """The Live panel's text for a snapshot of the slots: time, process parameters, sandpaper state."""
+    t = s["time_s"]
+    lines = [f"**t = {t:.1f} s**" if t is not None else "**t = ?**"]
+    if s["process"] is not None:
+        lines.append("process: " + _format(_fields(s["process"])))
+    if s["paper"] is not None:
+        lines.append("sandpaper: " + _format(_fields(s["paper"])))
+    return "  \n".join(lines)
+
+
 class LiveViewer:
     """The viewer the episode runner feeds while it simulates.
 
     ``update`` only stores references to the newest state and returns (about 0.25 us), so
-    it may be called every control step; a daemon thread wakes at most ``rate_hz`` times a
-    second and pushes the newest state it finds: the arm pose (if it moved), the heatmap
-    tiles holding a vertex whose thickness changed, time, process parameters, sandpaper
-    state and per-zone means over the zone's vertices. States between two pushes are
-    dropped, never queued, so a slow browser cannot slow the simulation. The arrays are
-    read by the push thread later, so an array the caller changes in place (a
-    ThicknessField's ``thickness_mm``) is fine; a frame may then mix two steps.
+    it may be called every control step. The viewer itself (viser server, colour look-up,
+    GLB encoding, websocket traffic) runs in a separate process (live_push.serve), so its
+    work never holds this process's GIL. A daemon thread here wakes at most ``rate_hz``
+    times a second and, if the state changed and the push process has taken the last frame,
+    hands over the newest one: the thickness field copied into shared memory (0.8 MB for
+    100k vertices), joint angles and panel text through a pipe. The push process then shows
+    the arm pose (if it moved), the heatmap tiles holding a vertex whose thickness changed,
+    time, process parameters, sandpaper state and per-zone means over the zone's vertices.
+    States between two frames are dropped, never queued, so a slow browser cannot slow the
+    simulation. The arrays are read by the thread later, so an array the caller changes in
+    place (a ThicknessField's ``thickness_mm``) is fine; a frame may then mix two steps.
+
+    The push process is started with ``spawn``, so a script that makes a LiveViewer must
+    guard its entry point with ``if __name__ == "__main__":`` (the grindcell CLI does).
+    Construction waits until the viewer listens (a few seconds: imports and the scene).
 
     Use from the episode runner::
 
@@ -77,18 +104,24 @@ class LiveViewer:
         band_mm: float = BAND_MM,
     ) -> None:
         self.period_s = 1.0 / check_range("live.rate_hz", rate_hz, 1.0, 30.0, "Hz")
-        self.viewer = CellViewer(scene, target_mm, host, port, band_mm)
-        self._zones = None if zone is None else self._zone_index(zone)
-        gui = self.viewer.server.gui
-        with gui.add_folder("Live", order=2):
-            self.status_md = gui.add_markdown("waiting for the episode")
-        with gui.add_folder("Zones", order=3):
-            self.zones_md = gui.add_markdown("")
+        self._n = len(scene.mesh_mm.vertices)
+        ctx = multiprocessing.get_context("spawn")  # fork is unsafe in a process with threads
+        shared = ctx.RawArray("d", self._n)
+        self._shared = np.frombuffer(shared, dtype=float)
+        self._free = ctx.Semaphore(1)
+        self._pushes = ctx.RawValue("q", 0)
+        frames_in, self._frames = ctx.Pipe(duplex=False)
+        self._replies, replies_out = ctx.Pipe(duplex=False)
+        args = (scene, target_mm, zone, host, port, band_mm, frames_in, replies_out, shared, self._free, self._pushes)
+        self._process = ctx.Process(target=serve, args=args, name="grindcell-live-view", daemon=True)
+        self._process.start()
+        frames_in.close()  # the push process holds these ends now; each side sees EOF when the other goes
+        replies_out.close()
+        self._url, self._port = self._await_ready()
+        self.status_text = self.zones_text = ""
         self._slots: dict = dict.fromkeys(("thickness", "q", "process", "paper", "time_s"))
         self._version = self._taken = 0
-        self._shown_q = None
         self._error: Exception | None = None
-        self.pushes = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="grindcell-live-view", daemon=True)
         self._thread.start()
@@ -96,7 +129,22 @@ class LiveViewer:
     @property
     def url(self) -> str:
         """The address to open in a browser on this machine."""
-        return self.viewer.url
+        return self._url
+
+    @property
+    def port(self) -> int:
+        """The port the viewer listens on (the next free one if the one asked for was busy)."""
+        return self._port
+
+    @property
+    def pid(self) -> int:
+        """Process id of the push process."""
+        return self._process.pid
+
+    @property
+    def pushes(self) -> int:
+        """Frames the push process has shown so far."""
+        return self._pushes.value
 
     def update(self, thickness_mm=None, q=None, process=None, paper=None, time_s: float | None = None) -> None:
         """Hand over the newest episode state; returns at once, the push happens later.
@@ -109,7 +157,10 @@ class LiveViewer:
             time_s: Episode time [s].
         """
         if self._error is not None:
-            raise ConfigError(f"the live view stopped on a bad state: {self._error}") from self._error
+            err = self._error
+            if isinstance(err, ConfigError):
+                raise ConfigError(f"the live view stopped on a bad state: {err}") from err
+            raise GrindcellError(f"the live view stopped: {err}") from err
         # No lock: one writer (the caller), and each slot store is atomic under the GIL.
         s = self._slots
         if thickness_mm is not None:
@@ -124,6 +175,33 @@ class LiveViewer:
             s["time_s"] = time_s
         self._version += 1
 
+    def _await_ready(self) -> tuple[str, int]:
+        """Wait for the push process's first reply: its address, or the error it stopped on."""
+        end = time.monotonic() + START_TIMEOUT_S
+        while not self._replies.poll(0.1):
+            if not self._process.is_alive() or time.monotonic() > end:
+                self._process.terminate()
+                raise GrindcellError(f"the live view's push process did not start (exit code {self._process.exitcode})")
+        reply = self._replies.recv()
+        if reply[0] != "ready":
+            self._process.join(timeout=STOP_TIMEOUT_S)
+            raise reply[1]
+        return reply[1], reply[2]
+
+    def _read_replies(self) -> None:
+        """Take what the push process said since the last call: panel texts, or the error it stopped on."""
+        try:
+            while self._replies.poll():
+                reply = self._replies.recv()
+                if reply[0] == "shown":
+                    self.status_text, self.zones_text = reply[1], reply[2]
+                elif reply[0] == "error" and self._error is None:
+                    self._error = reply[1]
+        except (EOFError, OSError):
+            if self._error is None:
+                self._process.join(timeout=1.0)
+                self._error = GrindcellError(f"the push process exited (exit code {self._process.exitcode})")
+
     def _take(self) -> dict | None:
         """A snapshot of the slots if anything arrived since the last one, else None."""
         version = self._version
@@ -135,62 +213,52 @@ class LiveViewer:
     def _loop(self) -> None:
         due = time.monotonic()
         while True:
-            due = max(due + self.period_s, time.monotonic())  # a late push does not cause a burst
+            due = max(due + self.period_s, time.monotonic())  # a late frame does not cause a burst
             if self._stop.wait(max(due - time.monotonic(), 0.0)):
                 return
-            state = self._take()
-            if state is not None:
-                try:
-                    self._push(state)
-                except Exception as exc:  # surfaced by the caller's next update()
-                    self._error = exc
-                    return
+            self._read_replies()
+            if self._error is not None:
+                return
+            if self._version == self._taken or not self._free.acquire(timeout=self.period_s):
+                continue  # nothing new, or the push process is still drawing the last frame
+            try:
+                self._send(self._take())
+            except Exception as exc:  # surfaced by the caller's next update()
+                self._error = exc
+                return
 
-    def _push(self, s: dict) -> None:
-        v = self.viewer
-        if s["q"] is not None and (self._shown_q is None or not np.array_equal(s["q"], self._shown_q)):
-            self._shown_q = np.array(s["q"], dtype=float)
-            v.arm.set_q(self._shown_q)
-        if s["thickness"] is not None and v.set_thickness(s["thickness"]) and self._zones is not None:
-            self.zones_md.content = self._zone_table(v.thickness_mm)
-        t = s["time_s"]
-        lines = [f"**t = {t:.1f} s**" if t is not None else "**t = ?**"]
-        if s["process"] is not None:
-            lines.append("process: " + _format(_fields(s["process"])))
-        if s["paper"] is not None:
-            lines.append("sandpaper: " + _format(_fields(s["paper"])))
-        text = "  \n".join(lines)
-        if text != self.status_md.content:
-            self.status_md.content = text
-        self.pushes += 1
-
-    def _zone_index(self, zone) -> tuple:
-        """Coated vertices with a zone, their zone labels, each vertex's label index and zone sizes."""
-        z = np.asarray(zone)
-        if z.shape != self.viewer.target_mm.shape:
-            raise ConfigError(f"zone has shape {z.shape}; expected {self.viewer.target_mm.shape}")
-        mask = (z >= 0) & np.isfinite(self.viewer.target_mm)
-        labels, inv = np.unique(z[mask], return_inverse=True)
-        return mask, labels, inv, np.maximum(np.bincount(inv, minlength=len(labels)), 1)
-
-    def _zone_table(self, thickness: np.ndarray) -> str:
-        mask, labels, inv, n = self._zones
-        d = thickness[mask] - self.viewer.target_mm[mask]
-        mean_abs = np.bincount(inv, np.abs(d), len(labels)) / n
-        in_band = np.bincount(inv, (d >= 0) & (d <= self.viewer.band_mm), len(labels)) / n
-        over = np.bincount(inv, d < 0, len(labels))
-        rows = ["| zone | mean abs dev [um] | in band | over-ground |", "|---|---|---|---|"]
-        for lab, m, b, o in zip(labels, mean_abs, in_band, over):
-            rows.append(f"| {lab} | {1e3 * m:.1f} | {100 * b:.0f} % | {'**yes**' if o > 0 else 'no'} |")
-        return "live, over every vertex of a zone:\n\n" + "\n".join(rows)
+    def _send(self, s: dict) -> None:
+        """Hand one snapshot to the push process (which must have released ``_free``)."""
+        try:
+            th = s["thickness"]
+            if th is not None:
+                np.copyto(self._shared, check_thickness(th, self._n))
+            q = None if s["q"] is None else tuple(joint_angles(s["q"]).tolist())
+            self._frames.send(Frame(th is not None, q, status_markdown(s)))
+        except BaseException:
+            self._free.release()
+            raise
 
     def close(self) -> None:
-        """Push the last state (unless the pusher stopped on an error), stop the thread and the server."""
+        """Push the last state (unless the view stopped on an error), then stop the thread and the push process."""
         self._stop.set()
         self._thread.join(timeout=2.0)
         try:
-            state = self._take()
-            if state is not None and self._error is None:
-                self._push(state)
+            self._read_replies()
+            if self._error is None and self._version != self._taken and self._free.acquire(timeout=STOP_TIMEOUT_S):
+                self._send(self._take())
         finally:
-            self.viewer.close()
+            try:
+                self._frames.send(None)
+            except OSError:  # the push process is gone already
+                pass
+            end = time.monotonic() + STOP_TIMEOUT_S
+            while self._process.is_alive() and time.monotonic() < end:
+                self._process.join(timeout=0.05)
+                self._read_replies()  # keeps the reply pipe from filling while the process stops
+            if self._process.is_alive():
+                self._process.terminate()
+                self._process.join()
+            self._read_replies()
+            self._frames.close()
+            self._replies.close()

@@ -57,6 +57,14 @@ def mesh_tiles(vertices, faces, max_vertices: int = TILE_VERTICES) -> list[tuple
     return out
 
 
+def check_thickness(thickness_mm, n_vertices: int) -> np.ndarray:
+    """``thickness_mm`` as an array, not copied; a ConfigError unless its shape is (n_vertices,)."""
+    t = np.asarray(thickness_mm)
+    if t.shape != (n_vertices,):
+        raise ConfigError(f"thickness_mm has shape {t.shape}; expected ({n_vertices},)")
+    return t
+
+
 def local_url(server: viser.ViserServer) -> str:
     """The address a browser on this machine opens for ``server``."""
     host = server.get_host()
@@ -96,6 +104,7 @@ class CellViewer:
         self.target_mm = target
         self.band_mm = band_mm
         self.thickness_mm = np.full(n, np.nan)
+        self._changed = np.zeros(n, dtype=bool)
         self._lock = threading.Lock()
         self.server = viser.ViserServer(host=host, port=port, label="grindcell", verbose=False)
         self.server.scene.set_up_direction("+z")
@@ -139,22 +148,21 @@ class CellViewer:
         Returns:
             Number of heatmap tiles resent (those holding a vertex whose thickness changed).
         """
-        t = np.asarray(thickness_mm, dtype=float)
-        if t.shape != self.thickness_mm.shape:
-            raise ConfigError(f"thickness_mm has shape {t.shape}; expected {self.thickness_mm.shape}")
+        t = check_thickness(thickness_mm, len(self.thickness_mm))
         with self._lock, self.server.atomic():  # one wake-up of viser's loop, tiles shown together
-            old, self.thickness_mm = self.thickness_mm, t.copy()
-            idx = np.flatnonzero(t != old)  # NaN counts as changed
+            # in place, into buffers made once: a fresh 0.8 MB array per push costs its page faults
+            idx = np.flatnonzero(np.not_equal(t, self.thickness_mm, out=self._changed))  # NaN counts as changed
+            np.copyto(self.thickness_mm, t)
             if len(idx) > len(t) // 8:
                 touched = np.arange(len(self._tiles))
             else:
                 mark = np.zeros(len(self._tiles) + 1, dtype=bool)  # the extra last slot takes the -1 padding
                 mark[self._tiles_of[idx]] = True
                 touched = np.flatnonzero(mark[:-1])
-            d = t - self.target_mm
             for k in touched:
                 ids, glb, handle = self._tiles[k]
-                handle.glb_data = glb.encode(self._lut.linear_rgba(d[ids]))
+                d = self.thickness_mm[ids] - self.target_mm[ids]
+                handle.glb_data = glb.encode(self._lut.linear_rgba(d))
         return len(touched)
 
     def pick_vertex(self, origin_m, direction) -> int | None:

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import sys
 import time
 
 import numpy as np
 
 from cell.hardware import joint_stream as gjs
-from cell.hardware.emulators.faults import Faults, check_bind_host, run_emulator, start_control_port
+from cell.hardware.emulators.faults import Faults, announce_ready, check_bind_host, run_emulator, start_control_port
 from cell.hardware.emulators.twin import JointTwin, make_twin
 from cell.hardware.kinematics import HOME_Q
 from models.errors import ConfigError, HardwareError
@@ -26,6 +25,13 @@ class ArmEmulator(asyncio.DatagramProtocol):
     "arm", "port": ..., "control_port": ...}`` once it listens. Each valid command advances
     the twin over the time since the previous one (under the previous references), applies
     the new references and answers with one state datagram (see ``cell.hardware.joint_stream``).
+
+    The twin is stepped one control period ahead right after each answer, under the
+    references just applied, while the controller works on its next cycle; a command that
+    comes on time then finds the state ready and is answered at once, and only a late one
+    (more than half a period after the twin's time) waits for the twin to catch up. The
+    twin simulates the same stretches of time under the same references as when stepped on
+    arrival (the commands hold over the period they rule), without the step on the reply path.
     """
 
     def __init__(self, twin: JointTwin, faults: Faults):
@@ -40,6 +46,8 @@ class ArmEmulator(asyncio.DatagramProtocol):
         self.q_ref = np.array(twin.q, dtype=float)
         self.qd_ff = np.zeros(6)
         self.t_last = time.monotonic()
+        self.t_twin = self.t_last
+        """Monotonic time up to which the twin has been simulated [s]."""
         self.last_seq: int | None = None
         self.peer = None
         self.seq = 0
@@ -87,8 +95,10 @@ class ArmEmulator(asyncio.DatagramProtocol):
         dt = now - self.t_last
         self.t_last = now
         timed_out = dt > timeout
-        hold = timed_out or not self.enabled or self.faults.fault
-        self.twin.step(self.twin.q.copy() if hold else self.q_ref, np.zeros(6) if hold else self.qd_ff, dt)
+        period = cmd.period_us * 1e-6
+        behind = now - self.t_twin
+        if behind > 0.5 * period:  # late (or first) command: bring the twin up to now first
+            self._step(timed_out or not self.enabled or self.faults.fault, behind)
         q_ref = np.asarray(cmd.q_ref)
         qd_ff = np.asarray(cmd.qd_ff)
         self.enabled = bool(cmd.flags & gjs.FLAG_ENABLE)
@@ -118,6 +128,12 @@ class ArmEmulator(asyncio.DatagramProtocol):
         reply = gjs.pack_state(status, self.seq, cmd.seq, time.monotonic_ns(), cmd.t_send_ns, self.twin.q, self.twin.qd)
         self.frozen = reply
         self._send(reply, addr)
+        self._step(not self.enabled or self.faults.fault, period)  # ahead, off the reply path
+
+    def _step(self, hold: bool, dt: float) -> None:
+        """Advance the twin ``dt`` [s] under the current references, or holding where it is."""
+        self.twin.step(self.twin.q.copy() if hold else self.q_ref, np.zeros(6) if hold else self.qd_ff, dt)
+        self.t_twin += dt
 
     def _send(self, reply: bytes, addr) -> None:
         if self.transport is None or self.faults.drop():
@@ -149,7 +165,7 @@ async def serve(args: argparse.Namespace) -> None:
     transport, _ = await loop.create_datagram_endpoint(lambda: emu, local_addr=(host, args.port))
     port = transport.get_extra_info("sockname")[1]
     control = await start_control_port(faults, emu.stats, args.control_port)
-    print("READY " + json.dumps({"device": "arm", "port": port, "control_port": control}), flush=True)
+    announce_ready({"device": "arm", "port": port, "control_port": control})
     await asyncio.Event().wait()
 
 

@@ -161,6 +161,21 @@ def control_request(port: int, payload: dict, timeout_s: float = 2.0) -> dict:
     return reply
 
 
+def announce_ready(info: dict) -> None:
+    """Print the ``READY {json}`` line the launcher waits for, after settling the heap.
+
+    What start-up built (imports, the model, the server) is collected once and frozen out of
+    the garbage collector's later passes, so that a full pass, which would otherwise walk that
+    whole heap and hold a reply back for milliseconds, stays short while serving.
+    """
+    import gc
+    import json
+
+    gc.collect()
+    gc.freeze()
+    print("READY " + json.dumps(info), flush=True)
+
+
 def run_emulator(serve, args) -> int:
     """Run an emulator's ``serve(args)`` coroutine; report a start-up failure on one line.
 

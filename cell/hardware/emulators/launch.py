@@ -129,22 +129,36 @@ def wait_ready(emu: EmulatorProcess, timeout_s: float = 20.0) -> EmulatorProcess
 class EmulatorSet:
     """The three emulators of the cell, started together; a context manager that stops them."""
 
-    def __init__(self, extra: dict[str, tuple[str, ...]] | None = None):
+    def __init__(self, extra: dict[str, tuple[str, ...]] | None = None, rt_priority: int = 0):
         """Start arm, spindle and actuator emulators on free loopback ports.
 
         Args:
             extra: Extra arguments per device, e.g. ``{"arm": ("--twin", "m:f")}``.
+            rt_priority: 1-99 runs the emulators under SCHED_FIFO at this priority (they stand
+                for devices with their own processors, which a shared machine's other jobs
+                never delay); 0 keeps the normal scheduler. ``scheduling`` says what the OS
+                granted.
         """
         extra = extra or {}
         self.emulators: dict[str, EmulatorProcess] = {}
+        self.scheduling = "normal"
         try:
             for d in DEVICES:
                 self.emulators[d] = spawn_emulator(d, *extra.get(d, ()))
+                if rt_priority:
+                    self._realtime(self.emulators[d].pid, rt_priority)
             for emu in self.emulators.values():
                 wait_ready(emu)
         except BaseException:
             self.close()
             raise
+
+    def _realtime(self, pid: int, priority: int) -> None:
+        try:
+            os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+            self.scheduling = f"SCHED_FIFO {priority}"
+        except (OSError, AttributeError) as exc:
+            self.scheduling = f"normal (SCHED_FIFO {priority} refused: {exc})"
 
     def __getitem__(self, device: str) -> EmulatorProcess:
         return self.emulators[device]

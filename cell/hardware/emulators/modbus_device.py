@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import logging
 import sys
 import time
@@ -18,7 +17,14 @@ from cell.hardware.emulators.devices import (
     ForceActuatorModel,
     SpindleModel,
 )
-from cell.hardware.emulators.faults import Faults, WireStats, check_bind_host, run_emulator, start_control_port
+from cell.hardware.emulators.faults import (
+    Faults,
+    WireStats,
+    announce_ready,
+    check_bind_host,
+    run_emulator,
+    start_control_port,
+)
 from cell.hardware.registers import DeviceMap, load_device_map
 
 _SETPOINT = {"spindle": "speed_setpoint", "actuator": "force_setpoint"}
@@ -143,7 +149,7 @@ async def serve(args: argparse.Namespace) -> None:
     await server.serve_forever(background=True)
     port = server.transport.sockets[0].getsockname()[1]
     control = await start_control_port(faults, emu.stats, args.control_port)
-    print("READY " + json.dumps({"device": args.device, "port": port, "control_port": control}), flush=True)
+    announce_ready({"device": args.device, "port": port, "control_port": control})
     await asyncio.Event().wait()
 
 

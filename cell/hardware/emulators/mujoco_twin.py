@@ -18,9 +18,11 @@ TWIN_CABIN_VERTICES = 5000
 class MujocoJointTwin:
     """The arm of ``cell.plant.CellPlant`` tracking GJS1 references as the cell's robot does.
 
-    Each plant step (``plant.dt``, 2 ms) applies the torque of the controller's joint loop
-    ``controllers.joint_control.JointController.torque(q, dq, q_ref, qd_ff)`` (PID plus
-    Pinocchio gravity compensation, the loop ``cell.loop.CellLoop`` runs). The force actuator
+    Each plant step (``plant.dt``, 2 ms) runs the cell's joint loop
+    ``controllers.joint_control.JointController`` (PID plus Pinocchio gravity compensation)
+    against the plant through the same hardware boundary as ``cell.loop.CellLoop``
+    (``cell.hardware.plant_backend.PlantBackend``: read, ``control(q_ref, qd_ff)``, write),
+    so the twin's arm is driven by the episode's own controller code. The force actuator
     and spindle get no command (zero force and torque: GJS1 carries joint references only; the
     Modbus emulators model those devices), so the carriage rests on an end stop.
 
@@ -40,6 +42,7 @@ class MujocoJointTwin:
             scene: A ``cell.scene.CellScene``; a cell with a small cabin mesh when None.
             robot: The controller's ``RobotModel``; built from the MJCF when None.
         """
+        from cell.hardware.plant_backend import PlantBackend
         from cell.loop import controller_model
         from cell.plant import CellPlant
         from cell.scene import SceneConfig, build_scene
@@ -53,7 +56,9 @@ class MujocoJointTwin:
         self.robot = robot or controller_model()
         self.plant = CellPlant(scene)
         self.plant.reset(q)
+        self.hardware = PlantBackend(self.plant)
         self.joint = JointController(self.robot, dt=self.plant.dt)
+        self.joint.assign(self.hardware.state.view, self.hardware.command.view)
         self._clock_s = 0.0
         self.plant_steps = 0
 
@@ -84,9 +89,11 @@ class MujocoJointTwin:
         n = int(np.floor((self._clock_s - self.plant_steps * plant.dt) / plant.dt + 0.5))
         q_ref = np.asarray(q_ref, dtype=float)
         qd_ff = np.asarray(qd_ff, dtype=float)
+        hw, joint = self.hardware, self.joint
         for _ in range(max(n, 0)):
-            tau = self.joint.torque(plant.qpos, plant.dq_arm, q_ref, qd_ff)
-            plant.step(tau, 0.0, 0.0)
+            hw.read_slots()
+            joint.control(q_ref, qd_ff)
+            hw.write_slots()
             self.plant_steps += 1
 
 

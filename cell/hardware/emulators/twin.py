@@ -16,8 +16,9 @@ class JointTwin(Protocol):
     The hook: anything that satisfies ``JointTwin`` can back the arm emulator. Pass
     ``--twin package.module:factory`` to the emulator; ``factory(q0)`` must return the twin.
     ``--twin mujoco`` is the MuJoCo plant (``mujoco_twin.MujocoJointTwin``): the cell's
-    ``CellPlant`` stepped under ``JointController.torque``, one command = ``dt`` of plant
-    time, so the emulator serves the plant at wall-clock pace.
+    ``CellPlant`` driven by the cell's ``JointController`` through the plant's hardware
+    boundary (as in ``cell.loop.CellLoop``), one command = ``dt`` of plant time, so the
+    emulator serves the plant at wall-clock pace.
     """
 
     q: np.ndarray
