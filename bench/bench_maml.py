@@ -11,7 +11,7 @@ import torch
 
 from policy.maml_ppo_be import MAMLPPOBEConfig
 from policy.tasks import test_tasks, training_tasks
-from policy.train import train, zone_env_factory
+from policy.train import load_learner, train, zone_env_factory
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -25,24 +25,32 @@ def main(argv: list[str] | None = None) -> dict:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument(
+        "--checkpoint", default=None, help="time only the adaptation of this trained checkpoint (no meta-training)"
+    )
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
-    cfg = MAMLPPOBEConfig(total_steps=args.total_steps)
     factory = zone_env_factory()
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        run = train(
-            "maml-ppo-be",
-            cfg,
-            tmp,
-            seed=args.seed,
-            tasks=training_tasks(args.seed),
-            env_factory=factory,
-            checkpoint_every=50,
-            progress=False,
-        )
-        meta_s = time.perf_counter() - t0
-    learner = run.learner
+    meta_s, iterations = float("nan"), 0
+    if args.checkpoint:
+        learner = load_learner(args.checkpoint)
+        cfg = learner.cfg
+    else:
+        cfg = MAMLPPOBEConfig(total_steps=args.total_steps)
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            run = train(
+                "maml-ppo-be",
+                cfg,
+                tmp,
+                seed=args.seed,
+                tasks=training_tasks(args.seed),
+                env_factory=factory,
+                checkpoint_every=50,
+                progress=False,
+            )
+            meta_s = time.perf_counter() - t0
+        learner, iterations = run.learner, run.iterations
     adapt_s = []
     for i, task in enumerate(test_tasks(args.seed)):
         env = factory([task], cfg.task_envs, 100 + i)
@@ -53,9 +61,9 @@ def main(argv: list[str] | None = None) -> dict:
         learner.load_state_dict(state)
     result = {
         "meta_train_wall_s": round(meta_s, 2),
-        "meta_iterations": run.iterations,
+        "meta_iterations": iterations,
         "meta_train_env_steps": learner.num_timesteps,
-        "meta_iteration_wall_ms": round(1e3 * meta_s / max(1, run.iterations), 2),
+        "meta_iteration_wall_ms": round(1e3 * meta_s / max(1, iterations), 2),
         "adapt_wall_s_max": round(max(adapt_s), 4),
         "adapt_wall_s_mean": round(sum(adapt_s) / len(adapt_s), 4),
         "adapt_samples": cfg.adapt_samples,

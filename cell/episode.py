@@ -44,6 +44,7 @@ from models.field import ThicknessField
 from models.gauge import measure
 from models.process import BAND_MM
 from models.sandpaper import SandpaperState, work_for_usage_kj
+from models.zone_pass import ripple_harmonics
 from policy.zone_dynamics import action_to_process
 
 
@@ -163,7 +164,9 @@ class Episode:
             )
             loop = CellLoop(self.plant, self.robot, removal=tap)
             backwards = slope < 0.0  # more removed at the end forward passes start from
-            phase, path, q_path = self._variant(z, ripple, bridge.predicted_depth(region, ma, process))
+            ripple_per_mm = ripple_harmonics(f, exponent, z.path.spacing_mm)
+            depth = bridge.predicted_depth(region, ma, process)
+            phase, path, q_path = self._variant(z, ripple, depth * ripple_per_mm)
             if backwards:
                 path, q_path = reversed_path(path), q_path[::-1]
             tp = time_path(
@@ -182,7 +185,7 @@ class Episode:
             before, meas = meas, self.gauge(z)
             removed = readings_before - self.last_readings
             slope += float(across @ (removed - removed.mean()) / max(across @ across, 1e-9))
-            ripple += (before - meas) * np.exp(2j * np.pi * np.array([1.0, 2.0]) * phase)
+            ripple += (before - meas) * ripple_per_mm * np.exp(2j * np.pi * np.array([1.0, 2.0]) * phase)
             ma = bridge.updated_rate(region, ma, before - meas, process)
             next_obs = bridge.observation(region, meas, ma)
             dev = meas - region.target_mm
@@ -201,23 +204,27 @@ class Episode:
         return k + 1
 
     @staticmethod
-    def _variant(z: PlannedZone, ripple: complex, depth_mm: float) -> tuple:
+    def _variant(z: PlannedZone, ripple: np.ndarray, pass_ripple: np.ndarray) -> tuple:
         """The zone's planned raster variant whose phase best cancels the ripple so far.
 
-        A pass leaves a ripple with the line spacing as period whose amplitude grows with its
-        depth; its first two harmonics are the phasors ``depth * exp(2 pi i h phase)``, h = 1, 2.
-        The variant taken is the one that brings the accumulated phasors nearest zero for the
-        pass's predicted depth.
+        A pass of depth d at force F leaves a ripple with the line spacing s as period, whose
+        harmonics h = 1, 2 are the phasors ``d c_h(F) exp(2 pi i h phase)``
+        (models.zone_pass.ripple_harmonics: a few % of d, largest at low force, of opposite
+        sign at low and high force). The variant taken is the one that brings the accumulated
+        phasors nearest zero.
+
+        Args:
+            z: The zone.
+            ripple: Accumulated phasors of the passes so far, (2,) complex [mm].
+            pass_ripple: d c_h(F) of the coming pass, (2,) [mm].
 
         Returns:
             (phase, path, q) of the variant.
         """
         if len(z.variants) < 2:
             return 0.0, z.path, z.q
-        cost = [
-            sum(abs(ripple[h] + depth_mm * np.exp(2j * np.pi * (h + 1) * ph)) ** 2 for h in (0, 1))
-            for ph, *_ in z.variants
-        ]
+        h = np.array([1.0, 2.0])
+        cost = [float(np.sum(np.abs(ripple + pass_ripple * np.exp(2j * np.pi * h * ph)) ** 2)) for ph, *_ in z.variants]
         return z.variants[int(np.argmin(cost))]
 
     def _record(self, z, k, process, before, meas, tp, log, sandpaper, coating) -> None:

@@ -59,9 +59,17 @@ def resolve_tasks(spec: str, seed: int):
     raise ConfigError(f"tasks {spec!r} must be 'train', 'test' or a .toml task file")
 
 
+def _one_thread() -> None:
+    """Small networks on a shared 2-core machine: one torch thread is faster and fair."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def _train(args: argparse.Namespace) -> int:
     from policy.train import ALGORITHMS, train
 
+    _one_thread()
     cls = ALGORITHMS[args.algo].Config
     cfg = config_from_args(cls, args)
     out = Path(args.out or f"runs/{args.algo}-seed{args.seed}")
@@ -84,6 +92,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from policy.decision import load_decision_maker
     from policy.evaluate import evaluate, format_table, write_metrics
 
+    _one_thread()
     dm = load_decision_maker(args.decision_maker)
     tasks = resolve_tasks(args.tasks, args.seed)
     rows = evaluate(

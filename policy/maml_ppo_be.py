@@ -10,6 +10,21 @@ keeps its own better-experience pool and O(phi) (task-specific experience; a tas
 starts as the policy mean). Adaptation to a new task (``adapt``) is the inner loop itself from
 at most ``adapt_samples`` (50) transitions with ``adapt_steps`` steps.
 
+D_train is collected from fresh zones (``fresh_train_zones``): ``adapt`` on a new task starts
+its envs, so its 50 samples are the first 5 passes of 10 zones; D_train collected by
+persistent collectors mid-episode instead held final passes the adaptation never sees, and the
+adaptation step then moved the finishing passes it had no data on (measured with persistent
+collectors, 480k steps: 0.8 % of test zones over-ground without adaptation, 3.6 % after it,
+``grindcell evaluate CKPT [--adapt-samples 0]``). D_test continues
+those zones, so the outer loss sees their finishing passes. ``--no-fresh-train-zones`` keeps
+the persistent collectors.
+
+Exploration noise (``log_std_init``). The deterministic mean acts at evaluation, but it is
+trained under the Gaussian's noise, and a policy that hedges against its own noise under-
+grinds once the noise is gone: with PPO's -1 (std 0.37 per normalised parameter, 240k steps)
+the test zones ended 37.5 um above target on average (90.4 % of points in band); with -2
+(480k steps) 29 um (95.5 %); -2.5 was no better (960k: 94.7 %).
+
 Choices the paper leaves open, each a config field: D_test holds ``test_samples`` (200)
 transitions, since the 50-sample limit is the few-shot budget of D_train and of ``adapt``;
 each meta-iteration takes ``meta_epochs`` ratio-clipped outer steps on the same data (a PPO-
@@ -83,6 +98,10 @@ class MAMLPPOBEConfig(PPOBEConfig):
     """Meta-learn the critic too (paper); default: fit it as a shared baseline (docstring)."""
     adapt_steps: int = 1
     """Gradient steps of the few-shot adaptation to a new task."""
+    log_std_init: float = -2.0
+    """Initial log std of the policy (0.14) [normalised action]; -1 (PPO's) measured worse (module docstring)."""
+    fresh_train_zones: bool = True
+    """Collect D_train from fresh zones, as ``adapt`` does on a new task (module docstring)."""
     guide_mode: str = "behaviour"
     """How O(phi) enters Eq. 5; 'behaviour' here, see the module docstring."""
 
@@ -189,6 +208,8 @@ class MAMLPPOBE(PPOBE):
 
         def task_fns(i: int):
             self._use_task(i)
+            if cfg.fresh_train_zones:
+                workspace[i].restart()
             buf, res = self.collect(workspace[i], cfg.task_samples // cfg.task_envs)
             results.append((i, res))
             train_batch = buf.batch()
@@ -226,7 +247,12 @@ class MAMLPPOBE(PPOBE):
         if not cfg.meta_critic:
             stats_v = self.fit_critic(batches + list(test_cache.values()))
         merged = RolloutResult()
-        for i, r in results:  # Table 1 order: networks first, then P_BE admission and O(phi) fit
+        per_task: dict[int, RolloutResult] = {}
+        for i, r in results:  # D_train and D_test of a task, in collection order
+            both = per_task.setdefault(i, RolloutResult())
+            both.trajectories += r.trajectories
+            both.episodes += r.episodes
+        for i, r in per_task.items():  # Table 1 order: networks first, then P_BE admission and one O(phi) fit
             self._use_task(i)
             self.after_rollout(r)
             merged.trajectories += r.trajectories

@@ -7,6 +7,14 @@ bounds each mean in the normalised action box [-1, 1]; a Gaussian with a state-i
 learned standard deviation around that mean is the stochastic policy PPO needs. The literal
 reading is one flag away: ``output="softmax"`` maps the softmax probabilities p to means
 ``2 p - 1``. The critic ends in one linear unit, as in Table 3.
+
+Input features (``features="allowance"``, the default). The pass that finishes a zone has to
+remove the measured allowance R = Ha - H less a small aim, so the action is set by the ratio
+R / Ma, which a ReLU MLP of (H/H0, Ha/Ha0, Ma/M0) can only approximate piecewise over a
+decade of allowances (0.05-2 mm) and rates. The networks therefore also see log(R / 0.1 mm)
+and log(Ma/M0), computed from the observation alone (H0, Ha0: the env's public normalisers),
+so that the needed removal power is nearly linear in the inputs. ``features="raw"`` feeds the
+three observations only (Table 3 literally).
 """
 
 from __future__ import annotations
@@ -18,9 +26,37 @@ import torch
 from torch import nn
 
 from models.errors import ConfigError
+from policy.env import ZoneEnvConfig
 
 OUTPUTS = ("tanh", "softmax")
 """Allowed actor output activations (see the module docstring)."""
+FEATURES = ("allowance", "raw")
+"""Allowed network input features (see the module docstring)."""
+H0_MM = ZoneEnvConfig.h0_mm
+"""Normaliser of the target in the observation [mm] (the zone MDP's default)."""
+HA0_MM = ZoneEnvConfig.ha0_mm
+"""Normaliser of the measured thickness in the observation [mm] (the zone MDP's default)."""
+
+
+def feature_dim(obs_dim: int, features: str) -> int:
+    """Network input width for ``features`` (see ``obs_features``)."""
+    if features not in FEATURES:
+        raise ConfigError(f"features {features!r} is unknown; known: {', '.join(FEATURES)}")
+    return obs_dim + 2 if features == "allowance" else obs_dim
+
+
+def obs_features(obs: torch.Tensor, features: str) -> torch.Tensor:
+    """Network inputs from observations (H/H0, Ha/Ha0, Ma/M0), shape (B, feature_dim).
+
+    ``allowance`` appends log(R / 0.1 mm), R = Ha - H the measured allowance [mm] (floored at
+    1 um), and log(Ma/M0) (floored at 1e-3); ``raw`` returns ``obs`` unchanged.
+    """
+    if features == "raw":
+        return obs
+    allowance = obs[..., 1:2] * HA0_MM - obs[..., 0:1] * H0_MM
+    log_r = torch.log(torch.clamp(allowance, min=1e-3) / 0.1)
+    log_m = torch.log(torch.clamp(obs[..., 2:3], min=1e-3))
+    return torch.cat([obs, log_r, log_m], dim=-1)
 
 
 def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], out_gain: float = 1.0) -> nn.Sequential:
@@ -81,6 +117,7 @@ class ActorCritic(nn.Module):
         hidden: Hidden widths of both networks.
         output: Actor output activation, one of ``OUTPUTS``.
         log_std_init: Initial log standard deviation of the policy [normalised action].
+        features: Input features, one of ``FEATURES``.
     """
 
     def __init__(
@@ -90,22 +127,25 @@ class ActorCritic(nn.Module):
         hidden: Sequence[int] = (128, 64),
         output: str = "tanh",
         log_std_init: float = -1.0,
+        features: str = "allowance",
     ) -> None:
         super().__init__()
         if output not in OUTPUTS:
             raise ConfigError(f"actor output {output!r} is unknown; known: {', '.join(OUTPUTS)}")
         self.output = output
-        self.actor = mlp(obs_dim, act_dim, hidden, out_gain=0.01)
+        self.features = features
+        in_dim = feature_dim(obs_dim, features)
+        self.actor = mlp(in_dim, act_dim, hidden, out_gain=0.01)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
-        self.critic = mlp(obs_dim, 1, hidden, out_gain=1.0)
+        self.critic = mlp(in_dim, 1, hidden, out_gain=1.0)
 
     def mean(self, obs: torch.Tensor) -> torch.Tensor:
         """Policy mean in [-1, 1], shape (B, A)."""
-        return squash(self.actor(obs), self.output)
+        return squash(self.actor(obs_features(obs, self.features)), self.output)
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """State value, shape (B,)."""
-        return self.critic(obs).squeeze(-1)
+        return self.critic(obs_features(obs, self.features)).squeeze(-1)
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor):
         """Evaluate actions under the policy (the form ``torch.func.functional_call`` uses).
@@ -138,6 +178,7 @@ class GuideNet(nn.Module):
         act_dim: Action-space dimension.
         hidden: Hidden widths.
         output: Output activation, one of ``OUTPUTS``.
+        features: Input features, one of ``FEATURES`` (the actor's).
     """
 
     def __init__(
@@ -146,11 +187,13 @@ class GuideNet(nn.Module):
         act_dim: int = 3,
         hidden: Sequence[int] = (128, 64),
         output: str = "tanh",
+        features: str = "allowance",
     ) -> None:
         super().__init__()
         self.output = output
-        self.body = mlp(obs_dim, act_dim, hidden, out_gain=0.01)
+        self.features = features
+        self.body = mlp(feature_dim(obs_dim, features), act_dim, hidden, out_gain=0.01)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Guiding action O(phi)(s) in [-1, 1], shape (B, A)."""
-        return squash(self.body(obs), self.output)
+        return squash(self.body(obs_features(obs, self.features)), self.output)

@@ -9,6 +9,17 @@ value "against the previous time step"; we clip against the value the critic gav
 state at rollout time (PPO2 / SB3 ``clip_range_vf``), the only reading that is a trust region.
 Eq. 9 keeps the *minimum* of the clipped and unclipped squared errors, PPO2 the maximum; the
 choice is ``vf_clip_reduce`` ("max" for PPO, "min" is PPO-BE's paper default).
+
+The reward learned from (``reward_margin_mm``). The MDP's reward (policy.reward, Eq. 14 made
+finite) rises towards the target until d = Ha - H = 10 um and judges over-grinding by the
+measured zone *mean*; under the realism floor (8 % pass variation, 4 um point spread) its
+return-optimal aim is 8-13 um above the target, where 20-30 % of zones have a gauge point
+below it (computed for a landing spread of 4-8 um; the goal is <= 0.1 %). The learners
+therefore learn from the same reward code evaluated on the measured deviation less a safety
+margin, d - margin, computed from the observations before and after each pass (never from
+hidden task values): landing below the margin counts as over-grinding, and the reward is
+flat on [margin, margin + 10 um]. The env, its reward and every metric are unchanged;
+``reward_margin_mm=0`` learns from the env's reward exactly.
 """
 
 from __future__ import annotations
@@ -22,7 +33,8 @@ import torch
 from models.errors import ConfigError
 from policy.buffers import Batch
 from policy.losses import clipped_surrogate, evaluate, sgd_steps, value_loss
-from policy.networks import ActorCritic, gaussian_log_prob
+from policy.networks import H0_MM, HA0_MM, ActorCritic, gaussian_log_prob
+from policy.reward import RewardConfig, reward_terms, total_reward
 from policy.rollout import Collector, RolloutResult, episode_stats
 
 
@@ -68,6 +80,14 @@ class PPOConfig:
     """Initial log standard deviation of the Gaussian policy [normalised action]."""
     actor_output: str = "tanh"
     """Actor output: 'tanh' (default) or 'softmax' (Table 3 literally; see networks.py)."""
+    features: str = "allowance"
+    """Network inputs: 'allowance' (observation plus log allowance and log rate) or 'raw' (networks.py)."""
+    reward_margin_mm: float = 0.015
+    """Safety margin of the learned-from reward above the target [mm]; 0: the env's reward (docstring)."""
+    band_mm: float = 0.05
+    """Tolerance band of the learned-from reward [mm] (the MDP's)."""
+    reward_pass_cost: float = 0.02
+    """Per-pass weight of the learned-from reward when the margin is > 0 (the MDP's default: 0.02)."""
     adapt_samples: int = 50
     """Most transitions a few-shot adaptation to a new task may collect."""
     adapt_steps: int = 3
@@ -96,7 +116,13 @@ class PPO:
         self.seed = int(seed)
         with torch.random.fork_rng():
             torch.manual_seed(self.seed)
-            self.model = ActorCritic(obs_dim, act_dim, output=self.cfg.actor_output, log_std_init=self.cfg.log_std_init)
+            self.model = ActorCritic(
+                obs_dim,
+                act_dim,
+                output=self.cfg.actor_output,
+                log_std_init=self.cfg.log_std_init,
+                features=self.cfg.features,
+            )
             self._build_extra()
         self.gen = torch.Generator().manual_seed(self.seed + 1)
         self.rng = np.random.default_rng(self.seed + 2)
@@ -182,6 +208,25 @@ class PPO:
         """Number of ``iterate`` calls that spend ``total_steps`` env steps."""
         return max(1, -(-int(total_steps) // (self.cfg.n_envs * self.cfg.n_steps)))
 
+    def learned_reward(self, obs: np.ndarray, post: np.ndarray, env_reward: np.ndarray) -> np.ndarray:
+        """The reward learned from: policy.reward on the measured deviation less the margin (docstring).
+
+        Args:
+            obs: Observations before the pass (N, 3).
+            post: Observations after it (N, 3), the episode's last one for finished envs.
+            env_reward: The env's reward (N,), returned as is when the margin is 0.
+
+        Returns:
+            Rewards (N,).
+        """
+        m = self.cfg.reward_margin_mm
+        if m == 0.0:
+            return env_reward
+        d_old = obs[:, 1].astype(float) * HA0_MM - obs[:, 0].astype(float) * H0_MM - m
+        d_new = post[:, 1].astype(float) * HA0_MM - post[:, 0].astype(float) * H0_MM - m
+        rcfg = RewardConfig(pass_cost=self.cfg.reward_pass_cost)
+        return total_reward(reward_terms(d_old, d_new, self.cfg.band_mm, rcfg), rcfg)
+
     def collect(self, collector: Collector, n_steps: int, params: dict | None = None):
         """One rollout with the (optionally substituted) policy, rewards scaled."""
         buf, result = collector.collect(
@@ -189,6 +234,7 @@ class PPO:
             lambda o: self.value_fn(o, params),
             n_steps,
             self.cfg.gae_lambda,
+            self.learned_reward if self.cfg.reward_margin_mm else None,
         )
         if self.cfg.reward_scale != 1.0:
             buf.rewards *= self.cfg.reward_scale

@@ -15,6 +15,8 @@ PolicyStep = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Te
 """obs (N, 3) -> (unclipped actions (N, 3), log_prob (N,), value (N,)), evaluated without grad."""
 ValueFn = Callable[[torch.Tensor], torch.Tensor]
 """obs (B, 3) -> value (B,), evaluated without grad."""
+RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""(obs before (N, 3), obs after the pass (N, 3), env reward (N,)) -> reward learned from (N,)."""
 
 
 @dataclass
@@ -84,7 +86,14 @@ class Collector:
         self.n_envs = int(self.obs.shape[0])
         self._open: list[list[tuple[np.ndarray, np.ndarray, float]]] = [[] for _ in range(self.n_envs)]
 
-    def collect(self, policy_step: PolicyStep, value_fn: ValueFn, n_steps: int, lam: float):
+    def restart(self) -> None:
+        """Reset every env and drop the episodes in progress (their partial trajectories are lost)."""
+        self.obs = reset_obs(self.env)
+        self._open = [[] for _ in range(self.n_envs)]
+
+    def collect(
+        self, policy_step: PolicyStep, value_fn: ValueFn, n_steps: int, lam: float, reward_fn: RewardFn | None = None
+    ):
         """Run ``n_steps`` steps of every env into a new buffer with GAE computed.
 
         Args:
@@ -92,6 +101,9 @@ class Collector:
             value_fn: Critic for bootstrapping truncated episodes and the last step.
             n_steps: Steps per env.
             lam: GAE lambda.
+            reward_fn: The learner's reward from the observations before and after each pass
+                (the episode's last observation for finished envs, ``info["final_obs"]``);
+                the env's reward when None. Buffer and trajectories hold this reward.
 
         Returns:
             ``(buffer, RolloutResult)``.
@@ -105,10 +117,15 @@ class Collector:
             act = np.clip(raw_np, -1.0, 1.0)
             next_obs, reward, terminated, truncated, info = self.env.step(act)
             env_reward = np.asarray(reward, dtype=np.float64)
-            reward = env_reward.copy()
             terminated = np.asarray(terminated, dtype=bool)
             truncated = np.asarray(truncated, dtype=bool)
             done = terminated | truncated
+            if reward_fn is not None:
+                post = np.asarray(next_obs, dtype=np.float32)
+                if done.any() and "final_obs" in info:
+                    post = np.where(done[:, None], np.asarray(info["final_obs"], dtype=np.float32), post)
+                env_reward = np.asarray(reward_fn(self.obs, post, env_reward), dtype=np.float64)
+            reward = env_reward.copy()
             boot = truncated & ~terminated
             if boot.any():
                 final = np.asarray(info["final_obs"], dtype=np.float32)[boot]

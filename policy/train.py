@@ -7,7 +7,7 @@ import dataclasses
 import json
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -189,6 +189,10 @@ def train(
     return RunResult(learner, out, ckpt_path, learner.iteration, learner.iteration >= n_iter)
 
 
+LEGACY_DEFAULTS = {"features": "raw"}
+"""Config values of settings older checkpoints predate: what the code did before the setting came."""
+
+
 def load_learner(path: str | Path) -> PPO:
     """The learner of a checkpoint (for evaluation), with its saved config and seed."""
     saved = load_checkpoint(path)
@@ -196,7 +200,9 @@ def load_learner(path: str | Path) -> PPO:
     if algo not in ALGORITHMS:
         raise ConfigError(f"checkpoint algorithm {algo!r} is unknown; known: {', '.join(sorted(ALGORITHMS))}")
     cls = ALGORITHMS[algo]
-    learner = cls(cls.Config(**saved["config"]), seed=saved["seed"])
+    known = {f.name for f in fields(cls.Config)}
+    legacy = {k: v for k, v in LEGACY_DEFAULTS.items() if k in known}
+    learner = cls(cls.Config(**{**legacy, **saved["config"]}), seed=saved["seed"])
     learner.load_state_dict(saved["learner"])
     return learner
 

@@ -52,3 +52,32 @@ def test_learner_adapts_from_at_most_fifty_samples(algo, zone_factory):
     assert stats["samples"] <= 50 and math.isfinite(stats["loss"])
     assert finite_params(learner)
     assert not np.array_equal(before, learner.act(np.array([[1.2, 1.0, 1.0]], np.float32)))
+
+
+def test_allowance_features_come_from_the_observation_alone():
+    from policy.networks import obs_features
+
+    obs = torch.tensor([[1.0, 0.6, 0.5], [0.35, 1.0, 2.0]])
+    f = obs_features(obs, "allowance")
+    allowance_mm = obs[:, 1] * 2.0 - obs[:, 0] * 1.0  # Ha0 = 2 mm, H0 = 1 mm (zone MDP defaults)
+    torch.testing.assert_close(f[:, :3], obs)
+    torch.testing.assert_close(f[:, 3], torch.log(allowance_mm / 0.1))
+    torch.testing.assert_close(f[:, 4], torch.log(obs[:, 2]))
+    assert torch.equal(obs_features(obs, "raw"), obs)
+
+
+def test_learned_reward_is_the_env_reward_at_zero_margin_and_penalises_landing_below_the_margin():
+    from policy.ppo import PPO
+    from policy.reward import RewardConfig, reward_terms, total_reward
+
+    before = np.array([[1.0, 0.56, 1.0], [1.0, 0.56, 1.0]], np.float32)  # 120 um above a 1 mm target
+    after = np.array([[1.0, 0.5100, 1.0], [1.0, 0.5040, 1.0]], np.float32)  # lands at 20 um and at 8 um
+    env_reward = np.array([0.3, 0.7])
+    plain = PPO(PPOConfig(reward_margin_mm=0.0))
+    np.testing.assert_array_equal(plain.learned_reward(before, after, env_reward), env_reward)
+    safe = PPO(PPOConfig(reward_margin_mm=0.015))
+    r = safe.learned_reward(before, after, env_reward)
+    d_old = before[:, 1].astype(float) * 2 - 1 - 0.015
+    d_new = after[:, 1].astype(float) * 2 - 1 - 0.015
+    np.testing.assert_allclose(r, total_reward(reward_terms(d_old, d_new, 0.05, RewardConfig()), RewardConfig()))
+    assert r[0] > 0.5 > 0.0 > r[1]
