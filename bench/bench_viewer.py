@@ -35,7 +35,7 @@ N_VERTICES = 100_000
 REPEATS = 30
 PROCESS = {"force_n": 40.0, "spindle_rpm": 300.0, "feed_mm_s": 6.0}
 CELL_Q_GUESS = np.array([0.0, -1.6, 1.6, -1.6, -1.57, 0.0])
-CELL_RUNS = 4
+CELL_RUNS = 16
 SEGMENTS = 16
 SEGMENT_STEPS = 30_000
 
