@@ -123,7 +123,7 @@ class Episode:
         self.rec.event("sandpaper_change", self.t_cell, z.label, why)
 
     def _grind_zone(self, z: PlannedZone) -> int:
-        """Passes over one zone until its measured mean is in band, below target or at the limit.
+        """Passes over one zone until the config's stop rule is met (``finished``) or the pass limit.
 
         Returns:
             The number of passes made.
@@ -185,7 +185,7 @@ class Episode:
             before, meas = meas, self.gauge(z)
             removed = readings_before - self.last_readings
             slope += float(across @ (removed - removed.mean()) / max(across @ across, 1e-9))
-            ripple += (before - meas) * ripple_per_mm * np.exp(2j * np.pi * np.array([1.0, 2.0]) * phase)
+            ripple += (before - meas) * ripple_per_mm * _phasors(phase)
             ma = bridge.updated_rate(region, ma, before - meas, process)
             next_obs = bridge.observation(region, meas, ma)
             dev = meas - region.target_mm
@@ -223,8 +223,7 @@ class Episode:
         """
         if len(z.variants) < 2:
             return 0.0, z.path, z.q
-        h = np.array([1.0, 2.0])
-        cost = [float(np.sum(np.abs(ripple + pass_ripple * np.exp(2j * np.pi * h * ph)) ** 2)) for ph, *_ in z.variants]
+        cost = [float(np.sum(np.abs(ripple + pass_ripple * _phasors(ph)) ** 2)) for ph, *_ in z.variants]
         return z.variants[int(np.argmin(cost))]
 
     def _record(self, z, k, process, before, meas, tp, log, sandpaper, coating) -> None:
@@ -321,6 +320,11 @@ class Episode:
         tmp.replace(summary)
         plots = (plot_deviations(loaded, out / "deviations.png"), plot_thickness_maps(loaded, out / "thickness.png"))
         return EpisodeResult(path, summary, plots, rows)
+
+
+def _phasors(phase: float) -> np.ndarray:
+    """exp(2 pi i h phase) of the ripple harmonics h = 1, 2 of a raster shifted by ``phase`` spacings."""
+    return np.exp(2j * np.pi * np.array([1.0, 2.0]) * phase)
 
 
 def _jsonable(obj):

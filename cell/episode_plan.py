@@ -103,6 +103,17 @@ def _merge_small(zones: list[Zone], min_points: int, vertices: np.ndarray) -> li
     return zones
 
 
+def cell_path_ik(scene, robot) -> PathIK:
+    """The path IK of the cell's arm, tool frame and force actuator, under the arm's speed limits."""
+    return PathIK(
+        scene.model,
+        names.ARM_JOINTS,
+        names.TCP_SITE,
+        names.STROKE_JOINT,
+        velocity_limits=dict(zip(names.ARM_JOINTS, robot.velocity_limit)),
+    )
+
+
 def raster_phases(n: int) -> list[float]:
     """``n`` raster phases 1/n of a line spacing apart, centred on 0 (each raster stays within
     (n - 1) / 2n of a spacing of the centred one, so the zone's edges keep their coverage)."""
@@ -146,13 +157,7 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator, min
     for i, (_, z) in enumerate(zones):
         label[z.vertices] = i
     field = ThicknessField(v, mesh.vertex_normals, thickness, label, vertex_areas(mesh))
-    ik = PathIK(
-        scene.model,
-        names.ARM_JOINTS,
-        names.TCP_SITE,
-        names.STROKE_JOINT,
-        velocity_limits=dict(zip(names.ARM_JOINTS, robot.velocity_limit)),
-    )
+    ik = cell_path_ik(scene, robot)
     planned, q = [], Q_GUESS
     for i, (r, z) in enumerate(zones):
         variants = []

@@ -174,20 +174,18 @@ class RemovalInLoop:
         removed = (
             0.0
             if length < 1e-6 or rpm < 1.0
-            else self._remove(start, end, feed_dir, normal, vertex, force, rpm, omega, length / dt)
+            else self._remove(start, end, eu, normal, vertex, force, rpm, omega, length / dt)
         )
         self.removed_mm3 += removed
         if self.paper is not None:
             self.paper = self.paper.advance(dt, work, removed)
 
-    def _remove(self, start, end, feed_dir, normal, vertex, force, rpm, omega, feed) -> float:
+    def _remove(self, start, end, eu, normal, vertex, force, rpm, omega, feed) -> float:
         """Volume removed by one moving segment through the models/ stroke integral [mm^3].
 
-        The curvatures along and across the feed are taken along the tool's x axis (the
-        planned feed direction, steadier than a short segment's own direction).
+        ``eu`` is the stroke's unit direction in the tangent plane (the tool's x axis, see
+        ``_apply``); the curvatures along and across the feed are taken along it.
         """
-        eu = feed_dir - (feed_dir @ normal) * normal
-        eu /= np.sqrt(eu @ eu)
         n0, n1, n2 = normal
         ew = np.array([n1 * eu[2] - n2 * eu[1], n2 * eu[0] - n0 * eu[2], n0 * eu[1] - n1 * eu[0]])
         shape = self._shape_operator(vertex, normal)

@@ -4,7 +4,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cell.recording import VERSION, Recording, load_recording
+from cell.recording import PASS_FIELDS, VERSION, Recording, load_recording
 from cell.summary import format_summary, zone_summary
 from models.errors import RecordingError
 
@@ -19,22 +19,7 @@ def _recording():
         np.full(50, 1.3),
     )
     rec.gauge = {"vertex": np.array([0, 5, 30, 40]), "zone": np.array([0, 0, 1, 1])}
-    row = dict.fromkeys(
-        (
-            "force_n",
-            "spindle_rpm",
-            "feed_mm_s",
-            "measured_before_mm",
-            "measured_after_mm",
-            "removed_mm",
-            "time_s",
-            "duration_s",
-            "paper_usage_s",
-            "paper_capability",
-            "sandpaper_changes",
-        ),
-        1.0,
-    )
+    row = dict.fromkeys((f for f in PASS_FIELDS if f not in ("zone", "pass_index")), 1.0)
     rec.add_pass({**row, "zone": 0, "pass_index": 0}, np.full(50, 1.02))
     rec.add_pass({**row, "zone": 1, "pass_index": 0}, np.where(zone == 1, 0.99, 1.02))
     rec.add_signals(

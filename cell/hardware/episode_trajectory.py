@@ -149,9 +149,8 @@ def episode_trajectory(
     Returns:
         The trajectory; ``meta`` lists the zones and their set-points.
     """
-    from cell import names
     from cell.episode import Episode
-    from controllers.ik import PathIK
+    from cell.episode_plan import cell_path_ik
     from controllers.timing import TimingConfig, time_path
 
     cfg = config if isinstance(config, EpisodeConfig) else load_episode_config(config)
@@ -161,13 +160,7 @@ def episode_trajectory(
     check_range("dry_run.zones", zones, 1, len(plan.zones))
     check_range("dry_run.standoff_mm", standoff_mm, min_standoff_mm(ep), 200.0, "mm")
     setpoints = decision_setpoints(ep, zones, force_n, spindle_rpm, feed_mm_s)
-    ik = PathIK(
-        scene.model,
-        names.ARM_JOINTS,
-        names.TCP_SITE,
-        names.STROKE_JOINT,
-        velocity_limits=dict(zip(names.ARM_JOINTS, robot.velocity_limit)),
-    )
+    ik = cell_path_ik(scene, robot)
     timing = TimingConfig(control_dt_s=period_s)
     q_parts, f_parts, rs_parts, rows, q_prev, t = [], [], [], [], None, SPIN_UP_S
     for z, sp in zip(plan.zones, setpoints):
