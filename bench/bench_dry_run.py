@@ -16,6 +16,9 @@ from cell.hardware.episode_trajectory import episode_trajectory
 from cell.hardware.limits import load_limits
 from cell.hardware.stack import default_trajectory, dry_run_on_emulators
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from timer_peer import c_timer_loop, python_timer_loop
+
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print its figures.
@@ -26,7 +29,11 @@ def main(argv: list[str] | None = None) -> int:
     zone(s) at the standoff with the decision maker's set-points, cut to ``--duration-s``.
     Prints the run summary, then one JSON line with units in the key names. Goal: p99 cycle
     time under 2 ms and no deadline miss on an idle machine; the JSON carries the load average
-    before and after, since a shared machine inflates both figures.
+    before and after, since a shared machine inflates both figures. Before the dry run, two
+    peers run for the same duration at the same rate and count misses by the same rule: a
+    Python loop that only sleeps to its deadlines and a C loop (clock_nanosleep, mlockall,
+    SCHED_FIFO at ``--rt-priority`` when given), bench/timer_peer.py; their misses are what the
+    machine alone costs (``--peer-s 0`` skips them).
     """
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration-s", type=float, default=60.0, help="run duration [s] (raster, or episode cut)")
@@ -50,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="override the watchdog stall limit (shipped: 3) so a busy machine does not end the run",
     )
+    ap.add_argument("--peer-s", type=float, default=None, help="peer loop duration [s] (default: --duration-s)")
     ap.add_argument("--out", type=Path, default=None, help="keep the log here (default: a temp folder)")
     args = ap.parse_args(argv)
     config = DryRunConfig(rate_hz=args.rate_hz, rt_priority=args.rt_priority)
@@ -62,6 +70,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         traj = episode_trajectory(args.episode or None, args.zones, period_s=period, limits=limits)
         traj = traj.head(args.duration_s)
+    peer_s = args.duration_s if args.peer_s is None else args.peer_s
+    peers = {}
+    if peer_s > 0:
+        print(f"peers: {peer_s:g} s each of do-nothing Python and C loops at {config.rate_hz:g} Hz", flush=True)
+        peers["python"] = python_timer_loop(config.rate_hz, peer_s)
+        peers["c"] = c_timer_loop(config.rate_hz, peer_s, args.rt_priority)
+        for name, fig in peers.items():
+            print(f"peer {name}: {fig}", flush=True)
     load_before = os.getloadavg()
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
@@ -112,6 +128,12 @@ def main(argv: list[str] | None = None) -> int:
         "late_readbacks": sum(e["kind"] == "late" for e in report.watchdog_events),
         "goal_p99_under_2ms": ct["p99"] < 2e-3,
         "goal_no_deadline_miss": report.deadline_misses == 0,
+        "peer_s": peer_s,
+        "peer_python_deadline_misses": peers.get("python", {}).get("deadline_misses"),
+        "peer_python_max_wake_latency_ms": peers.get("python", {}).get("max_wake_latency_ms"),
+        "peer_c_deadline_misses": peers.get("c", {}).get("deadline_misses"),
+        "peer_c_max_wake_latency_ms": peers.get("c", {}).get("max_wake_latency_ms"),
+        "peer_c_scheduling": peers.get("c", {}).get("scheduling", peers.get("c", {}).get("skipped")),
         "load_avg_1min_before": round(load_before[0], 2),
         "load_avg_1min_after": round(load_after[0], 2),
         "cpu_count": os.cpu_count(),

@@ -199,7 +199,7 @@ class Episode:
             self.bar.set_postfix(zone=z.label, d_um=f"{1e3 * dev:.0f}")
             if done_band or over:
                 if over:
-                    self.rec.event("overground", self.t_cell, z.label, f"measured mean {1e3 * dev:.1f} um below target")
+                    self.rec.event("overground", self.t_cell, z.label, self._overground_text(dev, region.target_mm))
                 break
         return k + 1
 
@@ -282,6 +282,14 @@ class Episode:
             return 0.0 <= dev <= BAND_MM, dev < 0.0
         d = self.last_readings - region.target_mm
         return bool(d.min() >= 0.0 and d.max() <= BAND_MM), bool(dev < 0.0 or d.min() < 0.0)
+
+    def _overground_text(self, dev_mm: float, target_mm: float) -> str:
+        """What tripped the over-ground stop: the measured mean, or the lowest gauge reading."""
+        if dev_mm < 0.0:
+            return f"measured mean {1e3 * -dev_mm:.1f} um below target"
+        low = self.last_readings - target_mm
+        i = int(np.argmin(low))
+        return f"gauge reading {i} {1e3 * -low[i]:.1f} um below target (measured mean {1e3 * dev_mm:.1f} um above it)"
 
     def _new_recording(self) -> Recording:
         plan, mesh = self.plan, self.scene.mesh_mm

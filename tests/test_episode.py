@@ -1,6 +1,7 @@
 """Full-cell episodes: a short one runs end to end, reproducibly, and bad plans fail before motion."""
 
 import dataclasses
+import types
 
 import numpy as np
 import pytest
@@ -69,8 +70,10 @@ def test_shipped_default_episode_config_is_valid():
 
 def test_bad_episode_value_is_named(tmp_path):
     path = tmp_path / "ep.toml"
-    path.write_text("[episode]\nmax_passes = 0\n[[region]]\nname='a'\ncoating='TR-48'\ntarget_mm=0.8\ngrit=240\n"
-                    "thickness_mm=[1.0, 1.2]\naxial_mm=[0.0, 40.0]\narc_mm=[0.0, 40.0]\n")
+    path.write_text(
+        "[episode]\nmax_passes = 0\n[[region]]\nname='a'\ncoating='TR-48'\ntarget_mm=0.8\ngrit=240\n"
+        "thickness_mm=[1.0, 1.2]\naxial_mm=[0.0, 40.0]\narc_mm=[0.0, 40.0]\n"
+    )
     with pytest.raises(ConfigError, match=r"^episode.max_passes = 0 is out of range; allowed \[1, 200\]$"):
         load_episode_config(path)
 
@@ -91,3 +94,11 @@ def test_live_viewer_follows_a_running_episode(tmp_path):
         assert live.pushes >= 3  # pushed at up to 10 Hz of wall time while the pass runs (seconds)
     finally:
         live.close()
+
+
+def test_overground_event_names_what_tripped_it():
+    """A zone stopped by one low reading says which reading and where the mean was."""
+    readings = types.SimpleNamespace(last_readings=np.array([1.03, 0.995, 1.02]))
+    text = Episode._overground_text(readings, 1.015 - 1.0, 1.0)
+    assert text == "gauge reading 1 5.0 um below target (measured mean 15.0 um above it)"
+    assert Episode._overground_text(readings, -0.002, 1.0) == "measured mean 2.0 um below target"
