@@ -114,6 +114,7 @@ class PPO:
         if self.cfg.vf_clip_reduce not in ("max", "min"):
             raise ConfigError(f"vf_clip_reduce {self.cfg.vf_clip_reduce!r} is unknown; known: max, min")
         self.seed = int(seed)
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         with torch.random.fork_rng():
             torch.manual_seed(self.seed)
             self.model = ActorCritic(

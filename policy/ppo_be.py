@@ -124,7 +124,7 @@ class PPOBE(PPO):
 
     def new_guide(self) -> GuideNet:
         """An O(phi) network that starts as the current policy mean (same shape as the actor)."""
-        guide = GuideNet(3, 3, output=self.cfg.actor_output, features=self.cfg.features)
+        guide = GuideNet(self.obs_dim, self.act_dim, output=self.cfg.actor_output, features=self.cfg.features)
         guide.body.load_state_dict(self.model.actor.state_dict())
         return guide
 

@@ -84,3 +84,10 @@ def test_behaviour_mode_samples_the_guided_mixture_and_its_ratio_starts_at_one()
     out = be.model(batch.obs, batch.actions)
     ratio = torch.exp(be.loss_log_prob(out, batch) - batch.log_probs)
     torch.testing.assert_close(ratio, torch.ones(2000), rtol=1e-5, atol=1e-5)
+
+
+def test_guide_takes_the_learners_observation_and_action_widths():
+    """O(phi) starts as a copy of the actor for any observation width, not only the zone MDP's 3."""
+    learner = PPOBE(PPOBEConfig(), seed=0, obs_dim=6, act_dim=3)
+    obs = torch.rand(4, 6) + 0.5
+    assert torch.allclose(learner.guide(obs), learner.model.mean(obs))
