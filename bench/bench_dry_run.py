@@ -11,13 +11,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from timer_peer import c_timer_loop, python_timer_loop  # beside this script, first on sys.path
+
 from cell.hardware.dry_run import DryRunConfig
 from cell.hardware.episode_trajectory import episode_trajectory
 from cell.hardware.limits import load_limits
 from cell.hardware.stack import default_trajectory, dry_run_on_emulators
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from timer_peer import c_timer_loop, python_timer_loop
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -129,15 +128,15 @@ def main(argv: list[str] | None = None) -> int:
         "goal_p99_under_2ms": ct["p99"] < 2e-3,
         "goal_no_deadline_miss": report.deadline_misses == 0,
         "peer_s": peer_s,
-        "peer_python_deadline_misses": peers.get("python", {}).get("deadline_misses"),
-        "peer_python_max_wake_latency_ms": peers.get("python", {}).get("max_wake_latency_ms"),
-        "peer_c_deadline_misses": peers.get("c", {}).get("deadline_misses"),
-        "peer_c_max_wake_latency_ms": peers.get("c", {}).get("max_wake_latency_ms"),
-        "peer_c_scheduling": peers.get("c", {}).get("scheduling", peers.get("c", {}).get("skipped")),
         "load_avg_1min_before": round(load_before[0], 2),
         "load_avg_1min_after": round(load_after[0], 2),
         "cpu_count": os.cpu_count(),
     }
+    for name in ("python", "c"):
+        fig = peers.get(name, {})
+        figures[f"peer_{name}_deadline_misses"] = fig.get("deadline_misses")
+        figures[f"peer_{name}_max_wake_latency_ms"] = fig.get("max_wake_latency_ms")
+    figures["peer_c_scheduling"] = peers.get("c", {}).get("scheduling", peers.get("c", {}).get("skipped"))
     print(json.dumps(figures))
     return 0
 
