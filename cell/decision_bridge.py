@@ -56,13 +56,19 @@ class DecisionBridge:
         self.catalogue = default_catalogue()
         self._makers: dict[str, object] = {}
 
-    def maker(self, region: RegionSpec):
-        """The region's decision maker, loaded and bound on first use."""
-        if region.name not in self._makers:
+    def maker(self, region: RegionSpec, zones: int = 1):
+        """The region's decision maker, loaded and bound on first use to a batch of ``zones`` zones.
+
+        The zones of a region are ground in rounds, one pass each, so one decision maker acts
+        on all of them at once (env i is zone i of the region): a controller's memory of the
+        task (same coating, grit and paper) is shared by the region's zones.
+        """
+        key = (region.name, int(zones))
+        if key not in self._makers:
             dm = load_decision_maker(self.spec)
-            dm.bind(ZoneContext([region_task(region)], self.env_cfg, self.m0))
-            self._makers[region.name] = dm
-        return self._makers[region.name]
+            dm.bind(ZoneContext([region_task(region)], self.env_cfg, self.m0, num_envs=int(zones)))
+            self._makers[key] = dm
+        return self._makers[key]
 
     def _unit_depth(self, region: RegionSpec, process) -> float:
         a = self.catalogue.pressure_exponent(region.coating, region.grit)
@@ -88,7 +94,10 @@ class DecisionBridge:
         d_ref = self._unit_depth(region, REFERENCE_ACTION)
         return float(update_rate(ma, removed_mm, self._unit_depth(region, process), d_ref, self.env_cfg.ma_smoothing))
 
-    def observation(self, region: RegionSpec, measured_mm: float, ma: float) -> np.ndarray:
-        """(H/H0, Ha/Ha0, Ma/M0) of one zone, (1, 3) float32."""
+    def observation(self, region: RegionSpec, measured_mm, ma) -> np.ndarray:
+        """(H/H0, Ha/Ha0, Ma/M0) of a region's zones, (N, 3) float32 (N = 1 for scalars)."""
         c = self.env_cfg
-        return np.array([[region.target_mm / c.h0_mm, measured_mm / c.ha0_mm, ma / self.m0]], dtype=np.float32)
+        ha = np.atleast_1d(np.asarray(measured_mm, dtype=float))
+        m = np.broadcast_to(np.asarray(ma, dtype=float), ha.shape)
+        h = np.full(ha.shape, region.target_mm / c.h0_mm)
+        return np.column_stack([h, ha / c.ha0_mm, m / self.m0]).astype(np.float32)

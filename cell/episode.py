@@ -1,22 +1,25 @@
-"""Full-cell episodes: gauge, zone, plan, then grind zone by zone with the decision maker in the loop.
+"""Full-cell episodes: gauge, zone, plan, then grind region by region in rounds with the decision maker.
 
 The run, as a cell would do it:
   1. the cabin section is generated and its coated regions sprayed (uneven, seeded); each
      region gets its hidden removal factor (the task's truth, never shown to the decision maker);
-  2. every region is gauged on the 20 mm grid and divided into removal zones of near-equal
-     allowance (models.zoning);
-  3. every zone's raster path is planned and solved with mink, and the whole plan is checked
-     (reach, joint limits, manipulability) before anything moves;
-  4. zone by zone, the decision maker chooses (F, Rs, Ms) from (H, Ha, Ma); the pass takes
-     the planned raster variant (shifted by a fraction of the line spacing) that cancels the
-     ripple the passes before left, and runs forwards or backwards, whichever works against
-     the removal gradient the gauge has seen across the zone so far (fitted to the measured
-     per-point removal of every pass); it is timed with ruckig at Ms, its spindle speed is
-     trimmed along it by the paper's predicted capability (cell.wear_trim), and it is run in
-     the MuJoCo cell with the force and spindle loops, the per-vertex field updated from the
-     simulated contact; the zone is gauged again; until the stop rule is met (every reading
-     in band or one below target; or the measured mean in band) or the pass limit; the paper
-     is changed when its usage exceeds the limit;
+  2. every region is gauged on its grid, the readings interpolated over it, and it is cut into
+     zones: strips of whole raster lines of near-equal excess (cell.episode_plan);
+  3. every zone's raster pass is planned and solved with mink, and the whole plan is checked
+     (the coat against the cell's limits, reach, joint limits, manipulability) before anything
+     moves;
+  4. region by region, in rounds: every zone not yet finished gets one pass per round. The
+     decision maker (one per region, acting on all its zones at once) chooses (F, Rs, Ms) per
+     zone from what the gauge read; the round's position-resolved feed schedule is solved for
+     all active zones together (cell.dwell_round: each zone's points lose the same share of
+     their excess, and finished neighbours are spared); every pass takes the raster phase that
+     cancels the line-spacing ripple of the rounds before and runs forwards and backwards in
+     turn; it is timed with ruckig, its spindle speed trimmed along it by the paper's predicted
+     capability (cell.wear_trim), and run in the MuJoCo cell with the force and spindle loops,
+     the per-vertex field updated from the simulated contact. After the round the zones are
+     gauged again; a zone is finished when the stop rule is met (every reading in band or one
+     below target; or the measured mean in band) or at the pass limit; the paper is changed
+     before a round once its usage exceeds the limit;
   5. the recording, the per-zone summary and the plots are written and their paths printed.
 """
 
@@ -29,8 +32,9 @@ import numpy as np
 from tqdm import tqdm
 
 from cell.decision_bridge import DecisionBridge
+from cell.dwell_round import pass_table, point_feeds, realised_dwell, round_targets, schedule, zone_chords
 from cell.episode_config import EpisodeConfig
-from cell.episode_plan import PlannedZone, plan_episode
+from cell.episode_plan import AIM_MM, PlannedZone, RegionPlan, plan_episode
 from cell.loop import CellLoop, controller_model
 from cell.plant import CellPlant
 from cell.recording import Recording, load_recording
@@ -38,10 +42,12 @@ from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
 from cell.wear_trim import spindle_trim
-from controllers.raster import RasterConfig, reversed_path
+from controllers.raster import reversed_path
 from controllers.timing import TimingConfig, time_path
 from models.field import ThicknessField
+from models.footprint import DiscGeometry
 from models.gauge import measure
+from models.gauge_map import interpolate
 from models.process import BAND_MM
 from models.sandpaper import SandpaperState, work_for_usage_kj
 from models.zone_pass import ripple_harmonics
@@ -93,11 +99,12 @@ class Episode:
         scene_cfg = replace(SceneConfig(), min_vertices=self.cfg.cabin_vertices, apex_m=tuple(self.cfg.cabin_apex_m))
         self.scene = build_scene(scene_cfg)
         self.robot = controller_model()
+        self.disc = DiscGeometry()
         self.plan = plan_episode(self.scene, self.robot, self.cfg, self.rng)
         self.field: ThicknessField = self.plan.field
 
     def run(self) -> EpisodeResult:
-        """Grind every zone; write recording, summary and plots; return their paths."""
+        """Grind every region; write recording, summary and plots; return their paths."""
         cfg, plan = self.cfg, self.plan
         self.plant = CellPlant(self.scene)
         self.plant.reset(plan.q_home)
@@ -107,11 +114,11 @@ class Episode:
         self.decimate = max(1, round(1.0 / (cfg.signal_rate_hz * self.plant.dt)))
         self.paper, self.changes, self.t_cell = None, 0, 0.0
         self.bar = tqdm(total=len(plan.zones) * cfg.max_passes, desc="episode", unit="pass", disable=not self.progress)
-        for z in plan.zones:
-            if self.paper is None or self.paper.grit != z.region.grit:
-                self._change_paper(z, f"P{z.region.grit} fitted for region {z.region.name}")
-            passes = self._grind_zone(z)
-            self.bar.update(cfg.max_passes - passes)
+        for rp in plan.regions:
+            first = plan.zones[rp.zones[0]]
+            if self.paper is None or self.paper.grit != rp.spec.grit:
+                self._change_paper(first, f"P{rp.spec.grit} fitted for region {rp.spec.name}")
+            self._grind_region(rp)
         self.bar.close()
         for ev in self.field.events:
             self.rec.event("substrate", self.t_cell, -1, f"{len(ev.vertices)} vertices ground to the substrate")
@@ -122,122 +129,150 @@ class Episode:
         self.changes += 1
         self.rec.event("sandpaper_change", self.t_cell, z.label, why)
 
-    def _grind_zone(self, z: PlannedZone) -> int:
-        """Passes over one zone until the config's stop rule is met (``finished``) or the pass limit.
-
-        Returns:
-            The number of passes made.
-        """
-        cfg, region, bridge = self.cfg, z.region, self.bridge
+    def _grind_region(self, rp: RegionPlan) -> None:
+        """Rounds over a region's zones until each meets the stop rule or the pass limit."""
+        cfg, bridge, field = self.cfg, self.bridge, self.field
+        region, zones = rp.spec, [self.plan.zones[i] for i in rp.zones]
+        n = len(zones)
         cat = bridge.catalogue
-        coating, sandpaper = cat.coating(region.coating), cat.sandpaper(region.grit)
-        k_nom, exponent = cat.preston_k(region.coating, region.grit), cat.pressure_exponent(region.coating, region.grit)
-        dm = bridge.maker(region)
-        meas = self.gauge(z)
-        ma = bridge.nominal_rate(region, self.paper)
-        # position of the gauge points along the raster's progression (forward passes start low)
-        across = self.field.vertices_mm[z.gauge] @ np.asarray(RasterConfig().cross_direction, dtype=float)
-        across = across - across.mean()
-        slope = 0.0  # accumulated d(removal)/d(across) measured so far [mm/mm]
-        ripple = np.zeros(2, complex)  # raster ripple so far, harmonics 1 and 2: pass depths [mm] at their phases
+        exponent = cat.pressure_exponent(region.coating, region.grit)
+        dm = bridge.maker(region, n)
+        rows = np.full(len(field.vertices_mm), -1)
+        rows[rp.vertices] = np.arange(len(rp.vertices))
+        zone_of = np.searchsorted(np.array([z.label for z in zones]), field.zone[rp.vertices])
+        gauge_rows = [rows[z.gauge] for z in zones]
+        gauge_uv = self.plan.uv_mm[np.concatenate([z.gauge for z in zones])]
+        readings = [self.read_gauge(z) for z in zones]
+        meas = np.array([r.mean() for r in readings])
+        ma = np.full(n, bridge.nominal_rate(region, self.paper))
+        done = np.zeros(n, bool)
+        ripple = np.zeros(2, complex)
+        phases = [v[0] for v in zones[0].variants]
+        spacing = zones[0].path.spacing_mm
+        made = 0
         for k in range(cfg.max_passes):
             if self.paper.usage_s > cfg.paper_usage_limit_s:
-                self._change_paper(z, f"usage limit {cfg.paper_usage_limit_s:g} s")
-                ma = bridge.nominal_rate(region, self.paper)
-            action = dm.act(bridge.observation(region, meas, ma))
-            process = action_to_process(action)[0]
-            f, rs, ms = (float(x) for x in process)
-            noise = max(1.0 + cfg.pass_cv * self.rng.standard_normal(), 0.05)
-            hook = RemovalInLoop(
-                self.scene,
-                self.field,
-                k_nom * z.k_factor * noise,
-                exponent,
-                paper=self.paper,
-                sandpaper=sandpaper,
-                coating=coating,
-            )
-            tap = (
-                hook
-                if self.live is None
-                else LiveTap(hook, self.live, self.field, {"F_N": f, "Rs_rpm": rs, "Ms_mm_s": ms})
-            )
-            loop = CellLoop(self.plant, self.robot, removal=tap)
-            backwards = slope < 0.0  # more removed at the end forward passes start from
-            ripple_per_mm = ripple_harmonics(f, exponent, z.path.spacing_mm)
-            depth = bridge.predicted_depth(region, ma, process)
-            phase, path, q_path = self._variant(z, ripple, depth * ripple_per_mm)
-            if backwards:
-                path, q_path = reversed_path(path), q_path[::-1]
-            tp = time_path(
-                path, q_path, ms, self.robot.velocity_limit, q_start=self.plant.q_arm.copy(), cfg=self.timing
-            )
-            loop.spindle.set_speed(rs)
-            trim = None
-            if cfg.wear_trim:
-                k_est = k_nom * ma / bridge.nominal_rate(region, self.paper)
-                paper_model = (self.paper, sandpaper, coating)
-                zone_model = (k_est, exponent, self.plan.zone_model)
-                trim = spindle_trim(tp, process, *paper_model, *zone_model, hook.disc.radius_mm, hook.mu)
-            log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale, spindle_scale=trim)
-            self.paper = hook.paper
-            readings_before = self.last_readings
-            before, meas = meas, self.gauge(z)
-            removed = readings_before - self.last_readings
-            slope += float(across @ (removed - removed.mean()) / max(across @ across, 1e-9))
-            ripple += (before - meas) * ripple_per_mm * _phasors(phase)
-            ma = bridge.updated_rate(region, ma, before - meas, process)
-            next_obs = bridge.observation(region, meas, ma)
-            dev = meas - region.target_mm
-            done_band, over = self.finished(region, meas)
-            # a paper change before the next pass ends the decision maker's episode (its rate
-            # estimate belongs to the old paper); the next pass starts from the new one's nominal
+                self._change_paper(zones[int(np.argmin(done))], f"usage limit {cfg.paper_usage_limit_s:g} s")
+                ma[:] = bridge.nominal_rate(region, self.paper)
+            actions = dm.act(bridge.observation(region, meas, ma))
+            process = action_to_process(actions)
+            active = np.flatnonzero(~done)
+            depth = np.array([bridge.predicted_depth(region, ma[i], process[i]) for i in range(n)])
+            c_h = np.mean([depth[i] * ripple_harmonics(process[i, 0], exponent, spacing) for i in active], axis=0)
+            phase_i = self._phase(phases, ripple, c_h)
+            passes = self._plan_round(zones, active, process, depth, k % 2 == 1, phase_i, exponent, rows, rp)
+            excess = interpolate(gauge_uv, np.concatenate(readings), rp.uv_mm, cfg.gauge_interpolation)
+            excess -= region.target_mm + AIM_MM
+            e_zone = np.array([r.mean() - region.target_mm - AIM_MM for r in readings])
+            target, wclass = round_targets(excess, zone_of, e_zone, depth, ~done)
+            weights = field.areas_mm2[rp.vertices] * wclass
+            resolved = cfg.feed_mode == "resolved"
+            dwell = schedule([p[3] for p in passes], process[active, 2], target, weights, resolved)
+            order = range(len(passes)) if k % 2 == 0 else range(len(passes) - 1, -1, -1)
+            planned, buffered = np.ones(n), []
+            for j in order:
+                i, path, q, chords = passes[j]
+                ms = float(process[i, 2])
+                feeds = point_feeds(path, chords, dwell[j], ms) if resolved else None
+                tp, log = self._run_pass(zones[i], process[i], path, q, feeds, ma[i], depth[i])
+                got = realised_dwell(path, chords, tp, ms) if resolved else dwell[j]
+                planned[i] = max(float((chords.columns @ got)[gauge_rows[i]].mean()), 1e-9)
+                buffered.append(self._pass_record(zones[i], k, process[i], tp, log))
+            before = meas.copy()
+            for i in active:
+                readings[i] = self.read_gauge(zones[i])
+                meas[i] = readings[i].mean()
+            self._flush(buffered, before, meas, zones)
+            ripple += float(np.mean(before[active] - meas[active])) * c_h / max(np.mean(depth[active]), 1e-9) * _phasors(phases[phase_i])
+            finished, over = np.zeros(n, bool), np.zeros(n, bool)
+            for i in active:
+                removed = (before[i] - meas[i]) * depth[i] / planned[i]  # as if at the uniform feed
+                ma[i] = bridge.updated_rate(region, ma[i], removed, process[i])
+                finished[i], over[i] = self.finished(region, readings[i])
+                if over[i]:
+                    self.rec.event("overground", self.t_cell, zones[i].label, self._overground_text(region, readings[i]))
             last = k == cfg.max_passes - 1 or self.paper.usage_s > cfg.paper_usage_limit_s
-            dm.observe(action, next_obs, np.array([done_band or over]), np.array([last]), {"final_obs": next_obs})
-            self._record(z, k, process, before, meas, tp, log, sandpaper, coating)
-            self.bar.update(1)
-            self.bar.set_postfix(zone=z.label, d_um=f"{1e3 * dev:.0f}")
-            if done_band or over:
-                if over:
-                    self.rec.event("overground", self.t_cell, z.label, self._overground_text(dev, region.target_mm))
+            next_obs = bridge.observation(region, meas, ma)
+            ended = finished | over
+            dm.observe(actions, next_obs, ended, np.full(n, last) & ~done, {"final_obs": next_obs})
+            self.bar.update(len(active))
+            made += len(active)
+            self.bar.set_postfix(region=region.name, active=int((~(done | ended)).sum()))
+            done |= ended
+            if done.all():
                 break
-        return k + 1
+        self.bar.update(n * cfg.max_passes - made)
+
+    def _plan_round(self, zones, active, process, depth, backwards, phase_i, exponent, rows, rp) -> list:
+        """Each active zone's pass for this round: (zone index, path, q, chords with their columns)."""
+        out = []
+        disc = self.disc
+        model = self.plan.zone_model
+        for i in active:
+            _, path, q = zones[i].variants[phase_i]
+            if backwards:
+                path, q = reversed_path(path), q[::-1]
+            f, rs, ms = (float(x) for x in process[i])
+            unit = float(np.asarray(model.depth_mm(1.0, f, rs, ms, exponent)).ravel()[0])
+            table = pass_table(f, rs, ms, exponent, disc)
+            out.append((i, path, q, zone_chords(path, self.field, table, depth[i] / unit, rows, len(rp.vertices))))
+        return out
 
     @staticmethod
-    def _variant(z: PlannedZone, ripple: np.ndarray, pass_ripple: np.ndarray) -> tuple:
-        """The zone's planned raster variant whose phase best cancels the ripple so far.
+    def _phase(phases: list[float], ripple: np.ndarray, pass_ripple: np.ndarray) -> int:
+        """Index of the raster phase whose ripple best cancels the ripple of the rounds so far.
 
         A pass of depth d at force F leaves a ripple with the line spacing s as period, whose
         harmonics h = 1, 2 are the phasors ``d c_h(F) exp(2 pi i h phase)``
         (models.zone_pass.ripple_harmonics: a few % of d, largest at low force, of opposite
-        sign at low and high force). The variant taken is the one that brings the accumulated
-        phasors nearest zero.
+        sign at low and high force). The phase taken brings the accumulated phasors nearest zero.
 
         Args:
-            z: The zone.
-            ripple: Accumulated phasors of the passes so far, (2,) complex [mm].
-            pass_ripple: d c_h(F) of the coming pass, (2,) [mm].
-
-        Returns:
-            (phase, path, q) of the variant.
+            phases: The planned raster phases [line spacings].
+            ripple: Accumulated phasors of the rounds so far, (2,) complex [mm].
+            pass_ripple: Mean d c_h(F) of the coming round, (2,) [mm].
         """
-        if len(z.variants) < 2:
-            return 0.0, z.path, z.q
-        cost = [float(np.sum(np.abs(ripple + pass_ripple * _phasors(ph)) ** 2)) for ph, *_ in z.variants]
-        return z.variants[int(np.argmin(cost))]
+        cost = [float(np.sum(np.abs(ripple + pass_ripple * _phasors(ph)) ** 2)) for ph in phases]
+        return int(np.argmin(cost))
 
-    def _record(self, z, k, process, before, meas, tp, log, sandpaper, coating) -> None:
+    def _run_pass(self, z: PlannedZone, process, path, q_path, feeds, ma: float, depth: float):
+        """Time and run one zone pass in the cell, removal in the loop; returns (timed path, log)."""
+        cfg, region, bridge = self.cfg, z.region, self.bridge
+        cat = bridge.catalogue
+        coating, sandpaper = cat.coating(region.coating), cat.sandpaper(region.grit)
+        k_nom, exponent = cat.preston_k(region.coating, region.grit), cat.pressure_exponent(region.coating, region.grit)
+        f, rs, ms = (float(x) for x in process)
+        noise = max(1.0 + cfg.pass_cv * self.rng.standard_normal(), 0.05)
+        hook = RemovalInLoop(
+            self.scene, self.field, k_nom * z.k_factor * noise, exponent, paper=self.paper, sandpaper=sandpaper, coating=coating
+        )
+        tap = hook if self.live is None else LiveTap(hook, self.live, self.field, {"F_N": f, "Rs_rpm": rs, "Ms_mm_s": ms})
+        loop = CellLoop(self.plant, self.robot, removal=tap)
+        tp = time_path(
+            path, q_path, ms, self.robot.velocity_limit, q_start=self.plant.q_arm.copy(), cfg=self.timing, point_feed_mm_s=feeds
+        )
+        loop.spindle.set_speed(rs)
+        trim = None
+        if cfg.wear_trim:
+            k_est = k_nom * ma / bridge.nominal_rate(region, self.paper)
+            paper_model = (self.paper, sandpaper, coating)
+            trim = spindle_trim(tp, process, *paper_model, k_est, exponent, self.plan.zone_model, hook.disc.radius_mm, hook.mu)
+        log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale, spindle_scale=trim)
+        self.paper = hook.paper
+        self._pass_paper = (sandpaper, coating)
+        return tp, log
+
+    def _pass_record(self, z: PlannedZone, k: int, process, tp, log) -> dict:
+        """One pass's recording data, kept until the round's gauge readings are in."""
         duration = float(tp.t_s[-1])
         f, rs, ms = (float(x) for x in process)
+        sandpaper, coating = self._pass_paper
         row = {
             "zone": z.label,
             "pass_index": k,
             "force_n": f,
             "spindle_rpm": rs,
             "feed_mm_s": ms,
-            "measured_before_mm": before,
-            "measured_after_mm": meas,
-            "removed_mm": before - meas,
             "time_s": self.t_cell,
             "duration_s": duration,
             "paper_usage_s": self.paper.usage_s,
@@ -245,51 +280,65 @@ class Episode:
             "sandpaper_changes": self.changes,
         }
         self.changes = 0
-        rec = self.rec
-        rec.add_pass(row, self.field.thickness_mm)
         sl = slice(None, None, self.decimate)
-        rec.add_signals(
-            time_s=self.t_cell + log.time_s[sl] - log.time_s[0],
-            q=tp.q[sl],
-            force_command_n=log.force_command_n[sl],
-            force_measured_n=log.force_measured_n[sl],
-            contact_force_n=log.contact_force_n[sl],
-            spindle_rad_s=log.spindle_rad_s[sl],
-            tcp_m=log.tcp_m[sl],
-            pass_row=np.full(len(log.time_s[sl]), len(rec.passes) - 1),
-        )
+        signals = {
+            "time_s": self.t_cell + log.time_s[sl] - log.time_s[0],
+            "q": tp.q[sl],
+            "force_command_n": log.force_command_n[sl],
+            "force_measured_n": log.force_measured_n[sl],
+            "contact_force_n": log.contact_force_n[sl],
+            "spindle_rad_s": log.spindle_rad_s[sl],
+            "tcp_m": log.tcp_m[sl],
+        }
         self.t_cell += duration
+        return {"row": row, "signals": signals, "thickness": self.field.thickness_mm.astype(np.float32)}
+
+    def _flush(self, buffered: list[dict], before: np.ndarray, after: np.ndarray, zones: list) -> None:
+        """Add a round's passes to the recording, with the zones' measured means before and after it."""
+        index = {z.label: i for i, z in enumerate(zones)}
+        for b in buffered:
+            i = index[b["row"]["zone"]]
+            row = {**b["row"], "measured_before_mm": before[i], "measured_after_mm": after[i]}
+            row["removed_mm"] = before[i] - after[i]
+            self.rec.add_pass(row, b["thickness"])
+            sig = b["signals"]
+            self.rec.add_signals(**sig, pass_row=np.full(len(sig["time_s"]), len(self.rec.passes) - 1))
 
     def _fresh_paper(self, grit: int) -> SandpaperState:
         """A new paper, broken in on a coupon for ``paper_conditioning_s`` before use."""
         t = self.cfg.paper_conditioning_s
         return SandpaperState(grit, t, float(work_for_usage_kj(t)), 0.0)
 
-    def gauge(self, z: PlannedZone) -> float:
-        """Measured mean thickness of a zone at its gauge points [mm] (readings kept in ``last_readings``)."""
-        self.last_readings = measure(self.field.thickness_mm[z.gauge], self.rng, self.cfg.gauge_sigma_mm)
-        return float(self.last_readings.mean())
+    def read_gauge(self, z: PlannedZone) -> np.ndarray:
+        """Gauge readings at a zone's points [mm] (noisy, never below 0)."""
+        return measure(self.field.thickness_mm[z.gauge], self.rng, self.cfg.gauge_sigma_mm)
 
-    def finished(self, region, measured_mm: float) -> tuple[bool, bool]:
-        """(in band, over-ground) of a zone after a pass, by the config's stop rule.
+    def gauge(self, z: PlannedZone) -> float:
+        """Measured mean thickness of a zone at its gauge points [mm]."""
+        return float(self.read_gauge(z).mean())
+
+    def finished(self, region, readings_mm: np.ndarray) -> tuple[bool, bool]:
+        """(in band, over-ground) of a zone after a round, by the config's stop rule.
 
         ``"mean"`` stops as the zone MDP does, when the measured mean is in band; ``"all_points"``
         (a process engineer's rule) stops when every gauge reading is in band, or when a reading
         is already below the target (another pass could only deepen it).
         """
-        dev = measured_mm - region.target_mm
+        d = np.asarray(readings_mm) - region.target_mm
+        dev = float(d.mean())
         if self.cfg.stop_rule == "mean":
             return 0.0 <= dev <= BAND_MM, dev < 0.0
-        d = self.last_readings - region.target_mm
         return bool(d.min() >= 0.0 and d.max() <= BAND_MM), bool(dev < 0.0 or d.min() < 0.0)
 
-    def _overground_text(self, dev_mm: float, target_mm: float) -> str:
+    @staticmethod
+    def _overground_text(region, readings_mm: np.ndarray) -> str:
         """What tripped the over-ground stop: the measured mean, or the lowest gauge reading."""
-        if dev_mm < 0.0:
-            return f"measured mean {1e3 * -dev_mm:.1f} um below target"
-        low = self.last_readings - target_mm
-        i = int(np.argmin(low))
-        return f"gauge reading {i} {1e3 * -low[i]:.1f} um below target (measured mean {1e3 * dev_mm:.1f} um above it)"
+        d = np.asarray(readings_mm) - region.target_mm
+        dev = float(d.mean())
+        if dev < 0.0:
+            return f"measured mean {1e3 * -dev:.1f} um below target"
+        i = int(np.argmin(d))
+        return f"gauge reading {i} {1e3 * -d[i]:.1f} um below target (measured mean {1e3 * dev:.1f} um above it)"
 
     def _new_recording(self) -> Recording:
         plan, mesh = self.plan, self.scene.mesh_mm
@@ -308,6 +357,7 @@ class Episode:
                 "faces": np.asarray(mesh.faces, np.int32),
                 "zone": self.field.zone.astype(np.int32),
                 "target_mm": plan.target_mm.astype(np.float32),
+                "uv_mm": plan.uv_mm.astype(np.float32),
             },
             self.field.thickness_mm.copy(),
         )

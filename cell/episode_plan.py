@@ -1,4 +1,18 @@
-"""Planning of a full-cell episode before anything moves: spray, gauge, zone, raster and IK."""
+"""Planning of a full-cell episode before anything moves: spray, gauge, zone, check, raster and IK.
+
+Per coated region:
+  1. the as-sprayed coat is drawn (models.spray) and the region's hidden removal factor;
+  2. the region is gauged on its grid (models.gauge_map) and the readings interpolated over it;
+  3. the region's raster line grid is fixed (one spacing, centred on the region), and the
+     region is cut into zones: strips of whole raster lines whose excess ratio the feed can
+     shape (models.tiles), so abutting zones continue each other's line spacing and their
+     coverage adds up evenly across the border;
+  4. the region is checked against the cell's limits (preflight): a coat that no sequence of
+     passes could bring into band fails here, naming the region and the reason;
+  5. every zone's raster pass is planned at every raster phase (the first and last strips
+     run ``raster_margin_mm`` beyond the region's edge onto the masked surround, never into
+     another region), solved with mink and checked (reach, joint limits, manipulability).
+"""
 
 from __future__ import annotations
 
@@ -8,20 +22,25 @@ import numpy as np
 
 from cell import names
 from cell.episode_config import EpisodeConfig, RegionSpec
+from cell.preflight import check_region, check_zone
 from controllers.ik import PathIK
-from controllers.raster import RasterConfig, ZonePath, plan_zone
+from controllers.raster import RasterConfig, ZonePath, line_spacing_mm, plan_zone
 from models.errors import ConfigError
 from models.field import ThicknessField
 from models.gauge import measure
+from models.gauge_map import grid_points, interpolate
 from models.process import BAND_MM
+from models.spray import patch_field, spray_field
 from models.surface import vertex_areas
+from models.tiles import tile_region
 from models.zone_pass import ZonePassModel
-from models.zoning import CoatedRegion, Zone, removal_zones, sprayed_thickness
 
 Q_GUESS = np.array([3.0, -1.5, 1.9, -1.9, -1.57, 0.0])
 """Arm posture the first IK starts from: elbow up, tool down over the bench [rad]."""
 BASE_THICKNESS_MM = 2.5
-"""Coating outside the coated regions (not ground; it only takes the raster's overspill) [mm]."""
+"""Coating outside the coated regions (masked, not a target; it only takes the raster's overrun) [mm]."""
+AIM_MM = 0.5 * BAND_MM
+"""Residual above target the zoning and the feed schedule work towards: the band's middle [mm]."""
 
 
 @dataclass(frozen=True)
@@ -29,15 +48,16 @@ class PlannedZone:
     """A zone ready to grind: its path solved and checked.
 
     Attributes:
-        label: Zone label.
+        label: Zone label (unique over the part).
         region: The region it belongs to.
         vertices: Its vertex indices.
         gauge: Its gauge-point vertex indices.
-        path: The raster pass (part frame, mm).
+        path: The raster pass at phase 0 (part frame, mm).
         q: Arm joint angles per path waypoint [rad], (P, 6).
         k_factor: The region's hidden removal factor (simulator truth; not for the decision maker).
         variants: The pass at every raster phase of the config, (phase, path, q) each; the
-            first is ``path`` and ``q`` (phase 0).
+            first is ``path`` and ``q``.
+        region_index: Index of its region in the plan.
     """
 
     label: int
@@ -48,59 +68,64 @@ class PlannedZone:
     q: np.ndarray
     k_factor: float
     variants: tuple = ()
+    region_index: int = 0
+
+
+@dataclass(frozen=True)
+class RegionPlan:
+    """A coated region as planned.
+
+    Attributes:
+        spec: Its settings.
+        vertices: Its vertex indices.
+        uv_mm: Surface coordinates of those vertices (u across the lines, v along) [mm], (M, 2).
+        gauge: Its gauge-point vertex indices (the zones' together).
+        zones: Indices of its zones in ``EpisodePlan.zones``, in the order of the strips.
+        k_factor: Hidden removal factor (simulator truth).
+    """
+
+    spec: RegionSpec
+    vertices: np.ndarray
+    uv_mm: np.ndarray
+    gauge: np.ndarray
+    zones: tuple[int, ...]
+    k_factor: float
 
 
 @dataclass(frozen=True)
 class EpisodePlan:
-    """Everything decided before motion."""
+    """Everything decided before motion.
+
+    Attributes:
+        field: The part's thickness field (the simulator's truth).
+        zones: Every zone of the part, region by region.
+        regions: The regions.
+        target_mm: Target per vertex [mm], NaN outside the regions, (V,).
+        uv_mm: Unrolled surface coordinates of every vertex (axial, arc) [mm], (V, 2).
+        q_home: Posture at the start of the first pass [rad].
+        zone_model: Zone pass model on the raster's line spacing.
+    """
 
     field: ThicknessField
     zones: list[PlannedZone]
+    regions: list[RegionPlan]
     target_mm: np.ndarray
+    uv_mm: np.ndarray
     q_home: np.ndarray
     zone_model: ZonePassModel
 
 
-def unrolled(vertices_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Axial and arc coordinates of cabin-frame points [mm] (arc through the apex at +z)."""
+def unrolled(vertices_mm: np.ndarray) -> np.ndarray:
+    """Axial and arc coordinates of cabin-frame points [mm], (N, 2) (arc through the apex at +z)."""
     v = np.asarray(vertices_mm)
     r = np.hypot(v[:, 1], v[:, 2])
-    return v[:, 0], np.arctan2(v[:, 1], v[:, 2]) * r
+    return np.column_stack([v[:, 0], np.arctan2(v[:, 1], v[:, 2]) * r])
 
 
-def region_vertices(vertices_mm: np.ndarray, r: RegionSpec) -> np.ndarray:
-    """Indices of the vertices inside a region's axial and arc ranges."""
-    axial, arc = unrolled(vertices_mm)
-    inside = (axial >= r.axial_mm[0]) & (axial <= r.axial_mm[1]) & (arc >= r.arc_mm[0]) & (arc <= r.arc_mm[1])
-    idx = np.flatnonzero(inside)
-    if idx.size == 0:
-        raise ConfigError(f"region.{r.name}: no surface vertex lies in axial_mm {r.axial_mm} x arc_mm {r.arc_mm}")
-    return idx
-
-
-def _merge_small(zones: list[Zone], min_points: int, vertices: np.ndarray) -> list[Zone]:
-    """Merge zones with fewer than ``min_points`` gauge points into their nearest zone."""
-    zones = list(zones)
-    while len(zones) > 1:
-        small = [i for i, z in enumerate(zones) if len(z.gauge) < min_points]
-        if not small:
-            break
-        i = small[0]
-        zs = zones.pop(i)
-        dist = [np.min(np.linalg.norm(vertices[zs.gauge][:, None] - vertices[z.gauge][None], axis=2)) for z in zones]
-        j = int(np.argmin(dist))
-        zj = zones[j]
-        gauge = np.concatenate([zj.gauge, zs.gauge])
-        allowance = (zj.allowance_mm * len(zj.gauge) + zs.allowance_mm * len(zs.gauge)) / len(gauge)
-        zones[j] = Zone(
-            zj.label,
-            zj.region,
-            np.concatenate([zj.vertices, zs.vertices]),
-            gauge,
-            allowance,
-            max(zj.spread_mm, zs.spread_mm, abs(zj.allowance_mm - zs.allowance_mm)),
-        )
-    return zones
+def in_box(uv_mm: np.ndarray, r: RegionSpec) -> np.ndarray:
+    """Whether each unrolled point lies inside a region's axial and arc ranges."""
+    u, v = uv_mm[:, 0], uv_mm[:, 1]
+    return (u >= r.axial_mm[0]) & (u <= r.axial_mm[1]) & (v >= r.arc_mm[0]) & (v <= r.arc_mm[1])
 
 
 def cell_path_ik(scene, robot) -> PathIK:
@@ -120,53 +145,116 @@ def raster_phases(n: int) -> list[float]:
     return [(j - 0.5 * (n - 1)) / n for j in range(n)]
 
 
-def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator, min_gauge_points: int = 4) -> EpisodePlan:
-    """Spray, gauge and zone the part, and plan and check every zone's raster pass.
+def sprayed(r: RegionSpec, uv_mm: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """As-sprayed thickness of a region's vertices by its coat model [mm]."""
+    if r.coat == "patches":
+        return patch_field(uv_mm, r.thickness_mm, rng, patches=r.patches, blend_mm=r.patch_blend_mm)
+    return spray_field(uv_mm, r.thickness_mm, rng, r.spray_model())
+
+
+def line_grid_origin(u_mm: np.ndarray, spacing_mm: float) -> float:
+    """u of a line border of the region's grid: lines centred on the region's extent across them [mm]."""
+    lo, hi = float(u_mm.min()), float(u_mm.max())
+    n = max(1, int(np.ceil((hi - lo) / spacing_mm - 1e-9)))
+    return 0.5 * (lo + hi) - 0.5 * n * spacing_mm
+
+
+def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> EpisodePlan:
+    """Spray, gauge and zone the part, check it, and plan and solve every zone's raster pass.
 
     Args:
         scene: The cell scene.
         robot: The controller's Pinocchio model (for the checks).
         cfg: Episode settings.
         rng: The episode's generator.
-        min_gauge_points: Zones with fewer gauge points are merged into a neighbour.
 
     Returns:
-        The plan. Raises UnreachablePose (zone, line, position) before any motion.
+        The plan. Raises ConfigError (region, reason) or UnreachablePose (zone, line,
+        position) before any motion.
     """
     mesh = scene.mesh_mm
     v = np.asarray(mesh.vertices)
+    uv_all = unrolled(v)
     thickness = np.full(len(v), BASE_THICKNESS_MM)
     target = np.full(len(v), np.nan)
-    label = np.full(len(v), -1)
-    hidden, zones = {}, []
-    for r in cfg.regions:
-        rv = region_vertices(v, r)
-        if np.any(label[rv] >= 0):
-            raise ConfigError(f"region.{r.name} overlaps another region")
-        cr = CoatedRegion(
-            r.name, r.coating, r.target_mm, r.grit, r.thickness_mm, (tuple(v[rv].min(0)), tuple(v[rv].max(0)))
-        )
-        thickness[rv] = sprayed_thickness(v[rv], cr, rng, patches=r.patches)
+    owner = np.full(len(v), -1)
+    spacing = line_spacing_mm(RasterConfig())
+    model = ZonePassModel(spacing)
+    regions, strips = [], []
+    for ri, r in enumerate(cfg.regions):
+        rv = np.flatnonzero(in_box(uv_all, r))
+        if rv.size == 0:
+            raise ConfigError(f"region.{r.name}: no surface vertex lies in axial_mm {r.axial_mm} x arc_mm {r.arc_mm}")
+        if np.any(owner[rv] >= 0):
+            raise ConfigError(f"region.{r.name} overlaps region.{cfg.regions[int(owner[rv].max())].name}")
+        owner[rv] = ri
+        uv = uv_all[rv]
+        thickness[rv] = sprayed(r, uv, rng)
         target[rv] = r.target_mm
-        label[rv] = 0
-        hidden[r.name] = float(rng.uniform(*cfg.k_factor_range))
-        measured = measure(thickness, rng, cfg.gauge_sigma_mm)
-        made = removal_zones(v, cr, rv, measured, cfg.zone_spread_fraction * BAND_MM, first_label=len(zones))
-        made = _merge_small(made, min_gauge_points, v)
-        zones.extend((r, z) for z in made)
-    for i, (_, z) in enumerate(zones):
-        label[z.vertices] = i
-    field = ThicknessField(v, mesh.vertex_normals, thickness, label, vertex_areas(mesh))
+        k_factor = float(rng.uniform(*cfg.k_factor_range))
+        local = grid_points(uv, cfg.gauge_grid_mm)
+        readings = measure(thickness[rv[local]], rng, cfg.gauge_sigma_mm)
+        estimate = interpolate(uv[local], readings, uv, cfg.gauge_interpolation)
+        origin = line_grid_origin(uv[:, 0], spacing)
+        check_region(r, uv, uv[local], readings, model, cfg, spacing)
+        tiles = tile_region(
+            uv, estimate - r.target_mm - AIM_MM, cfg.zone_max_ratio, cfg.zone_min_size_mm, origin, spacing, axes=(0,)
+        )
+        gauge_local = np.zeros(len(rv), bool)
+        gauge_local[local] = True
+        members = []
+        for t in tiles:
+            check_zone(r, t, uv, gauge_local)
+            members.append(t.members)
+        regions.append((r, rv, uv, rv[local], k_factor, origin, tiles))
+        strips.append(members)
+    field = ThicknessField(v, mesh.vertex_normals, thickness, np.full(len(v), -1), vertex_areas(mesh))
     ik = cell_path_ik(scene, robot)
-    planned, q = [], Q_GUESS
-    for i, (r, z) in enumerate(zones):
-        variants = []
-        for phase in raster_phases(cfg.raster_phases):
-            path = plan_zone(mesh, i, z.vertices, RasterConfig(margin_mm=cfg.raster_margin_mm, phase=phase))
-            qs = ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)
-            variants.append((phase, path, qs))
-        q = variants[0][2][-1]
-        _, path, qs = variants[0]
-        planned.append(PlannedZone(i, r, z.vertices, z.gauge, path, qs, hidden[r.name], tuple(variants)))
-    q_home = planned[0].q[0]
-    return EpisodePlan(field, planned, target, q_home, ZonePassModel(planned[0].path.spacing_mm))
+    zones, region_plans, q = [], [], Q_GUESS
+    for ri, ((r, rv, uv, gauge, k_factor, origin, tiles), members) in enumerate(zip(regions, strips)):
+        first = len(zones)
+        for ti, m in enumerate(members):
+            label = len(zones)
+            zv = rv[m]
+            field.zone[zv] = label
+            raster_v = _raster_vertices(uv_all, owner, ri, r, zv, ti == 0, ti == len(members) - 1, cfg.raster_margin_mm)
+            variants = []
+            for phase in raster_phases(cfg.raster_phases):
+                rc = RasterConfig(phase=phase, grid_origin_mm=origin)
+                path = plan_zone(mesh, label, raster_v, rc)
+                qs = ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)
+                variants.append((phase, path, qs))
+            q = variants[0][2][-1]
+            gz = np.intersect1d(gauge, zv)
+            zones.append(PlannedZone(label, r, zv, gz, variants[0][1], variants[0][2], k_factor, tuple(variants), ri))
+        region_plans.append(RegionPlan(r, rv, uv, gauge, tuple(range(first, len(zones))), k_factor))
+    return EpisodePlan(field, zones, region_plans, target, uv_all, zones[0].q[0], model)
+
+
+def _raster_vertices(uv_all, owner, ri, r: RegionSpec, zone_v, first: bool, last: bool, margin_mm: float):
+    """Vertices a zone's raster is sliced over: the zone, and beyond the region's u-edges for the
+    first and last strips the masked surround within ``margin_mm`` (never another region)."""
+    if margin_mm <= 0 or not (first or last):
+        return zone_v
+    u, vv = uv_all[:, 0], uv_all[:, 1]
+    free = (owner < 0) & (vv >= r.arc_mm[0]) & (vv <= r.arc_mm[1])
+    extra = np.zeros(len(u), bool)
+    if first:
+        extra |= free & (u < r.axial_mm[0]) & (u >= r.axial_mm[0] - margin_mm)
+    if last:
+        extra |= free & (u > r.axial_mm[1]) & (u <= r.axial_mm[1] + margin_mm)
+    return np.union1d(zone_v, np.flatnonzero(extra))
+
+
+__all__ = [
+    "AIM_MM",
+    "BASE_THICKNESS_MM",
+    "EpisodePlan",
+    "PlannedZone",
+    "RegionPlan",
+    "cell_path_ik",
+    "in_box",
+    "plan_episode",
+    "raster_phases",
+    "unrolled",
+]

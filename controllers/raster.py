@@ -51,6 +51,10 @@ class RasterConfig:
             -0.5 to 0.5. Overlapping footprints leave a ripple with the line spacing as period
             (a few % of a pass's depth); passes whose rasters are shifted against each other
             cancel it instead of deepening it at the same places (cell.episode picks them).
+        grid_origin_mm: Position along the cross direction of a border between two lines of a
+            common line grid [mm]: the planes then lie at ``origin + (k + 1/2 + phase) s`` for
+            every k whose plane cuts the zone, so that zones cut from one region continue each
+            other's spacing across their borders. None centres the lines on the zone.
     """
 
     overlap: float = 0.58
@@ -61,6 +65,7 @@ class RasterConfig:
     cross_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
     margin_mm: float = 0.0
     phase: float = 0.0
+    grid_origin_mm: float | None = None
 
     def __post_init__(self) -> None:
         check_range("raster.overlap", self.overlap, 0.0, 0.9)
@@ -168,8 +173,14 @@ def raster_lines(mesh: trimesh.Trimesh, zone_vertices: np.ndarray, spacing_mm: f
     sub = mesh.submesh([face_ids], append=True, repair=False)
     proj = mesh.vertices[zone_vertices] @ cross
     lo, hi = float(proj.min()), float(proj.max())
-    n_lines = max(1, int(np.ceil((hi - lo) / spacing_mm - 1e-9)))
-    offsets = 0.5 * (lo + hi) + spacing_mm * (np.arange(n_lines) - 0.5 * (n_lines - 1) + cfg.phase)
+    if cfg.grid_origin_mm is None:
+        n_lines = max(1, int(np.ceil((hi - lo) / spacing_mm - 1e-9)))
+        offsets = 0.5 * (lo + hi) + spacing_mm * (np.arange(n_lines) - 0.5 * (n_lines - 1) + cfg.phase)
+    else:
+        first = cfg.grid_origin_mm + spacing_mm * (0.5 + cfg.phase)
+        k = np.arange(np.ceil((lo - first) / spacing_mm), np.floor((hi - first) / spacing_mm) + 1)
+        offsets = first + spacing_mm * k
+        offsets = offsets[(offsets > lo + 1e-6) & (offsets < hi - 1e-6)]
     lines, ref = [], None
     for off in offsets:
         seg, faces = trimesh.intersections.mesh_plane(sub, cross, cross * off, return_faces=True)

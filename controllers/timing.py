@@ -3,10 +3,15 @@
 The free ruckig has no offline intermediate waypoints, so the path is cut into sections that
 each run state-to-state from rest to rest:
   * a *line section* (lead-in ramp, the raster line, lead-out ramp) is timed in one dimension,
-    its Cartesian arc length s, with max velocity = the commanded feed Ms and the path's
-    acceleration and jerk limits; the profile accelerates on the lead-in, cruises at exactly Ms
-    over the whole line and stops on the lead-out. Joint angles follow s through a cubic spline
-    of the IK solutions over s;
+    its Cartesian arc length s, under the path's acceleration and jerk limits. With one feed Ms
+    the profile accelerates on the lead-in, cruises at exactly Ms over the whole line and stops
+    on the lead-out. With a feed per chord (position-resolved feed, models.dwell) the section is
+    a chain of ruckig segments, one per run of chords at the same feed v_k: segment k runs with
+    max velocity v_k from the slower of its own and the previous feed to the slower of its own
+    and the next, so the speed never exceeds a chord's feed, every change stays within the
+    acceleration and jerk limits (accelerations are continuous: every knot has a = 0), and the
+    dwell a chord actually gets is read back from the sampled profile (``chord_dwell``).
+    Joint angles follow s through a cubic spline of the IK solutions over s;
   * every other move (approach, transfer, retract) is a 6-DoF joint-space ruckig segment
     between consecutive waypoints under the arm's velocity, acceleration and jerk limits.
 The result is sampled at the control period.
@@ -21,7 +26,7 @@ from ruckig import InputParameter, Result, Ruckig, Trajectory
 from scipy.interpolate import CubicSpline
 
 from controllers.raster import KIND_GRIND, KIND_LEAD_IN, KIND_LEAD_OUT, ZonePath
-from models.errors import check_range
+from models.errors import ConfigError, check_range
 
 
 @dataclass(frozen=True)
@@ -70,20 +75,73 @@ class TimedPath:
     force_scale: np.ndarray
 
 
-def _ruckig(start, end, vmax, amax, jmax, dt):
-    """Rest-to-rest ruckig profile sampled at dt; returns positions, velocities (K, dofs)."""
+def _trajectory(start, end, vmax, amax, jmax, v_start=None, v_end=None) -> Trajectory:
+    """Time-optimal ruckig profile between two states with zero acceleration at both ends."""
     n = len(start)
     otg, inp, tr = Ruckig(n), InputParameter(n), Trajectory(n)
     inp.current_position, inp.target_position = list(start), list(end)
-    inp.current_velocity = inp.current_acceleration = [0.0] * n
-    inp.target_velocity = inp.target_acceleration = [0.0] * n
+    inp.current_velocity = [0.0] * n if v_start is None else list(v_start)
+    inp.target_velocity = [0.0] * n if v_end is None else list(v_end)
+    inp.current_acceleration = inp.target_acceleration = [0.0] * n
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = list(vmax), list(amax), list(jmax)
     if otg.calculate(inp, tr) not in (Result.Working, Result.Finished):
         raise ValueError("ruckig could not time a segment")
-    k = max(1, int(np.ceil(tr.duration / dt)))
-    ts = np.minimum(np.arange(1, k + 1) * dt, tr.duration)
-    pv = [tr.at_time(t) for t in ts]
+    return tr
+
+
+def _sample(trajectories: list[Trajectory], dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (K, dofs) of consecutive trajectories sampled every dt from their start."""
+    ends = np.cumsum([tr.duration for tr in trajectories])
+    k = max(1, int(np.ceil(ends[-1] / dt - 1e-9)))
+    ts = np.minimum(np.arange(1, k + 1) * dt, ends[-1])
+    seg = np.minimum(np.searchsorted(ends, ts - 1e-12), len(trajectories) - 1)
+    local = ts - np.concatenate([[0.0], ends[:-1]])[seg]
+    pv = [trajectories[i].at_time(min(t, trajectories[i].duration)) for i, t in zip(seg, local)]
     return np.array([p[0] for p in pv]), np.array([p[1] for p in pv])
+
+
+def _ruckig(start, end, vmax, amax, jmax, dt):
+    """Rest-to-rest ruckig profile sampled at dt; returns positions, velocities (K, dofs)."""
+    return _sample([_trajectory(start, end, vmax, amax, jmax)], dt)
+
+
+def _feed_profile(s_knots: np.ndarray, feeds: np.ndarray, amax: float, jmax: float, dt: float):
+    """Arc length and speed along a line section whose segment k runs at feed ``feeds[k]`` at most.
+
+    Consecutive segments at the same feed are merged; the section starts and ends at rest.
+
+    Returns:
+        (s, v) sampled every dt [mm], [mm/s].
+    """
+    change = np.flatnonzero(np.abs(np.diff(feeds)) > 1e-9) + 1
+    bounds = np.concatenate([[0], change, [len(feeds)]])
+    knots = s_knots[bounds]
+    v = feeds[bounds[:-1]]
+    edge = np.concatenate([[0.0], np.minimum(v[:-1], v[1:]), [0.0]])
+    trs = [
+        _trajectory([knots[k]], [knots[k + 1]], [v[k]], [amax], [jmax], [edge[k]], [edge[k + 1]])
+        for k in range(len(v))
+    ]
+    sp, sv = _sample(trs, dt)
+    return sp[:, 0], sv[:, 0]
+
+
+def chord_dwell(tp: TimedPath, line_section_s: np.ndarray, line: int) -> np.ndarray:
+    """Time the sampled profile spends on each chord of one line section [s].
+
+    Args:
+        tp: The timed path.
+        line_section_s: Arc lengths of the section's knots [mm], (C + 1,).
+        line: The raster line index of the section.
+
+    Returns:
+        Seconds spent with s inside each chord, (C,).
+    """
+    on = (tp.line == line) & tp.on_line
+    chord = np.searchsorted(line_section_s, tp.s_mm[on], side="right") - 1
+    chord = np.clip(chord, 0, len(line_section_s) - 2)
+    dt = float(tp.t_s[1] - tp.t_s[0]) if len(tp.t_s) > 1 else float(tp.t_s[0])
+    return np.bincount(chord, minlength=len(line_section_s) - 1) * dt
 
 
 def time_path(
@@ -94,23 +152,32 @@ def time_path(
     q_start: np.ndarray | None = None,
     cfg: TimingConfig | None = None,
     ramp_mm: float = 5.0,
+    point_feed_mm_s: np.ndarray | None = None,
 ) -> TimedPath:
     """Time a solved zone path.
 
     Args:
         path: The zone path.
         q_path: Joint solutions per waypoint [rad], (P, 6).
-        feed_mm_s: Commanded feed speed Ms on the lines [mm/s].
+        feed_mm_s: Commanded feed speed Ms on the lines [mm/s] (the mean feed when
+            ``point_feed_mm_s`` is given; checked against the same range).
         velocity_limit: Arm joint velocity limits [rad/s], (6,).
         q_start: Posture to start from (moved to the first waypoint first); None starts there.
         cfg: Timing limits.
         ramp_mm: Length of the force ramps at both ends of a line section [mm].
+        point_feed_mm_s: Feed of the motion that ends at each waypoint [mm/s], (P,), used on the
+            line sections (position-resolved feed); a lead runs at its line's first or last
+            chord's feed. None runs every line at ``feed_mm_s``.
 
     Returns:
         The sampled trajectory.
     """
     cfg = cfg or TimingConfig()
     check_range("feed_mm_s", feed_mm_s, 0.1, 100.0, "mm/s")
+    if point_feed_mm_s is not None:
+        pf = np.asarray(point_feed_mm_s, dtype=float)
+        if pf.shape != (len(path.kinds),) or not np.all((pf >= 0.1) & (pf <= 100.0)):
+            raise ConfigError(f"point_feed_mm_s must be (P,) = ({len(path.kinds)},) feeds in [0.1, 100] mm/s")
     dt = cfg.control_dt_s
     vj = np.asarray(velocity_limit) * cfg.joint_velocity_scale
     aj, jj = np.full(6, cfg.joint_accel_rad_s2), np.full(6, cfg.joint_jerk_rad_s3)
@@ -136,8 +203,13 @@ def time_path(
             seg = np.linalg.norm(np.diff(path.points_mm[idx], axis=0), axis=1)
             s = np.concatenate([[0.0], np.cumsum(seg)])
             spline = CubicSpline(s, q_path[idx], axis=0)
-            sp, sv = _ruckig([0.0], [s[-1]], [feed_mm_s], [cfg.path_accel_mm_s2], [cfg.path_jerk_mm_s3], dt)
-            sp, sv = sp[:, 0], sv[:, 0]
+            if point_feed_mm_s is None:
+                sp, sv = _ruckig([0.0], [s[-1]], [feed_mm_s], [cfg.path_accel_mm_s2], [cfg.path_jerk_mm_s3], dt)
+                sp, sv = sp[:, 0], sv[:, 0]
+            else:
+                feeds = np.asarray(point_feed_mm_s, dtype=float)[idx[1:]].copy()
+                feeds[0], feeds[-1] = feeds[min(1, len(feeds) - 1)], feeds[max(len(feeds) - 2, 0)]
+                sp, sv = _feed_profile(s, feeds, cfg.path_accel_mm_s2, cfg.path_jerk_mm_s3, dt)
             dq = spline(sp, 1) * sv[:, None]
             ramp = max(ramp_mm, 1e-9)
             scale = np.clip(sp / ramp, 0.0, 1.0) * np.clip((s[-1] - sp) / ramp, 0.0, 1.0)

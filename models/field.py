@@ -111,14 +111,31 @@ class ThicknessField:
         Returns:
             Removed volume [mm^3].
         """
+        idx, depth = self.stroke_depth(table, start_mm, end_mm, normal, normal_tolerance_mm)
+        return self._remove(idx, depth) if idx.size else 0.0
+
+    def stroke_depth(
+        self, table: StrokeTable, start_mm, end_mm, normal, normal_tolerance_mm: float = 3.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """What ``apply_stroke`` would remove, without removing it: vertex indices and depths [mm].
+
+        Args:
+            table: Stroke table of the footprint.
+            start_mm: TCP position at the stroke's start [mm], shape (3,).
+            end_mm: TCP position at its end [mm], shape (3,).
+            normal: Surface normal at the stroke (unit, outward), shape (3,).
+            normal_tolerance_mm: As in apply_stroke [mm].
+
+        Returns:
+            (indices, depths): the vertices the footprint reaches and their depths [mm].
+        """
         p0, n, eu, length = _stroke_frame(start_mm, end_mm, normal)
         if length < 1e-9:
-            return 0.0
+            return np.empty(0, dtype=np.intp), np.empty(0)
         idx, u, w = self._candidates(p0, eu, np.cross(n, eu), n, table, length, normal_tolerance_mm)
         if idx.size == 0:
-            return 0.0
-        depth = table.stroke_depth(u, w, length)
-        return self._remove(idx, depth)
+            return idx, np.empty(0)
+        return idx, table.stroke_depth(u, w, length)
 
     def _candidates(self, p0, eu, ew, n, table, length, tol):
         u_lo, u_hi = table.u_edges_mm[0], table.u_edges_mm[-1] + length

@@ -1,0 +1,146 @@
+"""Position-resolved feed: the dwell-time schedule that makes a pass remove a given map.
+
+Optical figuring's dwell-time problem (e.g. Wang et al., "UDO", Opt. Express 29, 2021) in the
+grinding cell's terms. A pass runs the tool along raster lines cut into chords (the path's
+waypoint intervals, 5 mm). On chord j the feed is v_j; with the decision maker's mean feed Ms
+the chord's relative dwell is g_j = Ms / v_j, and the removal the pass leaves at a surface
+point i is linear in the dwells:
+    r_i = sum_j A_ij g_j + f_i,
+where column j of A is the depth of the stroke over chord j at the uniform feed Ms (the same
+models.removal stroke integral the cell applies, scaled by the cell's estimate of the removal
+coefficient) and f the fixed part (the leads, whose dwell the motion profile sets). Given the
+wanted removal map b, the schedule solves the bounded, regularised least-squares problem
+    min_g  sum_i w_i (r_i - b_i)^2 + mu_s sum_lines sum_j (g_{j+1} - g_j)^2 + mu_0 sum_j (g_j - 1)^2
+    s.t.   Ms / v_max <= g_j <= Ms / v_min,
+with scipy's bounded least squares (trust-region reflective over a sparse operator). The feed
+range becomes a bound on g, the smoothing term keeps the feed changes within what ruckig's
+acceleration and jerk limits can follow between chords, and the pull towards g = 1 settles
+the dwell where the map does not care (chords beyond the region's edge). The weights w_i are
+the points' areas, raised on zones that are already finished so that a neighbour's pass takes
+as little from them as its footprint allows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.optimize import lsq_linear
+
+from models.errors import ConfigError
+from models.field import ThicknessField
+from models.removal import StrokeTable
+
+
+def chord_columns(
+    field: ThicknessField,
+    table: StrokeTable,
+    starts_mm: np.ndarray,
+    ends_mm: np.ndarray,
+    normals: np.ndarray,
+    rows: np.ndarray,
+    n_rows: int,
+    scale: np.ndarray | float = 1.0,
+) -> sparse.csc_matrix:
+    """Removal of one stroke per chord at the table's feed, as columns over the evaluation points.
+
+    Args:
+        field: The thickness field (for the vertices near each chord).
+        table: Stroke table of the pass's footprint (force, spindle speed, exponent, feed).
+        starts_mm: Chord starts (TCP) [mm], (J, 3).
+        ends_mm: Chord ends [mm], (J, 3).
+        normals: Surface normal per chord, (J, 3).
+        rows: Evaluation row of every field vertex, -1 for vertices not evaluated, (V,).
+        n_rows: Number of evaluation rows.
+        scale: Factor per chord (or one for all) applied to its column [-].
+
+    Returns:
+        (n_rows, J) sparse matrix of depths [mm].
+    """
+    starts, ends = np.asarray(starts_mm, dtype=float), np.asarray(ends_mm, dtype=float)
+    scale = np.broadcast_to(np.asarray(scale, dtype=float), (len(starts),))
+    data, ri, ci = [], [], []
+    for j in range(len(starts)):
+        idx, depth = field.stroke_depth(table, starts[j], ends[j], normals[j])
+        r = rows[idx]
+        keep = (r >= 0) & (depth > 0)
+        data.append(depth[keep] * scale[j])
+        ri.append(r[keep])
+        ci.append(np.full(int(keep.sum()), j))
+    data = np.concatenate(data) if data else np.empty(0)
+    ri = np.concatenate(ri).astype(np.intp) if ri else np.empty(0, np.intp)
+    ci = np.concatenate(ci).astype(np.intp) if ci else np.empty(0, np.intp)
+    return sparse.csc_matrix((data, (ri, ci)), shape=(n_rows, len(starts)))
+
+
+@dataclass(frozen=True)
+class DwellProblem:
+    """A dwell-time problem over one region's evaluation points.
+
+    Attributes:
+        influence: Removal per unit relative dwell of each free chord [mm], (N, J) sparse.
+        fixed_mm: Removal of the chords with a set dwell (leads) [mm], (N,).
+        target_mm: Wanted removal [mm], (N,).
+        weight: Weight of each point's squared error [-], (N,), >= 0.
+        lower: Smallest relative dwell per chord [-], (J,).
+        upper: Largest relative dwell per chord [-], (J,).
+        chains: Index arrays of chords that follow one another along a line (for smoothing).
+    """
+
+    influence: sparse.spmatrix
+    fixed_mm: np.ndarray
+    target_mm: np.ndarray
+    weight: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    chains: tuple[np.ndarray, ...]
+
+
+def _difference_operator(chains: tuple[np.ndarray, ...], n: int) -> sparse.csr_matrix:
+    rows, cols, vals, k = [], [], [], 0
+    for c in chains:
+        c = np.asarray(c, dtype=np.intp)
+        for a, b in zip(c[:-1], c[1:]):
+            rows += [k, k]
+            cols += [a, b]
+            vals += [-1.0, 1.0]
+            k += 1
+    return sparse.csr_matrix((vals, (rows, cols)), shape=(k, n))
+
+
+def solve_dwell(problem: DwellProblem, smoothing: float = 0.3, prior: float = 0.01) -> np.ndarray:
+    """Relative dwell per chord that best makes the pass remove the target map.
+
+    Args:
+        problem: The dwell problem.
+        smoothing: Weight mu_s of the dwell differences along a line, relative to the mean
+            squared weighted column norm of the influence [-].
+        prior: Weight mu_0 of the pull towards the uniform dwell g = 1, relative likewise [-].
+
+    Returns:
+        g per chord, within [lower, upper], (J,).
+    """
+    a = sparse.csr_matrix(problem.influence)
+    n, j = a.shape
+    lo, hi = np.asarray(problem.lower, dtype=float), np.asarray(problem.upper, dtype=float)
+    if lo.shape != (j,) or hi.shape != (j,) or np.any(lo > hi) or np.any(lo < 0):
+        raise ConfigError(f"dwell bounds must be (J,) = ({j},) with 0 <= lower <= upper")
+    if j == 0:
+        return np.empty(0)
+    w = np.sqrt(np.maximum(np.asarray(problem.weight, dtype=float), 0.0))
+    wa = sparse.diags(w) @ a
+    norm2 = float(np.mean(np.asarray(wa.multiply(wa).sum(axis=0)).ravel()))
+    norm2 = norm2 if norm2 > 0 else 1.0
+    d = _difference_operator(problem.chains, j)
+    blocks = [wa, np.sqrt(smoothing * norm2) * d, np.sqrt(prior * norm2) * sparse.identity(j)]
+    rhs = [w * (problem.target_mm - problem.fixed_mm), np.zeros(d.shape[0]), np.full(j, np.sqrt(prior * norm2))]
+    m = sparse.vstack(blocks).tocsr()
+    b = np.concatenate(rhs)
+    if np.all(hi - lo < 1e-12):
+        return lo.copy()
+    res = lsq_linear(m, b, bounds=(lo, hi + 1e-12), method="trf", lsmr_tol="auto", max_iter=200)
+    return np.clip(res.x, lo, hi)
+
+
+__all__ = ["DwellProblem", "chord_columns", "solve_dwell"]

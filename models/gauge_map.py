@@ -1,0 +1,84 @@
+"""The gauge map of a region: measurement points on a grid, and their readings interpolated over it.
+
+The cell gauges each coated region on a regular grid (20 mm by default, paper section 4.2) in
+the region's surface coordinates (u across the raster lines, v along them). Between the points
+the thickness is estimated by interpolating the readings:
+  * ``"rbf"`` (default): a thin-plate spline with a linear trend (scipy RBFInterpolator),
+    the smoothest interpolant of scattered data; it reproduces long-wavelength build
+    differences to a few um on a 20 mm grid and extrapolates to the region's edges;
+  * ``"linear"``: piecewise linear on the Delaunay triangulation, nearest reading outside it;
+  * ``"nearest"``: the nearest reading (what a zone-mean controller implicitly assumes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import LinearNDInterpolator, RBFInterpolator
+from scipy.spatial import cKDTree
+
+from models.errors import ConfigError, check_range
+
+INTERPOLATIONS = ("rbf", "linear", "nearest")
+"""Ways of interpolating the gauge readings over a region."""
+
+
+def grid_points(uv_mm: np.ndarray, grid_mm: float) -> np.ndarray:
+    """Indices of the region points nearest the nodes of a ``grid_mm`` grid centred on the region.
+
+    Nodes lie ``grid_mm`` apart in u and v, placed so that the grid is centred on the region's
+    extent; a node counts when a region point lies within a quarter of the grid spacing of it
+    (so irregular regions keep only the nodes that fall on them).
+
+    Args:
+        uv_mm: Region points in surface coordinates [mm], (M, 2).
+        grid_mm: Grid spacing [mm].
+
+    Returns:
+        Sorted unique indices into ``uv_mm`` of the gauge points, (G,).
+    """
+    check_range("gauge.grid_mm", grid_mm, 1.0, 500.0, "mm")
+    uv = np.asarray(uv_mm, dtype=float)
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    axes = []
+    for a in range(2):
+        n = max(1, round((hi[a] - lo[a]) / grid_mm))
+        first = 0.5 * (lo[a] + hi[a]) - 0.5 * (n - 1) * grid_mm
+        axes.append(first + grid_mm * np.arange(n))
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
+    dist, idx = cKDTree(uv).query(nodes)
+    keep = dist <= 0.25 * grid_mm
+    if not np.any(keep):
+        raise ConfigError(f"no region point lies near a node of the {grid_mm:g} mm gauge grid")
+    return np.unique(idx[keep])
+
+
+def interpolate(
+    uv_points: np.ndarray, values: np.ndarray, uv_query: np.ndarray, method: str = "rbf"
+) -> np.ndarray:
+    """Gauge readings at points, interpolated at query points.
+
+    Args:
+        uv_points: Gauge point coordinates [mm], (G, 2).
+        values: Readings [mm], (G,).
+        uv_query: Where the map is wanted [mm], (M, 2).
+        method: One of INTERPOLATIONS.
+
+    Returns:
+        Interpolated values [mm], (M,).
+    """
+    if method not in INTERPOLATIONS:
+        raise ConfigError(f"gauge interpolation {method!r}; allowed: {', '.join(INTERPOLATIONS)}")
+    p = np.asarray(uv_points, dtype=float)
+    y = np.asarray(values, dtype=float)
+    q = np.asarray(uv_query, dtype=float)
+    nearest = y[cKDTree(p).query(q)[1]]
+    spread = np.linalg.svd(p - p.mean(axis=0), compute_uv=False) if len(p) > 1 else np.zeros(1)
+    if method == "nearest" or len(p) < 4 or spread[-1] < 1e-6 * max(spread[0], 1e-12):
+        return nearest  # too few or collinear points: no surface through them
+    if method == "linear":
+        out = LinearNDInterpolator(p, y)(q)
+        return np.where(np.isfinite(out), out, nearest)
+    return RBFInterpolator(p, y, kernel="thin_plate_spline", degree=1)(q)
+
+
+__all__ = ["INTERPOLATIONS", "grid_points", "interpolate"]
