@@ -1,131 +1,157 @@
-"""Configuration of a full-cell episode: the part's coated regions and the run's settings (TOML)."""
+"""Configuration of a full-cell episode: the part's coated regions and the run's settings (TOML).
 
-from __future__ import annotations
+Each setting is one declaration below (type, range, unit, docstring; models.schema): the
+TOML keys, their checks and the messages all come from it. A file has an ``[episode]`` table
+of settings and one ``[[region]]`` table per coated region; an unknown table or key is an
+error that names the closest valid one.
+"""
 
-import tomllib
-from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import Literal
+
+from pydantic import field_validator, model_validator
 
 from models.catalogue import default_catalogue
-from models.errors import ConfigError, check_range
-from models.process import BAND_MM, TARGET_RANGE_MM, THICKNESS_RANGE_MM
+from models.errors import ConfigError
+from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
+from models.schema import Count, Flag, Invalid, Name, Range, Real, Vector, check_tables, read_toml, schema, validate
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 DEFAULT_EPISODE = ASSETS / "episodes" / "default.toml"
 """The shipped default episode (two regions after the paper's Table 8)."""
+MIN_EXTENT_MM = 20.0
+"""Smallest extent of a region along either surface coordinate [mm]."""
+SEED_MAX = 2**32 - 1
+"""Largest seed (numpy's SeedSequence takes any non-negative int; this keeps it printable)."""
 
 
-@dataclass(frozen=True)
+@schema("region")
 class RegionSpec:
-    """A coated region on the cabin section, located in unrolled surface coordinates.
+    """A coated region on the cabin section, located in unrolled surface coordinates."""
 
-    Attributes:
-        name: Identifier.
-        coating: Coating catalogue name.
-        target_mm: Target residual thickness [mm].
-        grit: FEPA P grit of its sandpaper.
-        thickness_mm: (low, high) range of the as-sprayed thickness [mm].
-        axial_mm: (low, high) along the section's axis [mm].
-        arc_mm: (low, high) along the arc through the apex [mm].
-        patches: Number of coats of different build in it.
-    """
+    name: Name
+    """Identifier (unique in the episode)."""
+    coating: Name
+    """Coating catalogue name."""
+    target_mm: Real[TARGET_RANGE_MM[0], TARGET_RANGE_MM[1]]
+    """Target residual thickness [mm]."""
+    grit: Count[GRIT_RANGE[0], GRIT_RANGE[1]]
+    """FEPA P grit of its sandpaper (a catalogue grit)."""
+    thickness_mm: Range[THICKNESS_RANGE_MM[0], THICKNESS_RANGE_MM[1]]
+    """(low, high) range of the as-sprayed thickness [mm]; low at least the band above the target."""
+    axial_mm: Range[-1e4, 1e4]
+    """(low, high) along the section's axis [mm], at least 20 mm apart."""
+    arc_mm: Range[-1e4, 1e4]
+    """(low, high) along the arc through the apex [mm], at least 20 mm apart."""
+    patches: Count[1, 20] = 2
+    """Number of coats of different build in it."""
 
-    name: str
-    coating: str
-    target_mm: float
-    grit: int
-    thickness_mm: tuple[float, float]
-    axial_mm: tuple[float, float]
-    arc_mm: tuple[float, float]
-    patches: int = 2
+    @field_validator("coating")
+    @classmethod
+    def _known_coating(cls, name: str) -> str:
+        default_catalogue().coating(name)
+        return name
 
+    @field_validator("grit")
+    @classmethod
+    def _known_grit(cls, grit: int) -> int:
+        default_catalogue().sandpaper(grit)
+        return grit
 
-@dataclass(frozen=True)
-class EpisodeConfig:
-    """Settings of one episode; the realism floor of DESIGN.md is on by default.
-
-    Attributes:
-        seed: Seed of every random draw (thickness, hidden factors, noise).
-        regions: The coated regions.
-        decision: ``"model-based"`` or the path of a ``grindcell train`` checkpoint.
-        max_passes: Pass limit per zone.
-        stop_rule: ``"all_points"`` (a zone is done when every gauge reading is in band, or
-            when one is already below the target) or ``"mean"`` (when its measured mean is in
-            band, as in the zone MDP: a mean that lands high in the band leaves the zone's
-            upper points above it).
-        paper_usage_limit_s: The paper is changed before a pass once its usage exceeds this [s].
-        paper_conditioning_s: A new paper is broken in on a coupon this long before use [s]
-            (a fresh paper loses 30-40 % of its cut in its first tens of seconds).
-        zone_spread_fraction: Largest allowance spread inside a zone, as a share of the band.
-        gauge_sigma_mm: Gauge noise [mm].
-        pass_cv: Pass-to-pass variation of the removal coefficient [-].
-        k_factor_range: Range of each region's hidden true/nominal removal factor.
-        signal_rate_hz: Rate the recording keeps the control signals at [Hz].
-        cabin_vertices: Fewest vertices of the generated cabin surface.
-        raster_margin_mm: How far each zone's raster extends beyond it [mm] (controllers.raster).
-        raster_phases: Raster variants planned per zone, shifted by 1/n of the line spacing
-            each; every pass takes the one that best cancels the ripple of the passes before
-            (1: every pass on the same lines).
-        wear_trim: Trim the spindle speed along each pass by the paper's predicted capability
-            (cell.wear_trim), so the first lines do not cut deeper than the last.
-        cabin_apex_m: World point of the top centre of the section's bounding box [m]
-            (the robot base is the world origin).
-        out_dir: Folder the outputs are written to.
-    """
-
-    seed: int = 0
-    regions: tuple[RegionSpec, ...] = ()
-    decision: str = "model-based"
-    max_passes: int = 12
-    stop_rule: str = "all_points"
-    paper_usage_limit_s: float = 900.0
-    paper_conditioning_s: float = 60.0
-    zone_spread_fraction: float = 0.5
-    gauge_sigma_mm: float = 0.005
-    pass_cv: float = 0.08
-    k_factor_range: tuple[float, float] = (0.7, 1.3)
-    signal_rate_hz: float = 50.0
-    cabin_vertices: int = 50_000
-    raster_margin_mm: float = 0.0
-    raster_phases: int = 2
-    wear_trim: bool = True
-    cabin_apex_m: tuple[float, float, float] = (0.5, 0.0, 0.05)
-    out_dir: str = "runs/episode"
-
-    def validate(self) -> EpisodeConfig:
-        """Check every field; raise ConfigError naming field, value and range."""
-        if not self.regions:
-            raise ConfigError("episode.regions: at least one [[region]] is needed")
-        cat = default_catalogue()
-        for r in self.regions:
-            f = f"region.{r.name}"
-            cat.coating(r.coating)
-            cat.sandpaper(r.grit)
-            check_range(f"{f}.target_mm", r.target_mm, *TARGET_RANGE_MM, "mm")
-            check_range(f"{f}.thickness_mm[0]", r.thickness_mm[0], r.target_mm + BAND_MM, THICKNESS_RANGE_MM[1], "mm")
-            check_range(f"{f}.thickness_mm[1]", r.thickness_mm[1], r.thickness_mm[0], THICKNESS_RANGE_MM[1], "mm")
-            check_range(f"{f}.patches", r.patches, 1, 20)
-            for name in ("axial_mm", "arc_mm"):
-                lo, hi = getattr(r, name)
-                check_range(f"{f}.{name}[1]", hi, lo + 20.0, 1e4, "mm")
-        check_range("episode.max_passes", self.max_passes, 1, 200)
-        if self.stop_rule not in ("all_points", "mean"):
-            raise ConfigError(f"episode.stop_rule = {self.stop_rule!r}; allowed: all_points, mean")
-        check_range("episode.paper_usage_limit_s", self.paper_usage_limit_s, 10.0, 3600.0, "s")
-        check_range("episode.paper_conditioning_s", self.paper_conditioning_s, 0.0, 600.0, "s")
-        check_range("episode.zone_spread_fraction", self.zone_spread_fraction, 0.05, 2.0)
-        check_range("episode.gauge_sigma_mm", self.gauge_sigma_mm, 0.0, 0.05, "mm")
-        check_range("episode.pass_cv", self.pass_cv, 0.0, 0.5)
-        check_range("episode.k_factor_range[0]", self.k_factor_range[0], 0.2, 5.0)
-        check_range("episode.k_factor_range[1]", self.k_factor_range[1], self.k_factor_range[0], 5.0)
-        check_range("episode.signal_rate_hz", self.signal_rate_hz, 1.0, 1000.0, "Hz")
-        check_range("episode.cabin_vertices", self.cabin_vertices, 1000, 5e6)
-        check_range("episode.raster_phases", self.raster_phases, 1, 16)
-        if int(self.raster_phases) != self.raster_phases:
-            raise ConfigError(f"episode.raster_phases = {self.raster_phases!r} must be a whole number in [1, 16]")
-        if not isinstance(self.wear_trim, bool):
-            raise ConfigError(f"episode.wear_trim = {self.wear_trim!r}; allowed: true, false")
+    @model_validator(mode="after")
+    def _consistent(self):
+        lo = self.thickness_mm[0]
+        if lo < self.target_mm + BAND_MM:
+            raise Invalid(
+                ("target_mm",),
+                self.target_mm,
+                f"the target is not below the as-sprayed thickness: thickness_mm[0] = {lo!r} mm is less than "
+                f"the target plus the band ({BAND_MM:g} mm)",
+                f"target_mm <= thickness_mm[0] - {BAND_MM:g} mm",
+            )
+        for key in ("axial_mm", "arc_mm"):
+            a, b = getattr(self, key)
+            if b - a < MIN_EXTENT_MM:
+                span, least = f"the region spans {b - a:g} mm", f"at least {MIN_EXTENT_MM:g} mm above {a!r}"
+                raise Invalid((key, 1), b, span, least)
         return self
+
+
+def _decision(value: str) -> str:
+    if value != "model-based" and not Path(value).is_file():
+        raise ValueError(f"no checkpoint file {value!r}; allowed: 'model-based' or a checkpoint from `grindcell train`")
+    return value
+
+
+@schema("episode", {"regions": "region"})
+class EpisodeConfig:
+    """Settings of one episode; the realism floor of DESIGN.md is on by default."""
+
+    seed: Count[0, SEED_MAX] = 0
+    """Seed of every random draw (thickness, hidden factors, noise)."""
+    regions: tuple[RegionSpec, ...] = ()
+    """The coated regions, one ``[[region]]`` table each (at least one)."""
+    decision: Name = "model-based"
+    """``"model-based"`` or the path of a ``grindcell train`` checkpoint."""
+    max_passes: Count[1, 200] = 12
+    """Pass limit per zone."""
+    stop_rule: Literal["all_points", "mean"] = "all_points"
+    """``"all_points"`` (a zone is done when every gauge reading is in band, or when one is
+    already below the target) or ``"mean"`` (when its measured mean is in band, as in the zone
+    MDP: a mean that lands high in the band leaves the zone's upper points above it)."""
+    paper_usage_limit_s: Real[10.0, 3600.0] = 900.0
+    """The paper is changed before a pass once its usage exceeds this [s]."""
+    paper_conditioning_s: Real[0.0, 600.0] = 60.0
+    """A new paper is broken in on a coupon this long before use [s] (a fresh paper loses
+    30-40 % of its cut in its first tens of seconds)."""
+    zone_spread_fraction: Real[0.05, 2.0] = 0.5
+    """Largest allowance spread inside a zone, as a share of the band [-]."""
+    gauge_sigma_mm: Real[0.0, 0.05] = 0.005
+    """Gauge noise [mm]."""
+    pass_cv: Real[0.0, 0.5] = 0.08
+    """Pass-to-pass variation of the removal coefficient [-]."""
+    k_factor_range: Range[0.2, 5.0] = (0.7, 1.3)
+    """Range of each region's hidden true/nominal removal factor [-]."""
+    signal_rate_hz: Real[1.0, 1000.0] = 50.0
+    """Rate the recording keeps the control signals at [Hz]."""
+    cabin_vertices: Count[1000, 5_000_000] = 50_000
+    """Fewest vertices of the generated cabin surface."""
+    raster_margin_mm: Real[0.0, 100.0] = 0.0
+    """How far each zone's raster extends beyond it [mm] (controllers.raster)."""
+    raster_phases: Count[1, 16] = 2
+    """Raster variants planned per zone, shifted by 1/n of the line spacing each; every pass
+    takes the one that best cancels the ripple of the passes before (1: every pass on the same lines)."""
+    wear_trim: Flag = True
+    """Trim the spindle speed along each pass by the paper's predicted capability
+    (cell.wear_trim), so the first lines do not cut deeper than the last."""
+    cabin_apex_m: Vector[3, -2.0, 2.0] = (0.5, 0.0, 0.05)
+    """World point of the top centre of the section's bounding box [m] (the robot base is the world origin)."""
+    out_dir: Name = "runs/episode"
+    """Folder the outputs are written to (each seed's in its ``seed<N>/`` folder)."""
+
+    @field_validator("decision")
+    @classmethod
+    def _decision_exists(cls, value: str) -> str:
+        return _decision(value)
+
+    @model_validator(mode="after")
+    def _regions(self):
+        if not self.regions:
+            raise Invalid(("regions",), [], "no coated region", "at least one [[region]] table")
+        seen: set[str] = set()
+        for i, r in enumerate(self.regions):
+            if r.name in seen:
+                raise Invalid(("regions", i, "name"), r.name, "another region has this name", "unique names")
+            seen.add(r.name)
+        return self
+
+    def validate(self) -> "EpisodeConfig":
+        """Return self: a config is checked when it is built (kept for callers of the old API)."""
+        return self
+
+
+TABLES = {"episode": "[episode]", "region": "[[region]]"}
+"""Top-level tables of an episode file."""
 
 
 def load_episode_config(path: str | Path | None = None, **overrides) -> EpisodeConfig:
@@ -133,36 +159,25 @@ def load_episode_config(path: str | Path | None = None, **overrides) -> EpisodeC
 
     Args:
         path: TOML file; the shipped default when None.
-        **overrides: Field values that replace the file's (e.g. ``seed=3``).
+        **overrides: Setting values that replace the file's (e.g. ``seed=3``).
 
     Returns:
         The validated config.
+
+    Raises:
+        ConfigError: naming the file, table, key, value and what is allowed.
     """
     p = Path(path) if path else DEFAULT_EPISODE
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"episode file {str(p)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"episode file {str(p)!r} is not valid TOML: {exc}") from None
-    known = {f.name for f in fields(EpisodeConfig)} - {"regions"}
-    settings = data.get("episode", {})
-    bad = sorted(set(settings) - known)
-    if bad:
-        raise ConfigError(f"episode.{bad[0]}: unknown field; known: {', '.join(sorted(known))}")
-    rknown = {f.name for f in fields(RegionSpec)}
-    regions = []
-    for i, row in enumerate(data.get("region", [])):
-        extra = sorted(set(row) - rknown)
-        if extra:
-            raise ConfigError(f"region[{i}].{extra[0]}: unknown field; known: {', '.join(sorted(rknown))}")
-        missing = sorted(rknown - {"patches"} - set(row))
-        if missing:
-            raise ConfigError(f"region[{i}]: missing field {missing[0]!r}")
-        regions.append(RegionSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in row.items()}))
-    tupled = {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
-    cfg = EpisodeConfig(regions=tuple(regions), **tupled)
-    return replace(cfg, **overrides).validate()
+    source = f"episode file {str(p)!r}"
+    data = read_toml(p, "episode")
+    for key in data:
+        if key not in TABLES and key in EpisodeConfig.__pydantic_fields__:
+            raise ConfigError(f"{source}: {key}: a setting outside any table; put it under [episode]")
+    check_tables(data, TABLES, source)
+    if "regions" in data.get("episode", {}):
+        raise ConfigError(f"{source}: episode.regions: unknown key; regions are [[region]] tables")
+    settings = {**data.get("episode", {}), **overrides}
+    return validate(EpisodeConfig, {**settings, "regions": data.get("region", [])}, source)
 
 
 __all__ = ["DEFAULT_EPISODE", "EpisodeConfig", "RegionSpec", "load_episode_config"]

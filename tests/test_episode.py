@@ -1,6 +1,7 @@
 """Full-cell episodes: a short one runs end to end, reproducibly, and bad plans fail before motion."""
 
 import dataclasses
+import re
 import types
 
 import numpy as np
@@ -74,7 +75,9 @@ def test_bad_episode_value_is_named(tmp_path):
         "[episode]\nmax_passes = 0\n[[region]]\nname='a'\ncoating='TR-48'\ntarget_mm=0.8\ngrit=240\n"
         "thickness_mm=[1.0, 1.2]\naxial_mm=[0.0, 40.0]\narc_mm=[0.0, 40.0]\n"
     )
-    with pytest.raises(ConfigError, match=r"^episode.max_passes = 0 is out of range; allowed \[1, 200\]$"):
+    allowed = r"allowed: a whole number in \[1, 200\]$"
+    msg = rf"^episode file {re.escape(repr(str(path)))}: episode.max_passes = 0 is out of range; {allowed}"
+    with pytest.raises(ConfigError, match=msg):
         load_episode_config(path)
 
 
