@@ -3,17 +3,17 @@
 Every zone still being ground makes one pass per round, at the (F, Rs, Ms) its decision maker
 chose, which gives the zone-mean depth d_z the cell expects at the uniform feed Ms. What the
 round is to remove is a map over the whole region, built from the latest gauge map (readings
-interpolated over the region, models.gauge_map): with the excess e(x) = thickness - target - aim
-and its zone mean e_z at the zone's gauge points, zone z is to lose
-    b(x) = max(0, d_z + min(d_z / e_z, 1) (e(x) - e_z)),
-i.e. the same share d_z / e_z of every point's excess (each point approaches the aim at the
-pace the decision maker chose for the mean, so a zone's points arrive together), and a zone
-that is already finished is to lose nothing. One bounded least-squares problem over all
-active zones' chords (models.dwell) then gives each chord's feed: abutting zones are
-scheduled together, so what one zone's footprint takes from its neighbour is planned in the
-neighbour's map, and finished neighbours are weighted ``FINISHED_WEIGHT`` times so the active
-zone's border lines spare them what they can. With ``feed_mode = "uniform"`` every chord runs at
-Ms (the paper's approach) and the same columns only predict the removal map.
+interpolated over the region, models.gauge_map): with the excess e(x) = thickness - target - aim,
+every point of an active zone is to lose the same share s of its excess, s the smallest share
+d_z / e_z the zones' decision makers asked for (e_z: the zone's mean excess), and a finished
+zone is to lose nothing (``round_map``). Every point approaches the aim at one pace, the map
+stays continuous across zone borders, and the zones of a region reach the band in step. One
+bounded least-squares problem over all active zones' chords (models.dwell) then gives each
+chord's feed: abutting zones are scheduled together, so what one zone's footprint takes from
+its neighbour is planned in the neighbour's map, and finished neighbours are weighted
+``FINISHED_WEIGHT`` times so that the active zone's border lines spare them what they can.
+With ``feed_mode = "uniform"`` every chord runs at Ms (the paper's approach) and the same
+columns only predict the removal map.
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ import numpy as np
 from scipy import sparse
 
 from controllers.raster import KIND_GRIND, KIND_LEAD_IN, KIND_LEAD_OUT, ZonePath
-from controllers.timing import TimedPath, chord_dwell
+from controllers.timing import TimedPath, line_slices
 from models.dwell import DwellProblem, chord_columns, solve_dwell
 from models.field import ThicknessField
 from models.footprint import contact_footprint
-from models.process import FEED_RANGE_MM_S
+from models.process import FEED_RANGE_MM_S, SPINDLE_RANGE_RPM
 from models.removal import StrokeTable
 
 FINISHED_WEIGHT = 4.0
@@ -116,36 +116,64 @@ def pass_table(force_n: float, spindle_rpm: float, feed_mm_s: float, exponent: f
     return StrokeTable.build(contact_footprint(force_n, disc), 1.0, exponent, spindle_rpm, feed_mm_s)
 
 
-def round_targets(excess_mm, zone_of, zone_mean_excess, depth_mm, active) -> tuple[np.ndarray, np.ndarray]:
-    """Wanted removal and weight class per evaluation point (see the module docstring).
+def round_map(chords, process, excess_mm, zone_of, active, depth_mm, zone_mean_excess, quantile: float = 0.05):
+    """The round's wanted removal over the region: one share of every point's excess.
+
+    Each active zone's decision maker asks for the share ``f_z = d_z / e_z`` of its zone's mean
+    excess. The round takes the smallest of them, and no more than any zone's pass can give its
+    points with room to shape (where a decision maker chose its strongest pass no chord can get
+    more, so the share is capped at the ``quantile`` of ``g_max u(x) / e(x)`` over the zone's
+    points, u the uniform pass's removal and g_max from ``dwell_bounds``). One share for the whole region keeps the wanted map
+    continuous across zone borders and brings the zones to the band in step, so that no zone is
+    finished while its neighbour still has a deep pass to make beside it.
 
     Args:
+        chords: The active zones' chords, aligned with ``active``.
+        process: Their (F, Rs, Ms), (A, 3).
         excess_mm: Estimated excess e(x) over the region [mm], (N,).
-        zone_of: Position of each point's zone in the round's zone list, (N,).
-        zone_mean_excess: Mean excess at each zone's gauge points [mm], (Z,).
-        depth_mm: The decision makers' zone-mean depths d_z [mm], (Z,) (ignored where inactive).
-        active: Whether each zone is ground in this round, (Z,).
+        zone_of: Position of each point's zone in the region's zone list, (N,).
+        active: Positions of the active zones, (A,).
+        depth_mm: The decision makers' zone-mean depths d_z, by position [mm].
+        zone_mean_excess: Mean excess at each zone's gauge points, by position [mm].
+        quantile: Share of a zone's points allowed to stay short of the share [-].
 
     Returns:
-        (target [mm], weight factor [-]) per point.
+        (target [mm], weight factor [-]) over the region's points, and the share [-].
     """
-    e_z = np.asarray(zone_mean_excess, dtype=float)[zone_of]
-    d = np.asarray(depth_mm, dtype=float)[zone_of]
-    share = np.where(e_z > 1e-9, np.minimum(d / np.maximum(e_z, 1e-9), 1.0), 1.0)
-    on = np.asarray(active, bool)[zone_of]
-    target = np.where(on, np.maximum(d + share * (np.asarray(excess_mm) - e_z), 0.0), 0.0)
-    return target, np.where(on, 1.0, FINISHED_WEIGHT)
+    e = np.maximum(np.asarray(excess_mm, dtype=float), 0.0)
+    uniform = sum(c.columns @ np.ones(c.columns.shape[1]) for c in chords)
+    share = 1.0
+    for z, (_, rs, ms) in zip(active, np.asarray(process, dtype=float)):
+        e_z = float(zone_mean_excess[z])
+        share = min(share, float(depth_mm[z]) / e_z if e_z > 1e-9 else 1.0)
+        on = (zone_of == z) & (e > 1e-6)
+        if np.any(on):
+            share = min(share, float(np.quantile(dwell_bounds(ms, rs)[1] * uniform[on] / e[on], quantile)))
+    on = np.isin(zone_of, active)
+    return np.where(on, max(share, 0.0) * e, 0.0), np.where(on, 1.0, FINISHED_WEIGHT), share
 
 
-def schedule(chords: list[Chords], feeds_mm_s, target_mm, weight, resolved: bool) -> list[np.ndarray]:
-    """Relative dwell per chord of every active zone's pass, solved together.
+def dwell_bounds(feed_mm_s: float, spindle_rpm: float) -> tuple[float, float]:
+    """Smallest and largest relative intensity g a chord can get around (Rs, Ms) [-].
+
+    Removal along a chord scales as 1 / feed and as the spindle speed (the sliding speed is
+    the disc's, the feed's share of it is under 0.2 %), so with the feed within its range and
+    the spindle within its own, ``g = (Ms / v) (rpm / Rs)`` spans these bounds.
+    """
+    lo = (feed_mm_s / FEED_RANGE_MM_S[1]) * (SPINDLE_RANGE_RPM[0] / spindle_rpm)
+    hi = (feed_mm_s / FEED_RANGE_MM_S[0]) * (SPINDLE_RANGE_RPM[1] / spindle_rpm)
+    return lo, hi
+
+
+def schedule(chords: list[Chords], process: np.ndarray, target_mm, weight, resolved: bool) -> list[np.ndarray]:
+    """Relative intensity per chord of every active zone's pass, solved together.
 
     Args:
         chords: The active zones' chords (columns over the same evaluation points).
-        feeds_mm_s: Each zone's mean feed Ms [mm/s].
+        process: Their (F, Rs, Ms), (A, 3).
         target_mm: Wanted removal per evaluation point [mm].
         weight: Weight per evaluation point [-].
-        resolved: Solve the schedule; False keeps every chord at Ms (g = 1).
+        resolved: Solve the schedule; False keeps every chord at (Rs, Ms) (g = 1).
 
     Returns:
         g per chord, one array per zone.
@@ -154,51 +182,64 @@ def schedule(chords: list[Chords], feeds_mm_s, target_mm, weight, resolved: bool
     if not resolved or not chords:
         return [np.ones(n) for n in sizes]
     offsets = np.concatenate([[0], np.cumsum(sizes)])
-    lo = np.concatenate([np.full(n, ms / FEED_RANGE_MM_S[1]) for n, ms in zip(sizes, feeds_mm_s)])
-    hi = np.concatenate([np.full(n, ms / FEED_RANGE_MM_S[0]) for n, ms in zip(sizes, feeds_mm_s)])
+    bounds = [dwell_bounds(p[2], p[1]) for p in np.asarray(process, dtype=float)]
+    lo = np.concatenate([np.full(n, b[0]) for n, b in zip(sizes, bounds)])
+    hi = np.concatenate([np.full(n, b[1]) for n, b in zip(sizes, bounds)])
     chains = tuple(ch + off for c, off in zip(chords, offsets) for ch in c.chains)
     a = sparse.hstack([c.columns for c in chords]).tocsc()
     g = solve_dwell(DwellProblem(a, np.zeros(a.shape[0]), target_mm, weight, lo, hi, chains))
     return [g[offsets[i] : offsets[i + 1]] for i in range(len(chords))]
 
 
-def point_feeds(path: ZonePath, chords: Chords, g: np.ndarray, feed_mm_s: float) -> np.ndarray:
-    """Feed of the motion ending at each waypoint [mm/s], (P,): Ms / g on the chords, Ms elsewhere."""
-    feed = np.full(len(path.kinds), float(feed_mm_s))
-    feed[chords.segment + 1] = np.clip(feed_mm_s / g, *FEED_RANGE_MM_S)
-    return feed
+def chord_commands(path: ZonePath, chords: Chords, g: np.ndarray, process) -> tuple[np.ndarray, np.ndarray]:
+    """Feed per waypoint and spindle share per chord that give each chord its intensity g.
+
+    The feed carries the shaping first (v = Ms / g within the feed range); what the feed range
+    cannot give, the spindle speed does (rpm = Rs g v / Ms within the spindle range).
+
+    Returns:
+        (feed of the motion ending at each waypoint [mm/s], (P,); spindle share per chord [-], (J,)).
+    """
+    _, rs, ms = (float(x) for x in process)
+    v = np.clip(ms / np.maximum(g, 1e-9), *FEED_RANGE_MM_S)
+    share = np.clip(g * v / ms, SPINDLE_RANGE_RPM[0] / rs, SPINDLE_RANGE_RPM[1] / rs)
+    feed = np.full(len(path.kinds), ms)
+    feed[chords.segment + 1] = v
+    return feed, share
 
 
-def realised_dwell(path: ZonePath, chords: Chords, tp: TimedPath, feed_mm_s: float) -> np.ndarray:
-    """Relative dwell each chord actually got in the timed pass (time spent x Ms / length) [-]."""
-    on = np.isin(path.kinds, (KIND_LEAD_IN, KIND_GRIND, KIND_LEAD_OUT))
+def sample_chords(path: ZonePath, chords: Chords, tp: TimedPath) -> np.ndarray:
+    """The chord each sample of a timed pass lies on, -1 off the chords, (N,)."""
     seg_len = np.linalg.norm(np.diff(path.points_mm, axis=0), axis=1)
-    g = np.ones(len(chords.segment))
-    where = {int(s): j for j, s in enumerate(chords.segment)}
-    i, n = 0, len(path.kinds)
-    while i < n - 1:
-        if not on[i + 1]:
-            i += 1
-            continue
-        j = i + 1
-        while j + 1 < n and on[j + 1]:
-            j += 1
-        knots = np.concatenate([[0.0], np.cumsum(seg_len[i:j])])
-        dwell = chord_dwell(tp, knots, int(path.line[j - 1]))
-        for k, seg in enumerate(range(i, j)):
-            if seg in where and seg_len[seg] > 1e-9:
-                g[where[seg]] = dwell[k] * feed_mm_s / seg_len[seg]
-        i = j
-    return g
+    where = np.full(len(path.kinds), -1)
+    where[chords.segment] = np.arange(len(chords.segment))
+    out = np.full(len(tp.t_s), -1)
+    for line, (a, b) in line_slices(tp).items():
+        pts = np.flatnonzero(path.line == line)  # the lead's start, the line's points, the lead's end
+        knots = np.concatenate([[0.0], np.cumsum(seg_len[pts[:-1]])])
+        seg = pts[:-1][np.clip(np.searchsorted(knots, tp.s_mm[a:b], side="right") - 1, 0, len(pts) - 2)]
+        out[a:b] = where[seg]
+    return out
+
+
+def realised_dwell(chords: Chords, on_chord: np.ndarray, tp: TimedPath, process, share: np.ndarray, path) -> np.ndarray:
+    """Relative intensity each chord actually got: time on it x Ms / length x its spindle share [-]."""
+    _, _, ms = (float(x) for x in process)
+    dt = float(tp.t_s[1] - tp.t_s[0]) if len(tp.t_s) > 1 else float(tp.t_s[0])
+    time = np.bincount(on_chord[on_chord >= 0], minlength=len(chords.segment)) * dt
+    length = np.linalg.norm(np.diff(path.points_mm, axis=0), axis=1)[chords.segment]
+    return np.where(length > 1e-9, time * ms / np.maximum(length, 1e-9), 1.0) * share
 
 
 __all__ = [
     "FINISHED_WEIGHT",
     "Chords",
     "pass_table",
-    "point_feeds",
+    "chord_commands",
+    "dwell_bounds",
+    "sample_chords",
     "realised_dwell",
-    "round_targets",
+    "round_map",
     "schedule",
     "zone_chords",
 ]

@@ -32,7 +32,15 @@ import numpy as np
 from tqdm import tqdm
 
 from cell.decision_bridge import DecisionBridge
-from cell.dwell_round import pass_table, point_feeds, realised_dwell, round_targets, schedule, zone_chords
+from cell.dwell_round import (
+    chord_commands,
+    pass_table,
+    realised_dwell,
+    round_map,
+    sample_chords,
+    schedule,
+    zone_chords,
+)
 from cell.episode_config import EpisodeConfig
 from cell.episode_plan import AIM_MM, PlannedZone, RegionPlan, plan_episode
 from cell.loop import CellLoop, controller_model
@@ -48,7 +56,7 @@ from models.field import ThicknessField
 from models.footprint import DiscGeometry
 from models.gauge import measure
 from models.gauge_map import interpolate
-from models.process import BAND_MM
+from models.process import BAND_MM, SPINDLE_RANGE_RPM
 from models.sandpaper import SandpaperState, work_for_usage_kj
 from models.zone_pass import ripple_harmonics
 from policy.zone_dynamics import action_to_process
@@ -164,18 +172,18 @@ class Episode:
             excess = interpolate(gauge_uv, np.concatenate(readings), rp.uv_mm, cfg.gauge_interpolation)
             excess -= region.target_mm + AIM_MM
             e_zone = np.array([r.mean() - region.target_mm - AIM_MM for r in readings])
-            target, wclass = round_targets(excess, zone_of, e_zone, depth, ~done)
-            weights = field.areas_mm2[rp.vertices] * wclass
             resolved = cfg.feed_mode == "resolved"
-            dwell = schedule([p[3] for p in passes], process[active, 2], target, weights, resolved)
+            chords = [p[3] for p in passes]
+            target, wclass, _ = round_map(chords, process[active], excess, zone_of, active, depth, e_zone)
+            weights = field.areas_mm2[rp.vertices] * wclass
+            dwell = schedule(chords, process[active], target, weights, resolved)
             order = range(len(passes)) if k % 2 == 0 else range(len(passes) - 1, -1, -1)
             planned, buffered = np.ones(n), []
             for j in order:
                 i, path, q, chords = passes[j]
-                ms = float(process[i, 2])
-                feeds = point_feeds(path, chords, dwell[j], ms) if resolved else None
-                tp, log = self._run_pass(zones[i], process[i], path, q, feeds, ma[i], depth[i])
-                got = realised_dwell(path, chords, tp, ms) if resolved else dwell[j]
+                shape = chord_commands(path, chords, dwell[j], process[i]) if resolved else None
+                tp, log = self._run_pass(zones[i], process[i], path, q, ma[i], chords, shape)
+                got = realised_dwell(chords, self._on_chord, tp, process[i], shape[1], path) if resolved else dwell[j]
                 planned[i] = max(float((chords.columns @ got)[gauge_rows[i]].mean()), 1e-9)
                 buffered.append(self._pass_record(zones[i], k, process[i], tp, log))
             before = meas.copy()
@@ -235,8 +243,13 @@ class Episode:
         cost = [float(np.sum(np.abs(ripple + pass_ripple * _phasors(ph)) ** 2)) for ph in phases]
         return int(np.argmin(cost))
 
-    def _run_pass(self, z: PlannedZone, process, path, q_path, feeds, ma: float, depth: float):
-        """Time and run one zone pass in the cell, removal in the loop; returns (timed path, log)."""
+    def _run_pass(self, z: PlannedZone, process, path, q_path, ma: float, chords, shape):
+        """Time and run one zone pass in the cell, removal in the loop; returns (timed path, log).
+
+        ``shape`` is the position-resolved schedule (feed per waypoint, spindle share per chord;
+        cell.dwell_round.chord_commands) or None for the uniform pass; the chord of every sample
+        is kept in ``_on_chord``.
+        """
         cfg, region, bridge = self.cfg, z.region, self.bridge
         cat = bridge.catalogue
         coating, sandpaper = cat.coating(region.coating), cat.sandpaper(region.grit)
@@ -248,15 +261,20 @@ class Episode:
         )
         tap = hook if self.live is None else LiveTap(hook, self.live, self.field, {"F_N": f, "Rs_rpm": rs, "Ms_mm_s": ms})
         loop = CellLoop(self.plant, self.robot, removal=tap)
+        feeds = None if shape is None else shape[0]
         tp = time_path(
             path, q_path, ms, self.robot.velocity_limit, q_start=self.plant.q_arm.copy(), cfg=self.timing, point_feed_mm_s=feeds
         )
         loop.spindle.set_speed(rs)
-        trim = None
+        trim = np.ones(len(tp.t_s))
         if cfg.wear_trim:
             k_est = k_nom * ma / bridge.nominal_rate(region, self.paper)
             paper_model = (self.paper, sandpaper, coating)
             trim = spindle_trim(tp, process, *paper_model, k_est, exponent, self.plan.zone_model, hook.disc.radius_mm, hook.mu)
+        if shape is not None:
+            self._on_chord = sample_chords(path, chords, tp)
+            trim = trim * np.where(self._on_chord >= 0, shape[1][np.maximum(self._on_chord, 0)], 1.0)
+        trim = np.clip(trim, SPINDLE_RANGE_RPM[0] / rs, SPINDLE_RANGE_RPM[1] / rs)
         log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale, spindle_scale=trim)
         self.paper = hook.paper
         self._pass_paper = (sandpaper, coating)

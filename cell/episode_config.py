@@ -161,7 +161,7 @@ class EpisodeConfig:
     """How far the rasters extend beyond a region's edges across the lines, onto the masked
     surround, so that the region's edge gets the full coverage [mm] (on purpose: the summary
     reports what is ground there); never into another region."""
-    raster_phases: Count[1, 16] = 2
+    raster_phases: Count[1, 16] = 4
     """Raster variants planned per zone, shifted by 1/n of the line spacing each; every round
     takes the one that best cancels the ripple of the rounds before (1: every pass on the same lines)."""
     wear_trim: Flag = True

@@ -10,7 +10,7 @@ each run state-to-state from rest to rest:
     max velocity v_k from the slower of its own and the previous feed to the slower of its own
     and the next, so the speed never exceeds a chord's feed, every change stays within the
     acceleration and jerk limits (accelerations are continuous: every knot has a = 0), and the
-    dwell a chord actually gets is read back from the sampled profile (``chord_dwell``).
+    dwell a chord actually gets is read back from the sampled profile (``line_slices``).
     Joint angles follow s through a cubic spline of the IK solutions over s;
   * every other move (approach, transfer, retract) is a 6-DoF joint-space ruckig segment
     between consecutive waypoints under the arm's velocity, acceleration and jerk limits.
@@ -100,6 +100,33 @@ def _sample(trajectories: list[Trajectory], dt: float) -> tuple[np.ndarray, np.n
     return np.array([p[0] for p in pv]), np.array([p[1] for p in pv])
 
 
+def _sample_1d(trajectories: list[Trajectory], dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``_sample`` for one-dof trajectories, evaluated from ruckig's jerk phases in arrays.
+
+    Each profile is seven phases of constant jerk with their start state (p, v, a); between
+    them p(t) = p0 + v0 t + a0 t^2 / 2 + j t^3 / 6 exactly, so sampling needs no Python call per
+    sample (a pass has some 10^5 of them). A profile with a brake pre-phase (a start state
+    beyond the limits, which the line sections never have) falls back to ``_sample``.
+    """
+    starts, p0, v0, a0, jerk, t0 = [], [], [], [], [], 0.0
+    for tr in trajectories:
+        prof = tr.profiles[0][0]
+        if prof.brake.duration > 0.0:
+            return _sample(trajectories, dt)
+        times = t0 + np.concatenate([[0.0], np.cumsum(prof.t)[:-1]])
+        starts.append(times)
+        p0.append(prof.p[:7]), v0.append(prof.v[:7]), a0.append(prof.a[:7]), jerk.append(prof.j)
+        t0 += tr.duration
+    starts, p0, v0, a0, jerk = (np.concatenate(x) for x in (starts, p0, v0, a0, jerk))
+    k = max(1, int(np.ceil(t0 / dt - 1e-9)))
+    ts = np.minimum(np.arange(1, k + 1) * dt, t0)
+    ph = np.searchsorted(starts, ts, side="right") - 1
+    tau = ts - starts[ph]
+    pos = p0[ph] + tau * (v0[ph] + tau * (0.5 * a0[ph] + tau * jerk[ph] / 6.0))
+    vel = v0[ph] + tau * (a0[ph] + 0.5 * tau * jerk[ph])
+    return pos[:, None], vel[:, None]
+
+
 def _ruckig(start, end, vmax, amax, jmax, dt):
     """Rest-to-rest ruckig profile sampled at dt; returns positions, velocities (K, dofs)."""
     return _sample([_trajectory(start, end, vmax, amax, jmax)], dt)
@@ -122,26 +149,27 @@ def _feed_profile(s_knots: np.ndarray, feeds: np.ndarray, amax: float, jmax: flo
         _trajectory([knots[k]], [knots[k + 1]], [v[k]], [amax], [jmax], [edge[k]], [edge[k + 1]])
         for k in range(len(v))
     ]
-    sp, sv = _sample(trs, dt)
+    sp, sv = _sample_1d(trs, dt)
     return sp[:, 0], sv[:, 0]
 
 
-def chord_dwell(tp: TimedPath, line_section_s: np.ndarray, line: int) -> np.ndarray:
-    """Time the sampled profile spends on each chord of one line section [s].
+def line_slices(tp: TimedPath) -> dict[int, tuple[int, int]]:
+    """Sample ranges [start, stop) of every line section of a timed path, by raster line.
+
+    A raster line is one contiguous section of on-line samples; with the section's arc lengths
+    (``tp.s_mm``) they tell which chord each sample lies on, and so the time each chord actually
+    got (the dwell of position-resolved feed, read back from the motion profile).
 
     Args:
         tp: The timed path.
-        line_section_s: Arc lengths of the section's knots [mm], (C + 1,).
-        line: The raster line index of the section.
 
     Returns:
-        Seconds spent with s inside each chord, (C,).
+        Line index -> (start, stop) sample indices.
     """
-    on = (tp.line == line) & tp.on_line
-    chord = np.searchsorted(line_section_s, tp.s_mm[on], side="right") - 1
-    chord = np.clip(chord, 0, len(line_section_s) - 2)
-    dt = float(tp.t_s[1] - tp.t_s[0]) if len(tp.t_s) > 1 else float(tp.t_s[0])
-    return np.bincount(chord, minlength=len(line_section_s) - 1) * dt
+    label = np.where(tp.on_line, tp.line, -2)
+    cut = np.flatnonzero(np.diff(label)) + 1
+    starts, stops = np.concatenate([[0], cut]), np.concatenate([cut, [len(label)]])
+    return {int(label[a]): (int(a), int(b)) for a, b in zip(starts, stops) if label[a] >= 0}
 
 
 def time_path(
@@ -204,8 +232,8 @@ def time_path(
             s = np.concatenate([[0.0], np.cumsum(seg)])
             spline = CubicSpline(s, q_path[idx], axis=0)
             if point_feed_mm_s is None:
-                sp, sv = _ruckig([0.0], [s[-1]], [feed_mm_s], [cfg.path_accel_mm_s2], [cfg.path_jerk_mm_s3], dt)
-                sp, sv = sp[:, 0], sv[:, 0]
+                tr = _trajectory([0.0], [s[-1]], [feed_mm_s], [cfg.path_accel_mm_s2], [cfg.path_jerk_mm_s3])
+                sp, sv = (x[:, 0] for x in _sample_1d([tr], dt))
             else:
                 feeds = np.asarray(point_feed_mm_s, dtype=float)[idx[1:]].copy()
                 feeds[0], feeds[-1] = feeds[min(1, len(feeds) - 1)], feeds[max(len(feeds) - 2, 0)]

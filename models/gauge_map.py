@@ -1,7 +1,8 @@
 """The gauge map of a region: measurement points on a grid, and their readings interpolated over it.
 
 The cell gauges each coated region on a regular grid (20 mm by default, paper section 4.2) in
-the region's surface coordinates (u across the raster lines, v along them). Between the points
+the region's surface coordinates (u across the raster lines, v along them), from a quarter of a
+spacing inside one edge to as far inside the other. Between the points
 the thickness is estimated by interpolating the readings:
   * ``"rbf"`` (default): a thin-plate spline with a linear trend (scipy RBFInterpolator),
     the smoothest interpolant of scattered data; it reproduces long-wavelength build
@@ -22,16 +23,19 @@ INTERPOLATIONS = ("rbf", "linear", "nearest")
 """Ways of interpolating the gauge readings over a region."""
 
 
-def grid_points(uv_mm: np.ndarray, grid_mm: float) -> np.ndarray:
-    """Indices of the region points nearest the nodes of a ``grid_mm`` grid centred on the region.
+def grid_points(uv_mm: np.ndarray, grid_mm: float, inset_share: float = 0.25) -> np.ndarray:
+    """Indices of the region points nearest the nodes of a grid at most ``grid_mm`` apart.
 
-    Nodes lie ``grid_mm`` apart in u and v, placed so that the grid is centred on the region's
-    extent; a node counts when a region point lies within a quarter of the grid spacing of it
-    (so irregular regions keep only the nodes that fall on them).
+    Along u and v the nodes run from ``inset_share * grid_mm`` inside one edge of the region to
+    as far inside the other, at equal steps of at most ``grid_mm``: the map is read up to the
+    region's edges (where the raster's coverage is hardest to keep even) instead of being
+    extrapolated there. A node counts when a region point lies within a quarter of the grid
+    spacing of it, so irregular regions keep only the nodes that fall on them.
 
     Args:
         uv_mm: Region points in surface coordinates [mm], (M, 2).
-        grid_mm: Grid spacing [mm].
+        grid_mm: Largest spacing of the gauge points [mm].
+        inset_share: Distance of the outer nodes from the region's edge, in grid spacings [-].
 
     Returns:
         Sorted unique indices into ``uv_mm`` of the gauge points, (G,).
@@ -41,9 +45,10 @@ def grid_points(uv_mm: np.ndarray, grid_mm: float) -> np.ndarray:
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     axes = []
     for a in range(2):
-        n = max(1, round((hi[a] - lo[a]) / grid_mm))
-        first = 0.5 * (lo[a] + hi[a]) - 0.5 * (n - 1) * grid_mm
-        axes.append(first + grid_mm * np.arange(n))
+        inset = min(inset_share * grid_mm, 0.5 * (hi[a] - lo[a]))
+        span = hi[a] - lo[a] - 2.0 * inset
+        n = int(np.ceil(span / grid_mm - 1e-9)) + 1
+        axes.append(np.linspace(lo[a] + inset, hi[a] - inset, n) if n > 1 else np.array([0.5 * (lo[a] + hi[a])]))
     nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
     dist, idx = cKDTree(uv).query(nodes)
     keep = dist <= 0.25 * grid_mm
