@@ -31,7 +31,10 @@ _EXPORTS = {
     "zone_summary": "cell.summary",
     "format_summary": "cell.summary",
     "plot_deviations": "cell.summary",
-    "plot_thickness_maps": "cell.summary",
+    "plot_thickness_maps": "cell.maps",
+    "surface_summary": "cell.surface_summary",
+    "finish_recording": "cell.surface_summary",
+    "write_summary_json": "cell.surface_summary",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -17,11 +17,14 @@ The run, as a cell would do it:
      simulated contact; the zone is gauged again; until the stop rule is met (every reading
      in band or one below target; or the measured mean in band) or the pass limit; the paper
      is changed when its usage exceeds the limit;
-  5. the recording, the per-zone summary and the plots are written and their paths printed.
+  5. the recording, the per-zone summary (Markdown), the whole-surface summary (summary.json:
+     area-weighted figures over every coated vertex beside the gauge figures) and the plots
+     are written and their paths printed.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -37,6 +40,7 @@ from cell.recording import Recording, load_recording
 from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
+from cell.surface_summary import finish_recording, write_summary_json
 from cell.wear_trim import spindle_trim
 from controllers.raster import RasterConfig, reversed_path
 from controllers.timing import TimingConfig, time_path
@@ -56,6 +60,7 @@ class EpisodeResult:
     summary: Path
     plots: tuple[Path, ...]
     rows: list
+    summary_json: Path | None = None
 
 
 class LiveTap:
@@ -86,6 +91,7 @@ class Episode:
             progress: Show a progress bar.
             live: A ``cell.viewer.LiveViewer`` fed every control step, or None.
         """
+        self.t_start = time.perf_counter()  # the episode's wall time counts from here (summary.json)
         self.cfg = config.validate()
         self.progress = progress
         self.live = live
@@ -319,15 +325,17 @@ class Episode:
 
     def _write(self, rec: Recording) -> EpisodeResult:
         out = Path(self.cfg.out_dir)
+        surface = finish_recording(rec, self.cfg.regions, time.perf_counter() - self.t_start)
         path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
         loaded = load_recording(path)
         rows = zone_summary(loaded)
         summary = out / "summary.md"
         tmp = summary.with_suffix(".md.tmp")
-        tmp.write_text(format_summary(rows) + "\n")
+        tmp.write_text(format_summary(rows, surface) + "\n")
         tmp.replace(summary)
+        summary_json = write_summary_json(surface, out / "summary.json")
         plots = (plot_deviations(loaded, out / "deviations.png"), plot_thickness_maps(loaded, out / "thickness.png"))
-        return EpisodeResult(path, summary, plots, rows)
+        return EpisodeResult(path, summary, plots, rows, summary_json)
 
 
 def _phasors(phase: float) -> np.ndarray:

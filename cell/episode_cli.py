@@ -43,6 +43,7 @@ def _episode(args: argparse.Namespace) -> int:
     print(f"wall time {time.perf_counter() - t0:.1f} s")
     print(f"recording: {result.recording}")
     print(f"summary:   {result.summary}")
+    print(f"summary:   {result.summary_json}")
     for p in result.plots:
         print(f"plot:      {p}")
     return 0

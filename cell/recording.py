@@ -12,6 +12,13 @@ Layout (format ``grindcell-episode``, version 1):
                  force_measured_n, contact_force_n, spindle_rad_s, tcp_m (N, 3), pass_row
     /gauge       vertex (G,) int32, zone (G,) int32
     /events      JSON lines (kind, time_s, zone, message)
+
+Optional in version 1 (readers fall back when a file lacks them):
+    /mesh        region (V,) int32 (index into the root attr region_names, -1 outside),
+                 uv_mm (V, 2) float32 (2-D surface coordinates for the maps [mm]),
+                 raster_segments_mm (S, 2, 3) (cell.viewer.overlays)
+    /            attrs: region_names (JSON list), zone{N}_region, summary (JSON: the episode's
+                 whole-surface and gauge figures, cell.summary.surface_summary)
 """
 
 from __future__ import annotations
@@ -101,31 +108,48 @@ class Recording:
             raise
         return path
 
-    def _write(self, f: h5py.File) -> None:
-        f.attrs.update({"format": FORMAT, "version": VERSION})
-        for k, v in self.attrs.items():
-            f.attrs[k] = v if isinstance(v, int | float | str) else json.dumps(v)
-        g = f.create_group("mesh")
-        for k, v in self.mesh.items():
-            g.create_dataset(k, data=v, compression="gzip")
-        t = f.create_group("thickness")
-        t.create_dataset("initial_mm", data=self.initial_mm.astype(np.float32), compression="gzip")
-        after = np.array(self.after_pass_mm, dtype=np.float32).reshape(-1, len(self.initial_mm))
-        t.create_dataset(
-            "after_pass_mm", data=after, compression="gzip", chunks=(1, len(self.initial_mm)) if len(after) else None
-        )
-        p = f.create_group("passes")
-        for k in PASS_FIELDS:
-            p.create_dataset(k, data=np.array([r[k] for r in self.passes], dtype=float))
-        s = f.create_group("signals")
+    def as_loaded(self) -> LoadedRecording:
+        """The recording as ``load_recording`` would read it back, without writing it.
+
+        Attributes that are not numbers or strings are JSON text, as in the file; the arrays
+        are new ones (the per-pass rows and signal chunks joined), the mesh and gauge arrays
+        are shared.
+        """
+        attrs = {"format": FORMAT, "version": VERSION}
+        attrs.update({k: v if isinstance(v, int | float | str) else json.dumps(v) for k, v in self.attrs.items()})
+        initial = np.asarray(self.initial_mm, dtype=np.float32)
+        after = np.array(self.after_pass_mm, dtype=np.float32).reshape(-1, len(initial))
+        passes = {k: np.array([r[k] for r in self.passes], dtype=float) for k in PASS_FIELDS}
+        signals = {}
         for k in SIGNAL_FIELDS:
             parts = self.signals[k]
-            data = np.concatenate(parts) if parts else np.zeros((0, 6) if k == "q" else (0, 3) if k == "tcp_m" else 0)
-            s.create_dataset(k, data=data, compression="gzip")
+            empty = np.zeros((0, 6) if k == "q" else (0, 3) if k == "tcp_m" else 0)
+            signals[k] = np.concatenate(parts) if parts else empty
+        mesh = {k: np.asarray(v) for k, v in self.mesh.items()}
+        gauge = {k: np.asarray(v) for k, v in self.gauge.items()}
+        return LoadedRecording(attrs, mesh, initial, after, passes, signals, gauge, list(self.events))
+
+    def _write(self, f: h5py.File) -> None:
+        rec = self.as_loaded()
+        f.attrs.update(rec.attrs)
+        g = f.create_group("mesh")
+        for k, v in rec.mesh.items():
+            g.create_dataset(k, data=v, compression="gzip")
+        t = f.create_group("thickness")
+        n = len(rec.initial_mm)
+        t.create_dataset("initial_mm", data=rec.initial_mm, compression="gzip")
+        after = rec.after_pass_mm
+        t.create_dataset("after_pass_mm", data=after, compression="gzip", chunks=(1, n) if len(after) else None)
+        p = f.create_group("passes")
+        for k in PASS_FIELDS:
+            p.create_dataset(k, data=rec.passes[k])
+        s = f.create_group("signals")
+        for k in SIGNAL_FIELDS:
+            s.create_dataset(k, data=rec.signals[k], compression="gzip")
         gg = f.create_group("gauge")
-        for k, v in self.gauge.items():
+        for k, v in rec.gauge.items():
             gg.create_dataset(k, data=v)
-        f.create_dataset("events", data=np.array([json.dumps(e) for e in self.events], dtype=h5py.string_dtype()))
+        f.create_dataset("events", data=np.array([json.dumps(e) for e in rec.events], dtype=h5py.string_dtype()))
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """Full-cell episodes: a short one runs end to end, reproducibly, and bad plans fail before motion."""
 
 import dataclasses
+import json
 import types
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 from cell.episode import Episode
 from cell.episode_config import EpisodeConfig, RegionSpec, load_episode_config
 from cell.recording import load_recording
+from cell.surface_summary import stored_summary
 from models.errors import ConfigError, UnreachablePose
 
 SMALL = RegionSpec("S", "TR-48", 0.8, 240, (1.05, 1.15), axial_mm=(-40.0, 0.0), arc_mm=(-60.0, -20.0), patches=1)
@@ -36,6 +38,22 @@ def test_short_episode_writes_recording_summary_and_plots(short_episode):
     assert rec.attrs["seed"] == 7
     removed = rec.initial_mm - rec.after_pass_mm[-1]
     assert removed.max() > 0.005 and removed.min() >= 0.0  # the cell ground the zone, nothing grew back
+
+
+def test_short_episode_writes_the_whole_surface_summary(short_episode):
+    _, result = short_episode
+    data = json.loads(result.summary_json.read_text())
+    rec = load_recording(result.recording)
+    keys = ("area_in_band", "area_below_target", "area_above_band", "gauge_points_in_band")
+    assert all(0.0 <= data[k] <= 1.0 for k in keys)
+    assert data["area_in_band"] + data["area_below_target"] + data["area_above_band"] == pytest.approx(1.0)
+    assert data["worst_below_target_mm"] >= 0.0 and data["wall_time_s"] > 0.0
+    assert data["passes"] == len(rec.passes["zone"]) and data["zones"] == len(np.unique(rec.gauge["zone"]))
+    assert [r["region"] for r in data["regions"]] == ["S"]
+    assert data["coated_vertices"] == int(np.isfinite(rec.mesh["target_mm"]).sum())
+    assert stored_summary(rec) == data  # the recording keeps the same figures
+    assert rec.mesh["uv_mm"].shape == (len(rec.initial_mm), 2)
+    assert "of the area in band" in result.summary.read_text()
 
 
 def test_force_holds_the_command_while_grinding(short_episode):

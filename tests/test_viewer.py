@@ -222,10 +222,11 @@ def test_zone_stats_at_the_end_equal_the_episode_summary(recording):
     rec = load_recording(recording)
     end = zone_stats(rec, len(rec.passes["zone"]))
     for mine, theirs in zip(end, zone_summary(rec)):
-        for k in ("zone", "points", "mean_abs_dev_mm", "in_band", "overground", "passes"):
+        keys = ("zone", "points", "mean_abs_dev_mm", "in_band", "overground", "passes")
+        for k in (*keys, "area_in_band", "area_below_target", "area_above_band", "worst_below_target_mm"):
             assert mine[k] == pytest.approx(theirs[k])
     start = zone_stats(rec, 0)
-    assert all(r["passes"] == 0 and not r["overground"] for r in start)
+    assert all(r["passes"] == 0 and not r["overground"] and r["area_above_band"] == 1.0 for r in start)
 
 
 def _run_cli(argv):
@@ -289,7 +290,8 @@ def test_replay_controls_and_click_readout(recording):
         rv.pause()
         assert rv.slider.value > 40.0 + 50.0 and rv.viewer.arm.data.qpos[0] != 0.0
         rv.slider.value = rv.timeline.end_s
-        assert "| 1 | 30.0 | 0 % | **yes** (100 %) | 1 |" in rv.zones_md.content
+        assert "| 1 | 30.0 | 0 % | **yes** (100 %) | 1 | 0 % | 100 % | 0 % |" in rv.zones_md.content
+        assert "% of the area in band" in rv.zones_md.content  # the whole coated surface under the table
         scene = rv.viewer.scene
         k = int(rec.gauge["vertex"][rec.gauge["zone"] == 1][0])
         p = scene.to_world_m(rec.mesh["vertices_mm"][k])
@@ -413,9 +415,12 @@ def test_browser_draws_the_cell_shows_zone_statistics_and_the_slider_recolours(r
 
                 page.get_by_text("mean abs dev [um]").wait_for(timeout=10_000)
                 rows = [r.inner_text() for r in page.locator("tr").all()]
-                for z in final:
+                for z in final:  # gauge figures, then the zone's area figures beside them
                     want = [str(z["zone"]), f"{1e3 * z['mean_abs_dev_mm']:.1f}", f"{100 * z['in_band']:.0f} %"]
-                    assert any(r.split("\t")[:3] == want for r in rows), f"zone {z['zone']}: {want} not in {rows}"
+                    area = [f"{100 * z[k]:.0f} %" for k in ("area_in_band", "area_below_target", "area_above_band")]
+                    cells = [r.split("\t") for r in rows]
+                    assert any(c[:3] == want and c[5:8] == area for c in cells), f"zone {z['zone']}: {want} {area}"
+                assert "of the area in band" in page.inner_text("body")
             finally:
                 ctx.close()
     finally:

@@ -1,23 +1,34 @@
-"""Browser viewer of the cell (viser): thickness heatmaps, episode replay and a live view."""
+"""Browser viewer of the cell (viser): thickness heatmaps, episode replay and a live view.
 
-from cell.viewer.colormap import DeviationLut, colour_bar_html, deviation_rgb
-from cell.viewer.live import LiveViewer
-from cell.viewer.overlays import RASTER_KEY, raster_segments
-from cell.viewer.replay import ReplayViewer
-from cell.viewer.server import DEFAULT_HOST, DEFAULT_PORT, CellViewer
-from cell.viewer.timeline import Timeline, zone_stats
+Names are imported on first use, so that ``cell.viewer.colormap`` (which the PNG maps use)
+can be imported without viser, an optional dependency (the ``viewer`` extra).
+"""
 
-__all__ = [
-    "DEFAULT_HOST",
-    "DEFAULT_PORT",
-    "RASTER_KEY",
-    "CellViewer",
-    "DeviationLut",
-    "LiveViewer",
-    "ReplayViewer",
-    "Timeline",
-    "colour_bar_html",
-    "deviation_rgb",
-    "raster_segments",
-    "zone_stats",
-]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "DEFAULT_HOST": "cell.viewer.server",
+    "DEFAULT_PORT": "cell.viewer.server",
+    "RASTER_KEY": "cell.viewer.overlays",
+    "CellViewer": "cell.viewer.server",
+    "DeviationLut": "cell.viewer.colormap",
+    "LiveViewer": "cell.viewer.live",
+    "ReplayViewer": "cell.viewer.replay",
+    "Timeline": "cell.viewer.timeline",
+    "colour_bar_html": "cell.viewer.colormap",
+    "deviation_rgb": "cell.viewer.colormap",
+    "raster_segments": "cell.viewer.overlays",
+    "zone_stats": "cell.viewer.timeline",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name on first use."""
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'cell.viewer' has no attribute {name!r}")

@@ -8,11 +8,12 @@ import time
 
 import numpy as np
 
+from cell.area import mesh_vertex_areas
 from cell.recording import LoadedRecording
 from cell.scene import SceneConfig, build_scene
 from cell.viewer.overlays import draw_overlays
 from cell.viewer.server import DEFAULT_HOST, DEFAULT_PORT, CellViewer, cabin_trimesh
-from cell.viewer.timeline import Timeline, pass_markdown, zone_stats, zone_table_markdown
+from cell.viewer.timeline import Timeline, pass_markdown, surface_stats, zone_stats, zone_table_markdown
 from models.process import BAND_MM
 
 SPEEDS = ("1x", "5x", "20x", "100x", "500x")
@@ -47,8 +48,9 @@ class ReplayViewer:
 
     The GUI has a time slider, play / pause with a speed choice, steps to the previous and
     next pass end, the pass in progress (process parameters, sandpaper state) and a table of
-    per-zone statistics at the time shown (timeline.zone_stats; at the end it equals the
-    episode summary).
+    per-zone statistics at the time shown, gauge figures beside the zone's area figures, with
+    the whole coated surface's area figures under it (timeline.zone_stats and surface_stats;
+    at the end they equal the episode summary).
 
     Args:
         rec: The loaded recording (cell.recording.load_recording).
@@ -66,6 +68,7 @@ class ReplayViewer:
         self.viewer = CellViewer(scene, rec.mesh["target_mm"], host, port, band_mm)
         self.band_mm = band_mm
         self.timeline = Timeline(rec)
+        self._areas = mesh_vertex_areas(rec.mesh)
         tcp = rec.signals.get("tcp_m")
         draw_overlays(self.viewer.server, scene, rec.mesh, rec.gauge, tcp if tcp is not None and len(tcp) else None)
         self._rows_shown: int | None = None
@@ -118,7 +121,9 @@ class ReplayViewer:
             rows = self.timeline.rows_done(t)
             if rows != self._rows_shown:
                 self.viewer.set_thickness(self.rec.thickness_at(rows - 1))
-                self.zones_md.content = zone_table_markdown(zone_stats(self.rec, rows, self.band_mm))
+                zones = zone_stats(self.rec, rows, self.band_mm, self._areas)
+                surface = surface_stats(self.rec, rows, self.band_mm, self._areas)
+                self.zones_md.content = zone_table_markdown(zones, surface)
                 self._rows_shown = rows
             row = self.timeline.row_at(t)
             running = row >= 0 and self.timeline.starts_s[row] <= t < self.timeline.ends_s[row]

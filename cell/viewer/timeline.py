@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cell.area import AREA_KEYS, area_figures, mesh_vertex_areas, surface_figures
 from cell.recording import LoadedRecording
 from models.process import BAND_MM
 
@@ -57,30 +58,40 @@ class Timeline:
         return float(earlier[-1]) if len(earlier) else 0.0
 
 
-def zone_stats(rec: LoadedRecording, rows_done: int, band_mm: float = BAND_MM) -> list[dict]:
-    """Per-zone statistics at the gauge points after the first ``rows_done`` pass rows.
+def zone_stats(
+    rec: LoadedRecording, rows_done: int, band_mm: float = BAND_MM, areas_mm2: np.ndarray | None = None
+) -> list[dict]:
+    """Per-zone statistics after the first ``rows_done`` pass rows: gauge points and zone area.
 
     With every row done this equals cell.summary.zone_summary (same definitions, true
-    thickness at the gauge points); with fewer it shows the episode as it stood then.
+    thickness at the gauge points and over the zone's vertices); with fewer it shows the
+    episode as it stood then.
 
     Args:
         rec: The loaded recording.
         rows_done: Pass rows finished, 0 to P.
         band_mm: Width of the tolerance band [mm].
+        areas_mm2: Area per vertex [mm^2], (V,) (cell.area.mesh_vertex_areas); None computes it.
 
     Returns:
-        Rows with zone, points, mean_abs_dev_mm, in_band (share), overground_points (share),
-        overground (any point below target) and passes (done so far).
+        Rows with zone, points, mean_abs_dev_mm, in_band (share of gauge points),
+        overground_points (share), overground (any point below target), passes (done so far)
+        and the zone's area figures (cell.area.area_figures: area_in_band, area_below_target,
+        area_above_band, worst_below_target_mm).
     """
     thickness = rec.thickness_at(rows_done - 1)
     target = rec.mesh["target_mm"]
     zones_done = np.asarray(rec.passes["zone"])[:rows_done]
+    areas = mesh_vertex_areas(rec.mesh) if areas_mm2 is None else areas_mm2
+    _, per_zone = surface_figures(rec, thickness, areas, band_mm)
+    empty = area_figures(np.zeros(0), np.zeros(0), band_mm)
     rows = []
     gz = np.asarray(rec.gauge.get("zone", np.zeros(0, int)))
     gv = np.asarray(rec.gauge.get("vertex", np.zeros(0, int)))
     for z in np.unique(gz):
         pts = gv[gz == z]
         d = thickness[pts] - target[pts]
+        area = per_zone.get(int(z), empty)
         rows.append(
             {
                 "zone": int(z),
@@ -90,21 +101,50 @@ def zone_stats(rec: LoadedRecording, rows_done: int, band_mm: float = BAND_MM) -
                 "overground_points": float((d < 0).mean()),
                 "overground": bool((d < 0).any()),
                 "passes": int((zones_done == z).sum()),
+                **{k: area[k] for k in AREA_KEYS},
             }
         )
     return rows
 
 
-def zone_table_markdown(rows: list[dict]) -> str:
-    """Markdown table of zone_stats rows (mean |d| in um, shares in %)."""
-    lines = ["| zone | mean abs dev [um] | in band | over-ground | passes |", "|---|---|---|---|---|"]
+def surface_stats(rec: LoadedRecording, rows_done: int, band_mm: float = BAND_MM, areas_mm2=None) -> dict:
+    """Area figures over every coated vertex after the first ``rows_done`` pass rows (cell.area)."""
+    areas = mesh_vertex_areas(rec.mesh) if areas_mm2 is None else areas_mm2
+    return surface_figures(rec, rec.thickness_at(rows_done - 1), areas, band_mm)[0]
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.0f} %"
+
+
+def zone_table_markdown(rows: list[dict], surface: dict | None = None) -> str:
+    """Markdown table of zone_stats rows (mean |d| in um, shares in %), gauge and area side by side.
+
+    Args:
+        rows: zone_stats rows.
+        surface: surface_stats of the same moment, for a whole-surface line under the table.
+    """
+    lines = [
+        "| zone | mean abs dev [um] | in band | over-ground | passes | area in band | area below | area above |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         over = f"**yes** ({100 * r['overground_points']:.0f} %)" if r["overground"] else "no"
         lines.append(
-            f"| {r['zone']} | {1e3 * r['mean_abs_dev_mm']:.1f} | {100 * r['in_band']:.0f} % | {over} | {r['passes']} |"
+            f"| {r['zone']} | {1e3 * r['mean_abs_dev_mm']:.1f} | {100 * r['in_band']:.0f} % | {over} | {r['passes']} "
+            f"| {_pct(r.get('area_in_band'))} | {_pct(r.get('area_below_target'))} | {_pct(r.get('area_above_band'))} |"
         )
     if not rows:
-        lines.append("| - | no gauge points recorded | | | |")
+        lines.append("| - | no gauge points recorded | | | | | | |")
+    lines.insert(0, "gauge points (mean abs dev, in band, over-ground) beside the zone's area:\n")
+    if surface is not None and surface.get("area_in_band") is not None:
+        lines.append(
+            f"\n**whole coated surface** ({surface['area_mm2'] / 100:.0f} cm²): "
+            f"{100 * surface['area_in_band']:.1f} % of the area in band, "
+            f"{100 * surface['area_below_target']:.1f} % below target "
+            f"(worst {1e3 * surface['worst_below_target_mm']:.1f} um), "
+            f"{100 * surface['area_above_band']:.1f} % above band"
+        )
     return "\n".join(lines)
 
 
