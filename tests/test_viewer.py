@@ -23,6 +23,7 @@ from cell.viewer.colormap import _SRGB_TO_LINEAR, NEUTRAL_RGB, UNCOATED_RGB
 from cell.viewer.glb import ColouredMeshGlb
 from cell.viewer.overlays import zone_outline_edges
 from cell.viewer.server import mesh_tiles
+from cell.viewer.timeline import area_cell
 from cell.viewer_cli import _view
 from models.cabin import cabin_mesh
 from models.errors import ConfigError
@@ -290,7 +291,7 @@ def test_replay_controls_and_click_readout(recording):
         rv.pause()
         assert rv.slider.value > 40.0 + 50.0 and rv.viewer.arm.data.qpos[0] != 0.0
         rv.slider.value = rv.timeline.end_s
-        assert "| 1 | 30.0 | 0 % | **yes** (100 %) | 1 | 0 % | 100 % | 0 % |" in rv.zones_md.content
+        assert "| 1 | 30.0 | 0 % | **yes** (100 %) | 1 | 0 / 100 / 0 |" in rv.zones_md.content
         assert "% of the area in band" in rv.zones_md.content  # the whole coated surface under the table
         scene = rv.viewer.scene
         k = int(rec.gauge["vertex"][rec.gauge["zone"] == 1][0])
@@ -417,9 +418,10 @@ def test_browser_draws_the_cell_shows_zone_statistics_and_the_slider_recolours(r
                 rows = [r.inner_text() for r in page.locator("tr").all()]
                 for z in final:  # gauge figures, then the zone's area figures beside them
                     want = [str(z["zone"]), f"{1e3 * z['mean_abs_dev_mm']:.1f}", f"{100 * z['in_band']:.0f} %"]
-                    area = [f"{100 * z[k]:.0f} %" for k in ("area_in_band", "area_below_target", "area_above_band")]
+                    area = area_cell(z)  # in band / below / above, as zone_summary has them
                     cells = [r.split("\t") for r in rows]
-                    assert any(c[:3] == want and c[5:8] == area for c in cells), f"zone {z['zone']}: {want} {area}"
+                    assert any(c[:3] == want and c[5:6] == [area] for c in cells), f"zone {z['zone']}: {want} {area}"
+                assert any(c[0] == "1" and c[5] == "0 / 100 / 0" for c in cells)  # zone 1: all its area below
                 assert "of the area in band" in page.inner_text("body")
             finally:
                 ctx.close()

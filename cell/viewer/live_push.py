@@ -10,6 +10,7 @@ import numpy as np
 from cell.scene import CellScene
 from cell.viewer.server import CellViewer
 from models.errors import ConfigError, GrindcellError
+from models.surface import vertex_areas
 
 
 class Frame(NamedTuple):
@@ -66,24 +67,25 @@ class Pusher:
         return changed
 
     def _zone_index(self, zone) -> tuple:
-        """Coated vertices with a zone, their zone labels, each vertex's label index and zone sizes."""
+        """Coated vertices with a zone, their zone labels, each one's label index and area, zone areas."""
         z = np.asarray(zone)
         if z.shape != self.viewer.target_mm.shape:
             raise ConfigError(f"zone has shape {z.shape}; expected {self.viewer.target_mm.shape}")
         mask = (z >= 0) & np.isfinite(self.viewer.target_mm)
         labels, inv = np.unique(z[mask], return_inverse=True)
-        return mask, labels, inv, np.maximum(np.bincount(inv, minlength=len(labels)), 1)
+        w = vertex_areas(self.viewer.scene.mesh_mm)[mask]  # each vertex weighs the area it represents
+        return mask, labels, inv, w, np.maximum(np.bincount(inv, w, len(labels)), 1e-12)
 
     def _zone_table(self, thickness: np.ndarray) -> str:
-        mask, labels, inv, n = self._zones
+        mask, labels, inv, w, area = self._zones
         d = thickness[mask] - self.viewer.target_mm[mask]
-        mean_abs = np.bincount(inv, np.abs(d), len(labels)) / n
-        in_band = np.bincount(inv, (d >= 0) & (d <= self.viewer.band_mm), len(labels)) / n
-        over = np.bincount(inv, d < 0, len(labels))
-        rows = ["| zone | mean abs dev [um] | in band | over-ground |", "|---|---|---|---|"]
-        for lab, m, b, o in zip(labels, mean_abs, in_band, over):
-            rows.append(f"| {lab} | {1e3 * m:.1f} | {100 * b:.0f} % | {'**yes**' if o > 0 else 'no'} |")
-        return "live, over every vertex of a zone:\n\n" + "\n".join(rows)
+        mean_abs = np.bincount(inv, w * np.abs(d), len(labels)) / area
+        in_band = np.bincount(inv, w * ((d >= 0) & (d <= self.viewer.band_mm)), len(labels)) / area
+        below = np.bincount(inv, w * (d < 0), len(labels)) / area
+        rows = ["| zone | mean abs dev [um] | area in band | area below target |", "|---|---|---|---|"]
+        for lab, m, b, o in zip(labels, mean_abs, in_band, below):
+            rows.append(f"| {lab} | {1e3 * m:.1f} | {100 * b:.0f} % | {f'**{100 * o:.0f} %**' if o > 0 else '0 %'} |")
+        return "live, over the whole area of each zone (true thickness):\n\n" + "\n".join(rows)
 
 
 def _send_error(replies, exc: BaseException) -> None:

@@ -114,7 +114,12 @@ def surface_stats(rec: LoadedRecording, rows_done: int, band_mm: float = BAND_MM
 
 
 def _pct(x) -> str:
-    return "-" if x is None else f"{100 * x:.0f} %"
+    return "-" if x is None else f"{100 * x:.0f}"
+
+
+def area_cell(r: dict) -> str:
+    """A row's area shares in band / below target / above band, in % (one compact table cell)."""
+    return " / ".join(_pct(r.get(k)) for k in ("area_in_band", "area_below_target", "area_above_band"))
 
 
 def zone_table_markdown(rows: list[dict], surface: dict | None = None) -> str:
@@ -125,18 +130,18 @@ def zone_table_markdown(rows: list[dict], surface: dict | None = None) -> str:
         surface: surface_stats of the same moment, for a whole-surface line under the table.
     """
     lines = [
-        "| zone | mean abs dev [um] | in band | over-ground | passes | area in band | area below | area above |",
-        "|---|---|---|---|---|---|---|---|",
+        "| zone | mean abs dev [um] | in band | over-ground | passes | area in band / below / above [%] |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         over = f"**yes** ({100 * r['overground_points']:.0f} %)" if r["overground"] else "no"
         lines.append(
             f"| {r['zone']} | {1e3 * r['mean_abs_dev_mm']:.1f} | {100 * r['in_band']:.0f} % | {over} | {r['passes']} "
-            f"| {_pct(r.get('area_in_band'))} | {_pct(r.get('area_below_target'))} | {_pct(r.get('area_above_band'))} |"
+            f"| {area_cell(r)} |"
         )
     if not rows:
-        lines.append("| - | no gauge points recorded | | | | | | |")
-    lines.insert(0, "gauge points (mean abs dev, in band, over-ground) beside the zone's area:\n")
+        lines.append("| - | no gauge points recorded | | | | |")
+    lines.insert(0, "at the gauge points, and over the zone's whole area:\n")
     if surface is not None and surface.get("area_in_band") is not None:
         lines.append(
             f"\n**whole coated surface** ({surface['area_mm2'] / 100:.0f} cm²): "
