@@ -29,6 +29,8 @@ UV_AXES_ATTR = "uv_axes"
 """Optional root attribute of a recording: names of the two UV_KEY coordinates (JSON list)."""
 DPI = 120
 """Resolution of the PNG maps [dots per inch]."""
+LABEL_BOX = {"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.7}
+"""Background of the zone labels, so they read on any colour."""
 
 
 def band_colormap(band_mm: float = BAND_MM):
@@ -111,14 +113,23 @@ def zone_borders(uv: np.ndarray, faces: np.ndarray, zone: np.ndarray) -> np.ndar
     return np.stack([mids[differ], cent[differ]], axis=1)
 
 
+def zone_label_points(uv: np.ndarray, zone: np.ndarray) -> dict[int, np.ndarray]:
+    """Where each zone's label goes: its vertex nearest the zone's mean position, (2,) per label >= 0."""
+    out = {}
+    for z in np.unique(zone[zone >= 0]):
+        p = uv[zone == z]
+        out[int(z)] = p[np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1))]
+    return out
+
+
 def drawn_faces(uv: np.ndarray, vertices_mm: np.ndarray, faces: np.ndarray, coated: np.ndarray) -> np.ndarray:
-    """Faces near the coated regions (centroid within SURROUND_MM of a coated vertex), seams left out."""
+    """Faces near the coated regions (corners within SURROUND_MM of a coated vertex), seams left out."""
     f = np.asarray(faces)
     edge = lambda p: np.linalg.norm(p[f] - np.roll(p[f], -1, axis=1), axis=-1).max(axis=1)  # noqa: E731
     keep = edge(uv) <= SEAM_RATIO * edge(np.asarray(vertices_mm, dtype=float)) + 1e-6
-    if coated.any():
-        dist, _ = cKDTree(uv[coated]).query(uv[f].mean(axis=1), distance_upper_bound=SURROUND_MM)
-        keep &= np.isfinite(dist)
+    if coated.any():  # every corner within SURROUND_MM along both surface axes (a box-shaped surround)
+        dist, _ = cKDTree(uv[coated]).query(uv, p=np.inf, distance_upper_bound=SURROUND_MM)
+        keep &= np.isfinite(dist)[f].all(axis=1)
     return keep
 
 
@@ -176,6 +187,8 @@ def map_figure(rec, band_mm: float = BAND_MM):
         )
         ax.add_collection(LineCollection(borders, colors="k", linewidths=0.8))
         ax.plot(uv[g, 0], uv[g, 1], "k.", markersize=2.5, label="gauge points")
+        for z, (x, y) in zone_label_points(uv, np.where(coated, np.asarray(mesh["zone"]), -1)).items():
+            ax.text(x, y, f"zone {z}", fontsize=7, ha="center", va="center", bbox=LABEL_BOX)
         ax.set_aspect("equal")
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -186,17 +185,23 @@ def stored_summary(rec: LoadedRecording) -> dict | None:
 
 
 def write_summary_json(summary: dict, path: str | Path) -> Path:
-    """Write a surface_summary atomically (temporary file in the same folder, then rename)."""
+    """Write a surface_summary atomically (temporary file in the same folder, then rename).
+
+    Args:
+        summary: The summary (surface_summary or finish_recording).
+        path: The JSON file to write; its folder is created if missing.
+
+    Returns:
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(summary, fh, indent=2)
-            fh.write("\n")
+        tmp.write_text(json.dumps(summary, indent=2) + "\n")
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 
