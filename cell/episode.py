@@ -325,7 +325,8 @@ class Episode:
 
     def _write(self, rec: Recording) -> EpisodeResult:
         out = Path(self.cfg.out_dir)
-        surface = finish_recording(rec, self.cfg.regions, time.perf_counter() - self.t_start)
+        wall_s = time.perf_counter() - self.t_start
+        surface = finish_recording(rec, self.cfg.regions, wall_s, self.scene.mesh_mm.vertices)
         path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
         loaded = load_recording(path)
         rows = zone_summary(loaded)

@@ -157,19 +157,23 @@ def surface_layout(vertices_mm: np.ndarray, regions) -> tuple[dict, list[str]]:
     return {REGION_KEY: label, UV_KEY: np.column_stack([axial, arc]).astype(np.float32)}, [r.name for r in regions]
 
 
-def finish_recording(rec: Recording, regions, wall_time_s: float, band_mm: float = BAND_MM) -> dict:
+def finish_recording(rec: Recording, regions, wall_time_s: float, vertices_mm=None, band_mm: float = BAND_MM) -> dict:
     """Add the region layout and the summary to an episode's recording before it is saved.
 
     Args:
         rec: The episode's recording, every pass added.
         regions: The episode's RegionSpecs.
         wall_time_s: Wall-clock time of the episode so far [s].
+        vertices_mm: The part's vertices at the precision the plan used [mm], (V, 3), so that
+            a vertex on a region's edge falls on the same side as in the plan (the recording
+            keeps float32); None uses the recording's.
         band_mm: Width of the tolerance band [mm].
 
     Returns:
         The summary (surface_summary), also stored as the recording's ``summary`` attribute.
     """
-    layout, names = surface_layout(rec.mesh["vertices_mm"], regions)
+    v = rec.mesh["vertices_mm"] if vertices_mm is None else vertices_mm
+    layout, names = surface_layout(v, regions)
     rec.mesh.update(layout)
     rec.attrs[REGION_NAMES_ATTR] = names
     rec.attrs[UV_AXES_ATTR] = ["axial", "arc"]
