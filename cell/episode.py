@@ -20,11 +20,14 @@ The run, as a cell would do it:
      gauged again; a zone is finished when the stop rule is met (every reading in band or one
      below target; or the measured mean in band) or at the pass limit; the paper is changed
      before a round once its usage exceeds the limit;
-  5. the recording, the per-zone summary and the plots are written and their paths printed.
+  5. the recording, the per-zone summary (Markdown), the whole-surface summary (summary.json:
+     area-weighted figures over every coated vertex beside the gauge figures) and the plots
+     are written and their paths printed.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -49,6 +52,7 @@ from cell.recording import Recording, load_recording
 from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
+from cell.surface_summary import finish_recording, write_summary_json
 from cell.wear_trim import spindle_trim
 from controllers.raster import reversed_path
 from controllers.timing import TimingConfig, time_path
@@ -70,6 +74,7 @@ class EpisodeResult:
     summary: Path
     plots: tuple[Path, ...]
     rows: list
+    summary_json: Path | None = None
 
 
 class LiveTap:
@@ -100,6 +105,7 @@ class Episode:
             progress: Show a progress bar.
             live: A ``cell.viewer.LiveViewer`` fed every control step, or None.
         """
+        self.t_start = time.perf_counter()  # the episode's wall time counts from here (summary.json)
         self.cfg = config.validate()
         self.progress = progress
         self.live = live
@@ -375,7 +381,6 @@ class Episode:
                 "faces": np.asarray(mesh.faces, np.int32),
                 "zone": self.field.zone.astype(np.int32),
                 "target_mm": plan.target_mm.astype(np.float32),
-                "uv_mm": plan.uv_mm.astype(np.float32),
             },
             self.field.thickness_mm.copy(),
         )
@@ -387,15 +392,18 @@ class Episode:
 
     def _write(self, rec: Recording) -> EpisodeResult:
         out = Path(self.cfg.out_dir)
+        wall_s = time.perf_counter() - self.t_start
+        surface = finish_recording(rec, self.cfg.regions, wall_s, self.scene.mesh_mm.vertices)
         path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
         loaded = load_recording(path)
         rows = zone_summary(loaded)
         summary = out / "summary.md"
         tmp = summary.with_suffix(".md.tmp")
-        tmp.write_text(format_summary(rows) + "\n")
+        tmp.write_text(format_summary(rows, surface) + "\n")
         tmp.replace(summary)
+        summary_json = write_summary_json(surface, out / "summary.json")
         plots = (plot_deviations(loaded, out / "deviations.png"), plot_thickness_maps(loaded, out / "thickness.png"))
-        return EpisodeResult(path, summary, plots, rows)
+        return EpisodeResult(path, summary, plots, rows, summary_json)
 
 
 def _phasors(phase: float) -> np.ndarray:
