@@ -4,9 +4,9 @@ Checked on the gauge readings before any motion, each failure a ConfigError that
 region and the reason (the reach checks of the raster come after, in controllers.ik):
   * the region is narrower than two raster line spacings (no raster covers it evenly);
   * a reading lies below the target already (no grinding can add coating);
-  * its largest allowance needs more passes than ``max_passes`` allows even at the strongest
-    setting (F 65 N, Rs 600 rpm, Ms 2 mm/s on a broken-in paper, catalogue nominal), counting
-    two more passes for the approach to the band;
+  * its largest allowance needs more passes than ``max_passes`` allows to reach the band even at
+    the strongest setting (F 65 N, Rs 600 rpm, Ms 2 mm/s on a broken-in paper, catalogue
+    nominal; a real approach takes a few more, so this refuses only what is out of reach);
   * its gentlest pass (F 15 N, Rs 100 rpm, Ms 10 mm/s) removes more than the band is wide,
     so the last pass cannot land in it;
   * a zone strip that cannot be cut narrower holds an excess that varies more than the feed
@@ -25,8 +25,6 @@ from models.process import BAND_MM, FEED_RANGE_MM_S, FORCE_RANGE_N, SPINDLE_RANG
 from models.sandpaper import SandpaperState, work_for_usage_kj
 from models.tiles import Tile
 
-APPROACH_PASSES = 2
-"""Passes beyond the strongest-pass count that the approach to the band takes [-]."""
 SHAPE_RATIO = FEED_RANGE_MM_S[1] / FEED_RANGE_MM_S[0]
 """Largest ratio of removal along a line that the feed range can shape in one pass [-]."""
 
@@ -68,14 +66,13 @@ def check_region(r, uv_mm, gauge_uv_mm, readings_mm, zone_model, cfg, spacing_mm
     strongest = float(zone_model.depth_mm(k, FORCE_RANGE_N[1], SPINDLE_RANGE_RPM[1], FEED_RANGE_MM_S[0], a))
     gentlest = float(zone_model.depth_mm(k, FORCE_RANGE_N[0], SPINDLE_RANGE_RPM[0], FEED_RANGE_MM_S[1], a))
     high = int(np.argmax(allowance))
-    need = math.ceil(max(allowance[high] - 0.5 * BAND_MM, 0.0) / strongest) + APPROACH_PASSES
+    need = math.ceil(max(allowance[high] - BAND_MM, 0.0) / strongest)
     if need > cfg.max_passes:
         raise ConfigError(
             f"{name} cannot be ground into band within max_passes = {cfg.max_passes}: its largest allowance "
-            f"{allowance[high]:.3f} mm (at {_where(gauge_uv_mm[high])}) needs at least {need} passes "
-            f"({need - APPROACH_PASSES} at the strongest setting, {FORCE_RANGE_N[1]:g} N, {SPINDLE_RANGE_RPM[1]:g} rpm, "
-            f"{FEED_RANGE_MM_S[0]:g} mm/s: {1e3 * strongest:.0f} um per pass on {r.coating} with P{r.grit}, "
-            f"and {APPROACH_PASSES} to approach the band)"
+            f"{allowance[high]:.3f} mm (at {_where(gauge_uv_mm[high])}) needs at least {need} passes even at the "
+            f"strongest setting ({FORCE_RANGE_N[1]:g} N, {SPINDLE_RANGE_RPM[1]:g} rpm, {FEED_RANGE_MM_S[0]:g} mm/s: "
+            f"{1e3 * strongest:.0f} um per pass on {r.coating} with P{r.grit})"
         )
     if gentlest > BAND_MM:
         raise ConfigError(
@@ -107,4 +104,4 @@ def check_zone(r, tile: Tile, uv_mm: np.ndarray, gauge_mask: np.ndarray) -> None
         )
 
 
-__all__ = ["APPROACH_PASSES", "SHAPE_RATIO", "check_region", "check_zone"]
+__all__ = ["SHAPE_RATIO", "check_region", "check_zone"]
