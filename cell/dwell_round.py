@@ -94,7 +94,9 @@ def zone_chords(
             chain = []
     p = np.asarray([x[0] for x in pieces]), np.asarray([x[1] for x in pieces]), np.asarray([x[2] for x in pieces])
     cols = chord_columns(field, table, *p, rows, n_rows, k * np.asarray(scale))
-    merge = sparse.csc_matrix((np.ones(len(owner)), (np.arange(len(owner)), np.asarray(owner))), (len(owner), len(segment)))
+    merge = sparse.csc_matrix(
+        (np.ones(len(owner)), (np.arange(len(owner)), np.asarray(owner))), (len(owner), len(segment))
+    )
     return Chords(np.asarray(segment, dtype=np.intp), tuple(chains), (cols @ merge).tocsc())
 
 

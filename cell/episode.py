@@ -35,35 +35,24 @@ import numpy as np
 from tqdm import tqdm
 
 from cell.decision_bridge import DecisionBridge
-from cell.dwell_round import (
-    chord_commands,
-    pass_table,
-    realised_dwell,
-    round_map,
-    sample_chords,
-    schedule,
-    zone_chords,
-)
+from cell.dwell_round import sample_chords
 from cell.episode_config import EpisodeConfig
-from cell.episode_plan import AIM_MM, PlannedZone, RegionPlan, plan_episode
+from cell.episode_plan import PlannedZone, plan_episode
 from cell.loop import CellLoop, controller_model
 from cell.plant import CellPlant
 from cell.recording import Recording, load_recording
+from cell.region_run import RegionRun
 from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
 from cell.surface_summary import finish_recording, write_summary_json
 from cell.wear_trim import spindle_trim
-from controllers.raster import reversed_path
 from controllers.timing import TimingConfig, time_path
 from models.field import ThicknessField
 from models.footprint import DiscGeometry
 from models.gauge import measure
-from models.gauge_map import interpolate
 from models.process import BAND_MM, SPINDLE_RANGE_RPM
 from models.sandpaper import SandpaperState, work_for_usage_kj
-from models.zone_pass import ripple_harmonics
-from policy.zone_dynamics import action_to_process
 
 
 @dataclass(frozen=True)
@@ -132,7 +121,8 @@ class Episode:
             first = plan.zones[rp.zones[0]]
             if self.paper is None or self.paper.grit != rp.spec.grit:
                 self._change_paper(first, f"P{rp.spec.grit} fitted for region {rp.spec.name}")
-            self._grind_region(rp)
+            made = RegionRun(self, rp).run()
+            self.bar.update(len(rp.zones) * cfg.max_passes - made)
         self.bar.close()
         for ev in self.field.events:
             self.rec.event("substrate", self.t_cell, -1, f"{len(ev.vertices)} vertices ground to the substrate")
@@ -143,118 +133,37 @@ class Episode:
         self.changes += 1
         self.rec.event("sandpaper_change", self.t_cell, z.label, why)
 
-    def _grind_region(self, rp: RegionPlan) -> None:
-        """Rounds over a region's zones until each meets the stop rule or the pass limit."""
-        cfg, bridge, field = self.cfg, self.bridge, self.field
-        region, zones = rp.spec, [self.plan.zones[i] for i in rp.zones]
-        n = len(zones)
-        cat = bridge.catalogue
-        exponent = cat.pressure_exponent(region.coating, region.grit)
-        dm = bridge.maker(region, n)
-        rows = np.full(len(field.vertices_mm), -1)
-        rows[rp.vertices] = np.arange(len(rp.vertices))
-        zone_of = np.searchsorted(np.array([z.label for z in zones]), field.zone[rp.vertices])
-        gauge_rows = [rows[z.gauge] for z in zones]
-        gauge_uv = self.plan.uv_mm[np.concatenate([z.gauge for z in zones])]
-        readings = [self.read_gauge(z) for z in zones]
-        meas = np.array([r.mean() for r in readings])
-        ma = np.full(n, bridge.nominal_rate(region, self.paper))
-        done = np.zeros(n, bool)
-        ripple = np.zeros(2, complex)
-        phases = [v[0] for v in zones[0].variants]
-        spacing = zones[0].path.spacing_mm
-        made = 0
-        for k in range(cfg.max_passes):
-            if self.paper.usage_s > cfg.paper_usage_limit_s:
-                self._change_paper(zones[int(np.argmin(done))], f"usage limit {cfg.paper_usage_limit_s:g} s")
-                ma[:] = bridge.nominal_rate(region, self.paper)
-            actions = dm.act(bridge.observation(region, meas, ma))
-            process = action_to_process(actions)
-            active = np.flatnonzero(~done)
-            depth = np.array([bridge.predicted_depth(region, ma[i], process[i]) for i in range(n)])
-            c_h = np.mean([depth[i] * ripple_harmonics(process[i, 0], exponent, spacing) for i in active], axis=0)
-            phase_i = self._phase(phases, ripple, c_h)
-            passes = self._plan_round(zones, active, process, depth, k % 2 == 1, phase_i, exponent, rows, rp)
-            excess = interpolate(gauge_uv, np.concatenate(readings), rp.uv_mm, cfg.gauge_interpolation)
-            excess -= region.target_mm + AIM_MM
-            e_zone = np.array([r.mean() - region.target_mm - AIM_MM for r in readings])
-            resolved = cfg.feed_mode == "resolved"
-            chords = [p[3] for p in passes]
-            target, wclass, _ = round_map(chords, process[active], excess, zone_of, active, depth, e_zone)
-            weights = field.areas_mm2[rp.vertices] * wclass
-            dwell = schedule(chords, process[active], target, weights, resolved)
-            order = range(len(passes)) if k % 2 == 0 else range(len(passes) - 1, -1, -1)
-            planned, buffered = np.ones(n), []
-            for j in order:
-                i, path, q, chords = passes[j]
-                shape = chord_commands(path, chords, dwell[j], process[i]) if resolved else None
-                tp, log = self._run_pass(zones[i], process[i], path, q, ma[i], chords, shape)
-                got = realised_dwell(chords, self._on_chord, tp, process[i], shape[1], path) if resolved else dwell[j]
-                planned[i] = max(float((chords.columns @ got)[gauge_rows[i]].mean()), 1e-9)
-                buffered.append(self._pass_record(zones[i], k, process[i], tp, log))
-            before = meas.copy()
-            for i in active:
-                readings[i] = self.read_gauge(zones[i])
-                meas[i] = readings[i].mean()
-            self._flush(buffered, before, meas, zones)
-            ripple += float(np.mean(before[active] - meas[active])) * c_h / max(np.mean(depth[active]), 1e-9) * _phasors(phases[phase_i])
-            finished, over = np.zeros(n, bool), np.zeros(n, bool)
-            for i in active:
-                removed = (before[i] - meas[i]) * depth[i] / planned[i]  # as if at the uniform feed
-                ma[i] = bridge.updated_rate(region, ma[i], removed, process[i])
-                finished[i], over[i] = self.finished(region, readings[i])
-                if over[i]:
-                    self.rec.event("overground", self.t_cell, zones[i].label, self._overground_text(region, readings[i]))
-            last = k == cfg.max_passes - 1 or self.paper.usage_s > cfg.paper_usage_limit_s
-            next_obs = bridge.observation(region, meas, ma)
-            ended = finished | over
-            dm.observe(actions, next_obs, ended, np.full(n, last) & ~done, {"final_obs": next_obs})
-            self.bar.update(len(active))
-            made += len(active)
-            self.bar.set_postfix(region=region.name, active=int((~(done | ended)).sum()))
-            done |= ended
-            if done.all():
-                break
-        self.bar.update(n * cfg.max_passes - made)
+    def change_paper_if_worn(self, z: PlannedZone) -> bool:
+        """Change the paper before a pass on ``z`` if its usage exceeds the limit; True if changed."""
+        if self.paper.usage_s <= self.cfg.paper_usage_limit_s:
+            return False
+        self._change_paper(z, f"usage limit {self.cfg.paper_usage_limit_s:g} s")
+        return True
 
-    def _plan_round(self, zones, active, process, depth, backwards, phase_i, exponent, rows, rp) -> list:
-        """Each active zone's pass for this round: (zone index, path, q, chords with their columns)."""
-        out = []
-        disc = self.disc
-        model = self.plan.zone_model
-        for i in active:
-            _, path, q = zones[i].variants[phase_i]
-            if backwards:
-                path, q = reversed_path(path), q[::-1]
-            f, rs, ms = (float(x) for x in process[i])
-            unit = float(np.asarray(model.depth_mm(1.0, f, rs, ms, exponent)).ravel()[0])
-            table = pass_table(f, rs, ms, exponent, disc)
-            out.append((i, path, q, zone_chords(path, self.field, table, depth[i] / unit, rows, len(rp.vertices))))
-        return out
+    def capability(self, region) -> float:
+        """The fitted paper's capability on a region's coating, by the catalogue's paper model [-]."""
+        cat = self.bridge.catalogue
+        return self.paper.capability(cat.sandpaper(region.grit), cat.coating(region.coating))
 
-    @staticmethod
-    def _phase(phases: list[float], ripple: np.ndarray, pass_ripple: np.ndarray) -> int:
-        """Index of the raster phase whose ripple best cancels the ripple of the rounds so far.
+    def advance_bar(self, passes: int, region: str, active: int) -> None:
+        """Advance the progress bar by a round's passes."""
+        self.bar.update(passes)
+        self.bar.set_postfix(region=region, active=active)
 
-        A pass of depth d at force F leaves a ripple with the line spacing s as period, whose
-        harmonics h = 1, 2 are the phasors ``d c_h(F) exp(2 pi i h phase)``
-        (models.zone_pass.ripple_harmonics: a few % of d, largest at low force, of opposite
-        sign at low and high force). The phase taken brings the accumulated phasors nearest zero.
-
-        Args:
-            phases: The planned raster phases [line spacings].
-            ripple: Accumulated phasors of the rounds so far, (2,) complex [mm].
-            pass_ripple: Mean d c_h(F) of the coming round, (2,) [mm].
-        """
-        cost = [float(np.sum(np.abs(ripple + pass_ripple * _phasors(ph)) ** 2)) for ph in phases]
-        return int(np.argmin(cost))
-
-    def _run_pass(self, z: PlannedZone, process, path, q_path, ma: float, chords, shape):
+    def run_pass(self, z: PlannedZone, process, path, q_path, ma: float, chords, shape, capability: float):
         """Time and run one zone pass in the cell, removal in the loop; returns (timed path, log).
 
-        ``shape`` is the position-resolved schedule (feed per waypoint, spindle share per chord;
-        cell.dwell_round.chord_commands) or None for the uniform pass; the chord of every sample
-        is kept in ``_on_chord``.
+        Args:
+            z: The zone.
+            process: (F [N], Rs [rpm], Ms [mm/s]) of the pass.
+            path: The pass's path (its raster phase and direction).
+            q_path: Joint angles per waypoint [rad].
+            ma: The cell's removal-rate estimate Ma of the zone [mm/pass at the reference point].
+            chords: The pass's chords (cell.dwell_round.zone_chords).
+            shape: The position-resolved schedule (feed per waypoint, spindle share per chord;
+                cell.dwell_round.chord_commands), or None for the uniform pass. The chord of
+                every sample is kept in ``on_chord``.
+            capability: Paper capability the pass is held at by the spindle trim [-].
         """
         cfg, region, bridge = self.cfg, z.region, self.bridge
         cat = bridge.catalogue
@@ -263,30 +172,45 @@ class Episode:
         f, rs, ms = (float(x) for x in process)
         noise = max(1.0 + cfg.pass_cv * self.rng.standard_normal(), 0.05)
         hook = RemovalInLoop(
-            self.scene, self.field, k_nom * z.k_factor * noise, exponent, paper=self.paper, sandpaper=sandpaper, coating=coating
+            self.scene,
+            self.field,
+            k_nom * z.k_factor * noise,
+            exponent,
+            paper=self.paper,
+            sandpaper=sandpaper,
+            coating=coating,
         )
-        tap = hook if self.live is None else LiveTap(hook, self.live, self.field, {"F_N": f, "Rs_rpm": rs, "Ms_mm_s": ms})
+        tap = (
+            hook if self.live is None else LiveTap(hook, self.live, self.field, {"F_N": f, "Rs_rpm": rs, "Ms_mm_s": ms})
+        )
         loop = CellLoop(self.plant, self.robot, removal=tap)
         feeds = None if shape is None else shape[0]
         tp = time_path(
-            path, q_path, ms, self.robot.velocity_limit, q_start=self.plant.q_arm.copy(), cfg=self.timing, point_feed_mm_s=feeds
+            path,
+            q_path,
+            ms,
+            self.robot.velocity_limit,
+            q_start=self.plant.q_arm.copy(),
+            cfg=self.timing,
+            point_feed_mm_s=feeds,
         )
         loop.spindle.set_speed(rs)
         trim = np.ones(len(tp.t_s))
         if cfg.wear_trim:
             k_est = k_nom * ma / bridge.nominal_rate(region, self.paper)
             paper_model = (self.paper, sandpaper, coating)
-            trim = spindle_trim(tp, process, *paper_model, k_est, exponent, self.plan.zone_model, hook.disc.radius_mm, hook.mu)
+            model = (k_est, exponent, self.plan.zone_model, hook.disc.radius_mm, hook.mu)
+            trim = spindle_trim(tp, process, *paper_model, *model, reference=capability)
         if shape is not None:
-            self._on_chord = sample_chords(path, chords, tp)
-            trim = trim * np.where(self._on_chord >= 0, shape[1][np.maximum(self._on_chord, 0)], 1.0)
+            self.on_chord = sample_chords(path, chords, tp)
+            trim = trim * np.where(self.on_chord >= 0, shape[1][np.maximum(self.on_chord, 0)], 1.0)
         trim = np.clip(trim, SPINDLE_RANGE_RPM[0] / rs, SPINDLE_RANGE_RPM[1] / rs)
         log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale, spindle_scale=trim)
         self.paper = hook.paper
         self._pass_paper = (sandpaper, coating)
         return tp, log
 
-    def _pass_record(self, z: PlannedZone, k: int, process, tp, log) -> dict:
+    def pass_record(self, z: PlannedZone, k: int, process, tp, log) -> dict:
         """One pass's recording data, kept until the round's gauge readings are in."""
         duration = float(tp.t_s[-1])
         f, rs, ms = (float(x) for x in process)
@@ -317,7 +241,7 @@ class Episode:
         self.t_cell += duration
         return {"row": row, "signals": signals, "thickness": self.field.thickness_mm.astype(np.float32)}
 
-    def _flush(self, buffered: list[dict], before: np.ndarray, after: np.ndarray, zones: list) -> None:
+    def flush(self, buffered: list[dict], before: np.ndarray, after: np.ndarray, zones: list) -> None:
         """Add a round's passes to the recording, with the zones' measured means before and after it."""
         index = {z.label: i for i, z in enumerate(zones)}
         for b in buffered:
@@ -355,7 +279,7 @@ class Episode:
         return bool(d.min() >= 0.0 and d.max() <= BAND_MM), bool(dev < 0.0 or d.min() < 0.0)
 
     @staticmethod
-    def _overground_text(region, readings_mm: np.ndarray) -> str:
+    def overground_text(region, readings_mm: np.ndarray) -> str:
         """What tripped the over-ground stop: the measured mean, or the lowest gauge reading."""
         d = np.asarray(readings_mm) - region.target_mm
         dev = float(d.mean())
@@ -404,11 +328,6 @@ class Episode:
         summary_json = write_summary_json(surface, out / "summary.json")
         plots = (plot_deviations(loaded, out / "deviations.png"), plot_thickness_maps(loaded, out / "thickness.png"))
         return EpisodeResult(path, summary, plots, rows, summary_json)
-
-
-def _phasors(phase: float) -> np.ndarray:
-    """exp(2 pi i h phase) of the ripple harmonics h = 1, 2 of a raster shifted by ``phase`` spacings."""
-    return np.exp(2j * np.pi * np.array([1.0, 2.0]) * phase)
 
 
 def _jsonable(obj):

@@ -46,6 +46,7 @@ def spindle_trim(
     friction: float = 0.5,
     top_rpm: float = SPINDLE_RANGE_RPM[1],
     rounds: int = 2,
+    reference: float | None = None,
 ) -> np.ndarray:
     """Spindle-speed share per sample of a timed pass that evens its removal rate.
 
@@ -62,6 +63,9 @@ def spindle_trim(
         friction: Friction coefficient of the abrasion work [-].
         top_rpm: Highest spindle speed the trim may ask for [rpm].
         rounds: Fixed-point rounds.
+        reference: Capability c_ref to hold the removal rate at [-]; None takes the pass mean
+            (cell.episode holds every pass of a round at the capability the round started
+            with, so that a paper changed within the round does not cut deeper than planned).
 
     Returns:
         Multiplier of Rs per sample, (N,): 1 off contact; Rs times it never exceeds top_rpm.
@@ -84,6 +88,7 @@ def spindle_trim(
         c = cap[contact]
         if c.size == 0:
             return scale
-        ref = min(float(c.mean()), float(c.min()) * top_rpm / rs)
+        ref = float(c.mean()) if reference is None else float(reference)
+        ref = min(ref, float(c.min()) * top_rpm / rs)
         scale = np.where(contact, ref / cap, 1.0)
     return np.minimum(scale, top_rpm / rs)

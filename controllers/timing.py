@@ -146,8 +146,7 @@ def _feed_profile(s_knots: np.ndarray, feeds: np.ndarray, amax: float, jmax: flo
     v = feeds[bounds[:-1]]
     edge = np.concatenate([[0.0], np.minimum(v[:-1], v[1:]), [0.0]])
     trs = [
-        _trajectory([knots[k]], [knots[k + 1]], [v[k]], [amax], [jmax], [edge[k]], [edge[k + 1]])
-        for k in range(len(v))
+        _trajectory([knots[k]], [knots[k + 1]], [v[k]], [amax], [jmax], [edge[k]], [edge[k + 1]]) for k in range(len(v))
     ]
     sp, sv = _sample_1d(trs, dt)
     return sp[:, 0], sv[:, 0]

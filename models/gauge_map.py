@@ -57,9 +57,7 @@ def grid_points(uv_mm: np.ndarray, grid_mm: float, inset_share: float = 0.25) ->
     return np.unique(idx[keep])
 
 
-def interpolate(
-    uv_points: np.ndarray, values: np.ndarray, uv_query: np.ndarray, method: str = "rbf"
-) -> np.ndarray:
+def interpolate(uv_points: np.ndarray, values: np.ndarray, uv_query: np.ndarray, method: str = "rbf") -> np.ndarray:
     """Gauge readings at points, interpolated at query points.
 
     Args:

@@ -84,7 +84,13 @@ def tile_region(
     while stack:
         tlo, thi, members = stack.pop()
         ratio = excess_ratio(e[members], floor_mm)
-        cut = None if ratio <= max_ratio else _best_cut(uv, e, members, tlo, thi, min_size_mm, floor_mm, line_origin_mm, line_spacing_mm, v_step_mm, axes)
+        cut = (
+            None
+            if ratio <= max_ratio
+            else _best_cut(
+                uv, e, members, tlo, thi, min_size_mm, floor_mm, line_origin_mm, line_spacing_mm, v_step_mm, axes
+            )
+        )
         if cut is None:
             out.append(Tile((float(tlo[0]), float(tlo[1])), (float(thi[0]), float(thi[1])), members, ratio))
             continue
