@@ -17,7 +17,13 @@ The run, as a cell would do it:
      simulated contact; the zone is gauged again; until the stop rule is met (every reading
      in band or one below target; or the measured mean in band) or the pass limit; the paper
      is changed when its usage exceeds the limit;
-  5. the recording, the per-zone summary and the plots are written and their paths printed.
+  5. the recording, the per-zone summary and the plots are written into the seed's own folder,
+     ``<out_dir>/seed<N>/``, and their paths printed.
+
+Ctrl-C or SIGTERM stops a run between two control steps: the pass under way is dropped, the
+recording keeps the passes done (each with its thickness field) and is written with
+``complete = false``, with the summary and the plots of what was done; ``run`` then raises
+Interrupted listing those files.
 """
 
 from __future__ import annotations
@@ -40,8 +46,11 @@ from cell.summary import format_summary, plot_deviations, plot_thickness_maps, z
 from cell.wear_trim import spindle_trim
 from controllers.raster import RasterConfig, reversed_path
 from controllers.timing import TimingConfig, time_path
+from models.errors import Interrupted
 from models.field import ThicknessField
 from models.gauge import measure
+from models.interrupts import InterruptRequest, shielded
+from models.outputs import atomic_write, prepare_out_dir
 from models.process import BAND_MM
 from models.sandpaper import SandpaperState, work_for_usage_kj
 from models.zone_pass import ripple_harmonics
@@ -97,8 +106,14 @@ class Episode:
         self.field: ThicknessField = self.plan.field
 
     def run(self) -> EpisodeResult:
-        """Grind every zone; write recording, summary and plots; return their paths."""
+        """Grind every zone; write recording, summary and plots; return their paths.
+
+        Raises:
+            Interrupted: Ctrl-C or SIGTERM stopped it; the files written (a partial recording
+                marked ``complete = false``, its summary and plots) are listed in ``kept``.
+        """
         cfg, plan = self.cfg, self.plan
+        prepare_out_dir(cfg.seed_dir)
         self.plant = CellPlant(self.scene)
         self.plant.reset(plan.q_home)
         self.rec = self._new_recording()
@@ -107,15 +122,30 @@ class Episode:
         self.decimate = max(1, round(1.0 / (cfg.signal_rate_hz * self.plant.dt)))
         self.paper, self.changes, self.t_cell = None, 0, 0.0
         self.bar = tqdm(total=len(plan.zones) * cfg.max_passes, desc="episode", unit="pass", disable=not self.progress)
-        for z in plan.zones:
-            if self.paper is None or self.paper.grit != z.region.grit:
-                self._change_paper(z, f"P{z.region.grit} fitted for region {z.region.name}")
-            passes = self._grind_zone(z)
-            self.bar.update(cfg.max_passes - passes)
+        z = plan.zones[0]
+        try:
+            for z in plan.zones:
+                if self.paper is None or self.paper.grit != z.region.grit:
+                    self._change_paper(z, f"P{z.region.grit} fitted for region {z.region.name}")
+                passes = self._grind_zone(z)
+                self.bar.update(cfg.max_passes - passes)
+        except KeyboardInterrupt as exc:
+            self.bar.close()
+            self._stopped(exc, z)
         self.bar.close()
         for ev in self.field.events:
             self.rec.event("substrate", self.t_cell, -1, f"{len(ev.vertices)} vertices ground to the substrate")
         return self._write(self.rec)
+
+    def _stopped(self, exc: KeyboardInterrupt, z: PlannedZone):
+        """Write what was done (marked incomplete) and raise Interrupted listing the files."""
+        done = len(self.rec.passes)
+        signal_name = exc.args[0] if exc.args else "Ctrl-C (SIGINT)"
+        why = f"{signal_name} during zone {z.label}, after {done} complete passes"
+        self.rec.attrs.update(complete=False, stopped=why)
+        self.rec.event("interrupted", self.t_cell, z.label, why)
+        result = self._write(self.rec)
+        raise Interrupted(f"episode stopped by {why}", kept=(result.recording, result.summary, *result.plots)) from None
 
     def _change_paper(self, z: PlannedZone, why: str) -> None:
         self.paper = self._fresh_paper(z.region.grit)
@@ -227,6 +257,10 @@ class Episode:
         return z.variants[int(np.argmin(cost))]
 
     def _record(self, z, k, process, before, meas, tp, log, sandpaper, coating) -> None:
+        with shielded():  # a pass is recorded whole or not at all
+            self._record_pass(z, k, process, before, meas, tp, log, sandpaper, coating)
+
+    def _record_pass(self, z, k, process, before, meas, tp, log, sandpaper, coating) -> None:
         duration = float(tp.t_s[-1])
         f, rs, ms = (float(x) for x in process)
         row = {
@@ -298,6 +332,7 @@ class Episode:
             "config": _jsonable(asdict(self.cfg)),
             "code_version": _code_version(),
             "decision": self.cfg.decision,
+            "complete": True,
         }
         for z in plan.zones:
             attrs[f"zone{z.label}_region"] = z.region.name
@@ -318,15 +353,22 @@ class Episode:
         return rec
 
     def _write(self, rec: Recording) -> EpisodeResult:
-        out = Path(self.cfg.out_dir)
-        path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
-        loaded = load_recording(path)
-        rows = zone_summary(loaded)
-        summary = out / "summary.md"
-        tmp = summary.with_suffix(".md.tmp")
-        tmp.write_text(format_summary(rows) + "\n")
-        tmp.replace(summary)
-        plots = (plot_deviations(loaded, out / "deviations.png"), plot_thickness_maps(loaded, out / "thickness.png"))
+        """Write recording, summary and plots into the seed's folder, each atomically.
+
+        Ctrl-C and SIGTERM wait until the files are written (a second one stops at once; the
+        files already renamed into place are complete).
+        """
+        out = self.cfg.seed_dir
+        with InterruptRequest():
+            path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
+            loaded = load_recording(path)
+            rows = zone_summary(loaded)
+            head = "" if rec.attrs.get("complete", True) else f"**Incomplete**: stopped by {rec.attrs['stopped']}.\n\n"
+            summary = atomic_write(out / "summary.md", lambda p: p.write_text(head + format_summary(rows) + "\n"))
+            plots = tuple(
+                atomic_write(out / name, lambda p, plot=plot: plot(loaded, p))
+                for name, plot in (("deviations.png", plot_deviations), ("thickness.png", plot_thickness_maps))
+            )
         return EpisodeResult(path, summary, plots, rows)
 
 

@@ -1,4 +1,8 @@
-"""``grindcell episode``: run a full-cell episode headlessly and print the files it wrote."""
+"""``grindcell episode``: run a full-cell episode headlessly and print the files it wrote.
+
+Everything is checked before planning: the arguments, the config file, the seed's output
+folder (created and test-written) and, with ``--view``, the viewer's address.
+"""
 
 from __future__ import annotations
 
@@ -6,35 +10,36 @@ import argparse
 import time
 
 from cell.episode_config import load_episode_config
+from cell.listen import check_bind
+from models import args as cli
+from models.outputs import prepare_out_dir
 
 
 def _episode(args: argparse.Namespace) -> int:
+    given = {"seed": args.seed, "decision": args.decision, "out_dir": args.out}
+    overrides = {k: v for k, v in given.items() if v is not None}
+    cfg = load_episode_config(args.config, **overrides)
+    out = prepare_out_dir(cfg.seed_dir, "output folder")
+    if args.view:
+        check_bind(args.host, args.port)
     from cell.episode import Episode
 
-    overrides = {}
-    if args.seed is not None:
-        overrides["seed"] = args.seed
-    if args.decision is not None:
-        overrides["decision"] = args.decision
-    if args.out is not None:
-        overrides["out_dir"] = args.out
-    cfg = load_episode_config(args.config, **overrides)
     t0 = time.perf_counter()
+    print(f"episode seed {cfg.seed}: outputs in {out}/", flush=True)
+    episode = Episode(cfg, progress=not args.quiet)
     live = None
-    if args.view:
-        from cell.viewer import LiveViewer
-
-        episode = Episode(cfg, progress=not args.quiet)
-        live = LiveViewer(episode.scene, episode.plan.target_mm, episode.field.zone, host=args.host, port=args.port)
-        print(f"live viewer at {live.url}")
-        episode.live = live
-    else:
-        episode = Episode(cfg, progress=not args.quiet)
-    print(
-        f"planned {len(episode.plan.zones)} zones in {len(cfg.regions)} regions "
-        f"({time.perf_counter() - t0:.1f} s); grinding with {cfg.decision}"
-    )
     try:
+        if args.view:
+            from cell.viewer import LiveViewer
+
+            live = LiveViewer(episode.scene, episode.plan.target_mm, episode.field.zone, host=args.host, port=args.port)
+            print(f"live viewer at {live.url}")
+            episode.live = live
+        print(
+            f"planned {len(episode.plan.zones)} zones in {len(cfg.regions)} regions "
+            f"({time.perf_counter() - t0:.1f} s); grinding with {cfg.decision}",
+            flush=True,
+        )
         result = episode.run()
     finally:
         if live is not None:
@@ -51,12 +56,22 @@ def _episode(args: argparse.Namespace) -> int:
 def register(sub) -> None:
     """Add the ``episode`` subcommand."""
     p = sub.add_parser("episode", help="run a full-cell episode headlessly (default: the shipped cabin)")
-    p.add_argument("config", nargs="?", default=None, help="episode TOML (default: assets/episodes/default.toml)")
-    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
-    p.add_argument("--decision", default=None, help="'model-based' or a checkpoint from `grindcell train`")
-    p.add_argument("--out", default=None, help="output folder (default: the config's out_dir)")
+    p.add_argument(
+        "config",
+        nargs="?",
+        default=None,
+        type=cli.existing_file("an episode TOML file"),
+        help="episode TOML (default: assets/episodes/default.toml)",
+    )
+    p.add_argument("--seed", type=cli.seed, default=None, help="override the config's seed")
+    p.add_argument(
+        "--decision", type=cli.text, default=None, help="'model-based' or a checkpoint from `grindcell train`"
+    )
+    p.add_argument(
+        "--out", type=cli.text, default=None, help="output folder (default: the config's out_dir); seed N in OUT/seedN/"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--view", action="store_true", help="show the running episode in a browser (viser)")
-    p.add_argument("--host", default="127.0.0.1", help="viewer interface (default loopback only)")
-    p.add_argument("--port", type=int, default=8080, help="viewer port")
+    p.add_argument("--host", type=cli.text, default="127.0.0.1", help="viewer interface (default loopback only)")
+    p.add_argument("--port", type=cli.port, default=8080, help="viewer port")
     p.set_defaults(func=_episode)

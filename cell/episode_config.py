@@ -145,6 +145,11 @@ class EpisodeConfig:
             seen.add(r.name)
         return self
 
+    @property
+    def seed_dir(self) -> Path:
+        """This seed's output folder, ``<out_dir>/seed<N>/``: seeds never overwrite each other."""
+        return Path(self.out_dir) / f"seed{self.seed}"
+
     def validate(self) -> "EpisodeConfig":
         """Return self: a config is checked when it is built (kept for callers of the old API)."""
         return self

@@ -1,7 +1,8 @@
 """Episode recordings: one HDF5 file per episode, written atomically, read back with checks.
 
 Layout (format ``grindcell-episode``, version 1):
-    /            attrs: format, version, seed, config (JSON), code_version, created
+    /            attrs: format, version, seed, config (JSON), code_version, created, complete
+                 (false when Ctrl-C or SIGTERM stopped the episode), stopped (what stopped it)
     /mesh        vertices_mm (V, 3) float32, faces (F, 3) int32, zone (V,) int32,
                  target_mm (V,) float32 (NaN outside coated regions)
     /thickness   initial_mm (V,) float32; after_pass_mm (P, V) float32, one row per pass
@@ -17,8 +18,6 @@ Layout (format ``grindcell-episode``, version 1):
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import h5py
 import numpy as np
 
 from models.errors import RecordingError
+from models.outputs import atomic_write
 
 FORMAT = "grindcell-episode"
 VERSION = 1
@@ -87,19 +87,15 @@ class Recording:
         self.events.append({"kind": kind, "time_s": float(time_s), "zone": int(zone), "message": message})
 
     def save(self, path: str | Path) -> Path:
-        """Write the recording atomically (temporary file in the same folder, then rename)."""
+        """Write the recording atomically (temporary file in the same folder, then rename; models.outputs)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.close(fd)
-        try:
+
+        def write(tmp: Path) -> None:
             with h5py.File(tmp, "w") as f:
                 self._write(f)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+
+        return atomic_write(path, write)
 
     def _write(self, f: h5py.File) -> None:
         f.attrs.update({"format": FORMAT, "version": VERSION})

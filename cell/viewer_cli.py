@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import threading
 
-from cell.viewer.server import DEFAULT_HOST, DEFAULT_PORT
+from cell.listen import DEFAULT_HOST, DEFAULT_PORT, check_bind
+from models import args as cli
 
 
 def register(subparsers) -> None:
@@ -15,20 +16,24 @@ def register(subparsers) -> None:
         help="show the cell, or replay an episode recording, in a browser (viser)",
         description="Serve the viewer until Ctrl-C. No browser is opened; open the printed URL.",
     )
-    p.add_argument("recording", nargs="?", help="episode recording (.h5); without it the default scene is shown")
+    p.add_argument(
+        "recording", nargs="?", type=cli.text, help="episode recording (.h5); without it the default scene is shown"
+    )
     p.add_argument(
         "--host",
+        type=cli.text,
         default=DEFAULT_HOST,
         help="interface to bind (default %(default)s, this machine only; 0.0.0.0 exposes it)",
     )
     p.add_argument(
-        "--port", type=int, default=DEFAULT_PORT, help="port (default %(default)s; the next free one if busy)"
+        "--port", type=cli.port, default=DEFAULT_PORT, help="port (default %(default)s; the next free one if busy)"
     )
     p.set_defaults(func=_view)
 
 
 def _view(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
-    """Run the viewer until Ctrl-C (or until ``stop`` is set, for tests)."""
+    """Run the viewer until Ctrl-C (or until ``stop`` is set, for tests); the address is checked first."""
+    check_bind(args.host, args.port)
     from cell.recording import load_recording
 
     rec = load_recording(args.recording) if args.recording else None  # RecordingError -> cli prints it

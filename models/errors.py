@@ -13,6 +13,18 @@ class ConfigError(GrindcellError, ValueError):
     """A configuration, task or command value is missing, of the wrong type or out of range."""
 
 
+class UsageError(ConfigError):
+    """A command-line argument is missing, unknown, of the wrong type or out of range.
+
+    Attributes:
+        usage: The subcommand's usage line, printed above the message.
+    """
+
+    def __init__(self, message: str, usage: str = ""):
+        super().__init__(message)
+        self.usage = usage
+
+
 class CatalogueError(ConfigError):
     """A coating or sandpaper catalogue entry is unknown or invalid."""
 
@@ -39,6 +51,18 @@ class CheckpointError(GrindcellError):
 
 class HardwareError(GrindcellError):
     """A hardware interface or device emulator failed or reported a fault."""
+
+
+class Interrupted(GrindcellError):
+    """Ctrl-C or SIGTERM stopped a run at a clean point; the command exits 130.
+
+    Attributes:
+        kept: Files the run left complete (printed by the command line).
+    """
+
+    def __init__(self, message: str, kept=()):
+        super().__init__(message)
+        self.kept = tuple(kept)
 
 
 def out_of_range(field: str, value: object, low: float, high: float, unit: str = "") -> ConfigError:

@@ -123,8 +123,8 @@ class Vector:
         return tuple[(Real[lo, hi],) * n]
 
 
-Name = Annotated[str, Strict(), StringConstraints(strip_whitespace=False, min_length=1, max_length=200)]
-"""Non-empty text, as a name or path."""
+Name = Annotated[str, Strict(), StringConstraints(min_length=1, max_length=500, pattern=r"^[^\x00]*$")]
+"""Non-empty text without NUL characters, as a name or path."""
 Flag = Annotated[bool, Strict()]
 """true or false (1 and "yes" are refused)."""
 
@@ -183,6 +183,26 @@ def validate(cls: type, data: Mapping, source: str = "", error: type[ConfigError
         raise error(format_errors(exc, cls, data, source)) from None
 
 
+def check_config(cfg, table: str = "", error: type[ConfigError] = ConfigError):
+    """Check a plain dataclass's field values against its schema-typed annotations; return it.
+
+    For settings kept as ordinary (mutable) dataclasses, e.g. the learners' hyperparameters:
+    their fields read ``n_envs: Count[1, 100_000] = 20`` as in a schema.
+
+    Args:
+        cfg: The dataclass instance.
+        table: Name its keys are given under in messages (``ppo`` -> ``ppo.n_envs``).
+        error: ConfigError subclass to raise.
+    """
+    cls = type(cfg)
+    data = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
+    try:
+        _adapter(cls).validate_python(data)
+    except ValidationError as exc:
+        raise error(format_errors(exc, cls, data, table=table)) from None
+    return cfg
+
+
 def read_toml(path: str | Path, kind: str, error: type[ConfigError] = ConfigError) -> dict:
     """Read a TOML file, refusing what is not one: a folder, a device, empty, binary or non-UTF-8.
 
@@ -206,6 +226,8 @@ def read_toml(path: str | Path, kind: str, error: type[ConfigError] = ConfigErro
         raise error(f"{where} does not exist") from None
     except OSError as exc:
         raise error(f"{where} cannot be read: {exc.strerror or exc}") from None
+    except ValueError as exc:  # e.g. a NUL in the path
+        raise error(f"{where} is not a usable path: {exc}") from None
     if not raw.strip():
         raise error(f"{where} is empty")
     try:
@@ -245,7 +267,9 @@ def check_tables(data: Mapping, tables: Mapping[str, str], source: str, error: t
             raise error(f"{source}: {name} holds a value that is not a table; allowed: {tables[name]} tables")
 
 
-def format_errors(exc: ValidationError, cls: type, data: object = None, source: str = "") -> str:
+def format_errors(
+    exc: ValidationError, cls: type, data: object = None, source: str = "", table: str | None = None
+) -> str:
     """One message for a pydantic ValidationError: each problem's key, value and what is allowed.
 
     Args:
@@ -253,34 +277,63 @@ def format_errors(exc: ValidationError, cls: type, data: object = None, source: 
         cls: The ``@schema`` class that was built.
         data: The input (a dict), to name array entries by their ``name`` key.
         source: Where the data came from, prefixed to the message.
+        table: Table the keys live in (``ppo`` -> ``ppo.n_envs``); the schema's own if None.
 
     Returns:
         The message; one problem per line after the first when there are several.
     """
-    lines = [_one(err, cls, data if isinstance(data, Mapping) else {}) for err in exc.errors(include_url=False)]
+    table = getattr(cls, "__schema_table__", "") if table is None else table
+    data = data if isinstance(data, Mapping) else {}
+    lines = [_one(err, cls, data, table) for err in exc.errors(include_url=False)]
     head = f"{source}: " if source else ""
     if len(lines) == 1:
         return head + lines[0]
     return head + f"{len(lines)} problems:\n  " + "\n  ".join(lines)
 
 
-def _one(err: dict, cls: type, data: Mapping) -> str:
+PROBLEMS = {
+    "greater_than_equal": "is out of range",
+    "less_than_equal": "is out of range",
+    "int_type": "is not a whole number",
+    "float_type": "is not a number",
+    "finite_number": "is not a finite number",
+    "bool_type": "is not true or false",
+    "string_type": "is not text",
+    "string_too_short": "is empty",
+    "string_too_long": "is too long",
+    "string_pattern_mismatch": "holds a NUL character",
+    "literal_error": "is not one of the choices",
+    "too_short": "has too few items",
+    "too_long": "has too many items",
+    "tuple_type": "is not a list",
+    "list_type": "is not a list",
+    "dict_type": "is not a table",
+    "dataclass_type": "is not a table",
+    "dataclass_args_type": "is not a table",
+}
+"""How a message words each pydantic error type."""
+
+
+def _one(err: dict, cls: type, data: Mapping, table: str) -> str:
     loc, kind = tuple(err["loc"]), err["type"]
+    names = [f.name for f in dataclasses.fields(cls)] if dataclasses.is_dataclass(cls) else []
+    if loc and isinstance(loc[0], int) and loc[0] < len(names):  # a positional argument
+        loc = (names[loc[0]], *loc[1:])
     ctx_err = (err.get("ctx") or {}).get("error")
     if isinstance(ctx_err, Invalid):
         loc = loc + ctx_err.loc
-    key = _key(loc, cls, data)
+    key = _key(loc, cls, data, table)
     ann, unit, parent = _annotation_at(cls, loc)
     if kind in ("extra_forbidden", "unexpected_keyword_argument"):
         known = [f.name for f in dataclasses.fields(parent)] if dataclasses.is_dataclass(parent) else []
         close = difflib.get_close_matches(str(loc[-1]), known, n=1, cutoff=0.6)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         return f"{key}: unknown key{hint} known: {', '.join(known)}"
-    allowed = _describe(ann, unit)
+    allowed = describe(ann, unit)
     if kind in ("missing", "missing_argument") and loc and isinstance(loc[-1], int):  # a list too short
         ann, unit, _ = _annotation_at(cls, loc[:-1])
         value = _value_at(data, loc[:-1])
-        return f"{_key(loc[:-1], cls, data)} = {_show(value)} has too few items; allowed: {_describe(ann, unit)}"
+        return f"{_key(loc[:-1], cls, data, table)} = {_show(value)} has too few items; allowed: {describe(ann, unit)}"
     if kind in ("missing", "missing_argument"):
         return f"{key}: missing; allowed: {allowed}"
     if isinstance(ctx_err, Invalid):
@@ -288,22 +341,7 @@ def _one(err: dict, cls: type, data: Mapping) -> str:
     value = _show(err.get("input"), unit)
     if ctx_err is not None:  # a ValueError of a field validator (e.g. an unknown catalogue name)
         return f"{key} = {value}: {ctx_err}"
-    problem = {
-        "greater_than_equal": "is out of range",
-        "less_than_equal": "is out of range",
-        "int_type": "is not a whole number",
-        "float_type": "is not a number",
-        "finite_number": "is not a finite number",
-        "bool_type": "is not true or false",
-        "string_type": "is not text",
-        "literal_error": "is not one of the choices",
-        "too_short": "has too few items",
-        "too_long": "has too many items",
-        "tuple_type": "is not a list",
-        "list_type": "is not a list",
-        "dataclass_type": "is not a table",
-        "dataclass_args_type": "is not a table",
-    }.get(kind, "is refused: " + err["msg"][:1].lower() + err["msg"][1:])
+    problem = PROBLEMS.get(kind, "is refused: " + err["msg"][:1].lower() + err["msg"][1:])
     return f"{key} = {value} {problem}; allowed: {allowed}"
 
 
@@ -324,10 +362,10 @@ def _value_at(data: object, loc: tuple) -> object:
     return data
 
 
-def _key(loc: tuple, cls: type, data: Mapping) -> str:
+def _key(loc: tuple, cls: type, data: Mapping, table: str) -> str:
     """``episode.max_passes``, ``region[1] (B).thickness_mm[0]``: the TOML name of a location."""
     if not loc:
-        return getattr(cls, "__schema_table__", cls.__name__)
+        return table or cls.__name__
     tables = getattr(cls, "__schema_tables__", {})
     head, rest = loc[0], loc[1:]
     if head in tables:
@@ -341,14 +379,14 @@ def _key(loc: tuple, cls: type, data: Mapping) -> str:
                 text += f" ({name})"
             rest = rest[1:]
     else:
-        text = f"{getattr(cls, '__schema_table__', '')}.{head}".lstrip(".")
+        text = f"{table}.{head}".lstrip(".")
     for part in rest:
         text += f"[{part}]" if isinstance(part, int) else f".{part}"
     return text
 
 
-def _split(ann) -> tuple[Any, list]:
-    """(base type, metadata) of a possibly Annotated type."""
+def split_annotation(ann) -> tuple[Any, list]:
+    """(base type, metadata) of a possibly Annotated type (``Count[1, 2]`` -> ``int, [Strict, Interval]``)."""
     meta: list = []
     while typing.get_origin(ann) is Annotated:
         ann, *more = typing.get_args(ann)
@@ -356,19 +394,24 @@ def _split(ann) -> tuple[Any, list]:
     return ann, meta
 
 
+@functools.cache
+def _hints(cls: type) -> dict:
+    return typing.get_type_hints(cls, include_extras=True)
+
+
 def _annotation_at(cls: type, loc: tuple) -> tuple[Any, str, Any]:
     """(annotation, unit, parent schema) of the value at ``loc`` below ``cls``."""
     ann, unit, parent = cls, "", cls
     for part in loc:
-        base, _ = _split(ann)
+        base, _ = split_annotation(ann)
         if isinstance(part, str) and dataclasses.is_dataclass(base):
-            fields = getattr(base, "__pydantic_fields__", {})
+            hints = _hints(base)
             parent = base
-            if part not in fields:
+            if part not in hints:
                 return None, "", parent
-            info = fields[part]
-            ann = Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
-            unit = unit_of(part)
+            ann, unit = hints[part], unit_of(part)
+        elif isinstance(part, str) and typing.get_origin(base) is dict:
+            ann = typing.get_args(base)[1]
         elif isinstance(part, int) and typing.get_origin(base) in (tuple, list):
             args = typing.get_args(base)
             if len(args) == 2 and args[1] is Ellipsis:
@@ -394,11 +437,11 @@ def _num(x: float | None, none: str) -> str:
     return none if x is None else str(x) if isinstance(x, int) else f"{x:g}"
 
 
-def _describe(ann, unit: str = "") -> str:
-    """What a value of type ``ann`` may be, in words."""
+def describe(ann, unit: str = "") -> str:
+    """What a value of the schema type ``ann`` may be, in words (``a whole number in [1, 200]``)."""
     if ann is None:
         return "see the documentation"
-    base, meta = _split(ann)
+    base, meta = split_annotation(ann)
     u = f" {unit}" if unit else ""
     origin = typing.get_origin(base)
     if base is bool:
@@ -408,27 +451,30 @@ def _describe(ann, unit: str = "") -> str:
     if base is float:
         return f"a finite number{_bounds(meta)}{u}"
     if base is str:
-        return "non-empty text"
+        return "non-empty text (no NUL)"
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in typing.get_args(base))
     if origin in (typing.Union, types.UnionType):
-        return " or ".join(_describe(a, unit) for a in typing.get_args(base) if a is not type(None))
+        return " or ".join(describe(a, unit) for a in typing.get_args(base) if a is not type(None))
     if origin in (tuple, list):
         args = typing.get_args(base)
         if len(args) == 2 and args[1] is Ellipsis:
             inner = args[0]
-            if dataclasses.is_dataclass(_split(inner)[0]):
+            if dataclasses.is_dataclass(split_annotation(inner)[0]):
                 return "one or more tables"
-            return f"a list, each {_describe(inner, unit)}"
-        each = _describe(args[0], unit) if args else ""
+            return f"a list, each {describe(inner, unit)}"
+        each = describe(args[0], unit) if args else ""
         order = " with low <= high" if any(isinstance(m, AfterValidator) for m in meta) else ""
         return f"a list of {len(args)}{order}, each {each}"
+    if origin is dict:
+        return "tables of " + describe(typing.get_args(base)[1])
     if dataclasses.is_dataclass(base):
         return "a table with keys " + ", ".join(f.name for f in dataclasses.fields(base))
     return getattr(base, "__name__", str(base))
 
 
 __all__ = [
+    "PROBLEMS",
     "STRICT",
     "UNIT_SUFFIXES",
     "Count",
@@ -438,10 +484,13 @@ __all__ = [
     "Range",
     "Real",
     "Vector",
+    "check_config",
     "check_tables",
+    "describe",
     "format_errors",
     "read_toml",
     "schema",
+    "split_annotation",
     "unit_of",
     "validate",
 ]

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from models.errors import CheckpointError
+from models.outputs import temp_path
 
 FORMAT = 1
 """Checkpoint format version; a file of another version is refused."""
@@ -68,7 +69,7 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = temp_path(path)  # named so that the next run into the folder removes it if this one is killed
     data = {"format": FORMAT, "code_version": code_version(), **payload}
     try:
         with open(tmp, "wb") as fh:

@@ -7,9 +7,16 @@ import ast
 import dataclasses
 import inspect
 import itertools
+import typing
 from pathlib import Path
 
+from models import args as cli
 from models.errors import ConfigError
+from models.outputs import prepare_out_dir
+from models.schema import Count
+
+CHECKPOINT_EVERY = cli.arg(Count[1, 1_000_000], "checkpoint_every")
+"""``--checkpoint-every``: iterations between checkpoints, at least 1."""
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -27,8 +34,13 @@ def field_docs(cls: type) -> dict[str, str]:
 
 
 def add_config_options(parser: argparse.ArgumentParser, cls: type) -> None:
-    """One ``--field-name`` option per dataclass field, with its docstring and default."""
+    """One ``--field-name`` option per dataclass field, with its docstring, default and checked type.
+
+    The option's type and range are the field's annotation (``n_envs: Count[1, 100_000]``):
+    a value outside it is refused by the parser, naming the option, before any work.
+    """
     docs = field_docs(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
     for f in dataclasses.fields(cls):
         flag = "--" + f.name.replace("_", "-")
         default = f.default
@@ -38,12 +50,31 @@ def add_config_options(parser: argparse.ArgumentParser, cls: type) -> None:
                 flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default, help=help_text
             )
         else:
-            parser.add_argument(flag, dest=f.name, type=type(default), default=default, help=help_text)
+            ann = hints[f.name]
+            kind = cli.arg(ann, f.name)
+            parser.add_argument(flag, dest=f.name, type=kind, choices=cli.choices(ann), default=default, help=help_text)
 
 
 def config_from_args(cls: type, args: argparse.Namespace):
     """The dataclass built from the parsed options."""
     return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})
+
+
+def tasks_spec(text: str) -> str:
+    """``--tasks``: ``train``, ``test`` or an existing .toml task file (argparse type)."""
+    if text in ("train", "test"):
+        return text
+    if Path(text).suffix != ".toml":
+        raise argparse.ArgumentTypeError(f"{text!r} is not a task set; allowed: 'train', 'test' or a .toml task file")
+    return cli.existing_file("a task TOML file")(text)
+
+
+def decision_spec(text: str) -> str:
+    """A decision maker: ``model-based`` or an existing checkpoint file (argparse type)."""
+    return text if text == "model-based" else cli.existing_file("'model-based' or a checkpoint file")(text)
+
+
+tasks_spec.annotation = decision_spec.annotation = Path  # checked argparse types (tests read it)
 
 
 def resolve_tasks(spec: str, seed: int):
@@ -72,13 +103,14 @@ def _train(args: argparse.Namespace) -> int:
     _one_thread()
     cls = ALGORITHMS[args.algo].Config
     cfg = config_from_args(cls, args)
-    out = Path(args.out or f"runs/{args.algo}-seed{args.seed}")
+    tasks = resolve_tasks(args.tasks, args.seed)
+    out = prepare_out_dir(args.out or f"runs/{args.algo}-seed{args.seed}", "run folder")
     run = train(
         args.algo,
         cfg,
         out,
         seed=args.seed,
-        tasks=resolve_tasks(args.tasks, args.seed),
+        tasks=tasks,
         resume=args.resume,
         checkpoint_every=args.checkpoint_every,
         progress=args.progress,
@@ -95,11 +127,11 @@ def _evaluate(args: argparse.Namespace) -> int:
     _one_thread()
     dm = load_decision_maker(args.decision_maker)
     tasks = resolve_tasks(args.tasks, args.seed)
+    out = prepare_out_dir(args.out or f"runs/evaluate-{getattr(dm, 'name', 'dm')}-seed{args.seed}", "output folder")
     rows = evaluate(
         dm, tasks, zones=args.zones, seed=args.seed, adapt_samples=args.adapt_samples, adapt_steps=args.adapt_steps
     )
     print(format_table(rows))
-    out = Path(args.out or f"runs/evaluate-{getattr(dm, 'name', 'dm')}-seed{args.seed}")
     path = write_metrics(
         rows,
         out,
@@ -124,25 +156,34 @@ def register(subparsers) -> None:
         p = algos.add_parser(
             name, help=(learner.__doc__ or "").splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
         )
-        p.add_argument("--seed", type=int, default=0, help="seed of the whole run")
-        p.add_argument("--tasks", default="train", help="'train', 'test' or a task TOML file")
-        p.add_argument("--out", default=None, help="run folder (default runs/ALGO-seedN)")
+        p.add_argument("--seed", type=cli.seed, default=0, help="seed of the whole run")
+        p.add_argument("--tasks", type=tasks_spec, default="train", help="'train', 'test' or a task TOML file")
+        p.add_argument("--out", type=cli.text, default=None, help="run folder (default runs/ALGO-seedN)")
         p.add_argument(
             "--resume",
             action=argparse.BooleanOptionalAction,
             default=True,
             help="continue from the run folder's checkpoint",
         )
-        p.add_argument("--checkpoint-every", type=int, default=1, help="iterations between checkpoints")
+        p.add_argument(
+            "--checkpoint-every", type=CHECKPOINT_EVERY, default=1, help="iterations between checkpoints (>= 1)"
+        )
         p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
         add_config_options(p, learner.Config)
         p.set_defaults(func=_train)
     ev = subparsers.add_parser("evaluate", help="adapt and evaluate a decision maker on tasks")
-    ev.add_argument("decision_maker", help="'model-based' or a checkpoint.pt of a trained learner")
-    ev.add_argument("--tasks", default="test", help="'train', 'test' or a task TOML file")
-    ev.add_argument("--zones", type=int, default=100, help="zones per task")
-    ev.add_argument("--seed", type=int, default=0, help="seed of adaptation and evaluation envs")
-    ev.add_argument("--adapt-samples", type=int, default=50, help="adaptation budget [transitions]")
-    ev.add_argument("--adapt-steps", type=int, default=None, help="adaptation gradient steps")
-    ev.add_argument("--out", default=None, help="folder for metrics.json and metrics.csv")
+    ev.add_argument("decision_maker", type=decision_spec, help="'model-based' or a checkpoint.pt of a trained learner")
+    ev.add_argument("--tasks", type=tasks_spec, default="test", help="'train', 'test' or a task TOML file")
+    ev.add_argument("--zones", type=cli.arg(Count[1, 1_000_000], "zones"), default=100, help="zones per task")
+    ev.add_argument("--seed", type=cli.seed, default=0, help="seed of adaptation and evaluation envs")
+    ev.add_argument(
+        "--adapt-samples",
+        type=cli.arg(Count[0, 50], "adapt_samples"),
+        default=50,
+        help="adaptation budget [transitions], 0-50 (few-shot)",
+    )
+    ev.add_argument(
+        "--adapt-steps", type=cli.arg(Count[0, 1000], "adapt_steps"), default=None, help="adaptation gradient steps"
+    )
+    ev.add_argument("--out", type=cli.text, default=None, help="folder for metrics.json and metrics.csv")
     ev.set_defaults(func=_evaluate)

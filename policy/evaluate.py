@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from models.outputs import atomic_write
+
 METRICS = (
     "points_in_band",
     "zones_overground",
@@ -158,11 +160,14 @@ def write_metrics(rows: Sequence[TaskMetrics], out_dir: str | Path, info: dict |
     """Write ``metrics.csv`` and ``metrics.json`` (per task and summary) to ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "metrics.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(asdict(rows[0])))
-        w.writeheader()
-        for r in rows:
-            w.writerow(asdict(r))
+
+    def write_csv(path: Path) -> None:
+        with open(path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(asdict(rows[0])))
+            w.writeheader()
+            for r in rows:
+                w.writerow(asdict(r))
+
+    atomic_write(out / "metrics.csv", write_csv)
     data = {"info": info or {}, "tasks": [asdict(r) for r in rows], "summary": summary(rows)}
-    (out / "metrics.json").write_text(json.dumps(data, indent=2))
-    return out / "metrics.json"
+    return atomic_write(out / "metrics.json", lambda p: p.write_text(json.dumps(data, indent=2)))

@@ -57,11 +57,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import torch
 
 from models.errors import ConfigError
+from models.schema import Count, Flag, Real
 from policy.buffers import Batch
 from policy.losses import sgd_steps, value_loss
 from policy.ppo_be import PPOBE, PPOBEConfig
@@ -74,35 +76,35 @@ LossFn = Callable[[dict], torch.Tensor]
 class MAMLPPOBEConfig(PPOBEConfig):
     """Hyperparameters of MAML-PPO-BE (Tables 1, 2 and 6 defaults where given)."""
 
-    total_steps: int = 960_000
+    total_steps: Count[1, 10**10] = 960_000
     """Environment steps of meta-training (all tasks, D_train and D_test together)."""
-    meta_batch_tasks: int = 12
+    meta_batch_tasks: Count[1, 10_000] = 12
     """Tasks T_A sampled per meta-iteration (of the 24 training tasks)."""
-    task_samples: int = 50
+    task_samples: Count[1, 50] = 50
     """Transitions per task for D_train and again for D_test (paper: 50 samples per task)."""
-    task_envs: int = 10
+    task_envs: Count[1, 10_000] = 10
     """Parallel envs per task rollout (task_samples must be a multiple of it)."""
-    test_samples: int = 200
+    test_samples: Count[1, 10**7] = 200
     """Transitions per task for D_test, the outer (meta) loss's data (a multiple of task_envs)."""
-    meta_epochs: int = 4
+    meta_epochs: Count[1, 1000] = 4
     """Outer steps per meta-iteration on the same D_train/D_test (PPO-style, ratio-clipped)."""
-    inner_lr: float = 0.1
+    inner_lr: Real[0.0, 10.0] = 0.1
     """Inner SGD step size alpha of Eqs. 10-11 (inner gradients clipped to max_grad_norm)."""
-    inner_steps: int = 1
+    inner_steps: Count[1, 100] = 1
     """Inner SGD steps per task during meta-training."""
-    meta_lr: float = 1e-3
+    meta_lr: Real[0.0, 1.0] = 1e-3
     """Meta step size delta of Eq. 13 (Adam; Table 2 learning rate)."""
-    second_order: bool = False
+    second_order: Flag = False
     """Differentiate through the inner steps (see the module docstring)."""
-    meta_critic: bool = False
+    meta_critic: Flag = False
     """Meta-learn the critic too (paper); default: fit it as a shared baseline (docstring)."""
-    adapt_steps: int = 1
+    adapt_steps: Count[0, 1000] = 1
     """Gradient steps of the few-shot adaptation to a new task."""
-    log_std_init: float = -2.0
+    log_std_init: Real[-10.0, 2.0] = -2.0
     """Initial log std of the policy (0.14) [normalised action]; -1 (PPO's) measured worse (module docstring)."""
-    fresh_train_zones: bool = True
+    fresh_train_zones: Flag = True
     """Collect D_train from fresh zones, as ``adapt`` does on a new task (module docstring)."""
-    guide_mode: str = "behaviour"
+    guide_mode: Literal["mixture", "mean_shift", "behaviour"] = "behaviour"
     """How O(phi) enters Eq. 5; 'behaviour' here, see the module docstring."""
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
+from models.schema import Count, Real
 from policy.buffers import Batch
 from policy.losses import evaluate
 from policy.maml_ppo_be import MAMLPPOBE, MAMLPPOBEConfig
@@ -30,13 +31,13 @@ from policy.rollout import RolloutResult
 class MAMLVPGConfig(MAMLPPOBEConfig):
     """Hyperparameters of MAML with a REINFORCE-with-baseline inner loop."""
 
-    gae_lambda: float = 1.0
+    gae_lambda: Real[0.0, 1.0] = 1.0
     """GAE lambda; 1 gives the Monte-Carlo return minus the baseline (REINFORCE)."""
-    ent_coef: float = 0.0
+    ent_coef: Real[0.0, 10.0] = 0.0
     """Entropy coefficient c2 (conventional MAML-RL has none)."""
-    meta_epochs: int = 1
+    meta_epochs: Count[1, 1000] = 1
     """Outer steps per meta-iteration (one: the loss has no trust region)."""
-    beta: float = 0.0
+    beta: Real[0.0, 1.0] = 0.0
     """Unused: no better-experience guidance (kept 0 so the PPO-BE ratio is never formed)."""
 
 

@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import copy
 from dataclasses import asdict, dataclass
+from typing import Literal
 
 import numpy as np
 import torch
 
 from models.errors import ConfigError
+from models.schema import Count, Flag, Real, check_config
 from policy.buffers import Batch
 from policy.losses import clipped_surrogate, evaluate, sgd_steps, value_loss
 from policy.networks import H0_MM, HA0_MM, ActorCritic, gaussian_log_prob
@@ -42,57 +44,57 @@ from policy.rollout import Collector, RolloutResult, episode_stats
 class PPOConfig:
     """Hyperparameters of PPO (paper Table 2 defaults where it gives one)."""
 
-    total_steps: int = 200_000
-    """Environment steps of training (all envs together)."""
-    n_envs: int = 20
+    total_steps: Count[1, 10**10] = 200_000
+    """Environment steps of training (all envs together; rounded up to whole rollouts)."""
+    n_envs: Count[1, 100_000] = 20
     """Parallel zone envs per rollout."""
-    n_steps: int = 250
+    n_steps: Count[1, 1_000_000] = 250
     """Steps per env per rollout; n_envs * n_steps is the experience pool P_E (Table 2: 5000)."""
-    n_epochs: int = 10
+    n_epochs: Count[1, 1000] = 10
     """Passes over each rollout (Table 1 A_U, C_U)."""
-    batch_size: int = 250
+    batch_size: Count[1, 10**8] = 250
     """Minibatch size n (Table 1)."""
-    lr_actor: float = 1e-3
+    lr_actor: Real[0.0, 1.0] = 1e-3
     """Actor learning rate eta_a (Table 2)."""
-    lr_critic: float = 1e-3
+    lr_critic: Real[0.0, 1.0] = 1e-3
     """Critic learning rate eta_c (Table 2)."""
-    gamma: float = 0.99
+    gamma: Real[0.0, 1.0] = 0.99
     """Discount factor gamma (Table 2)."""
-    gae_lambda: float = 0.95
+    gae_lambda: Real[0.0, 1.0] = 0.95
     """GAE parameter lambda (Table 2)."""
-    clip_eps: float = 0.2
+    clip_eps: Real[0.001, 1.0] = 0.2
     """Ratio clip epsilon of Eq. 1 and value clip of Eq. 8 (Table 2)."""
-    vf_coef: float = 1.0
+    vf_coef: Real[0.0, 100.0] = 1.0
     """Value-loss coefficient c1 (Table 2)."""
-    ent_coef: float = 0.01
+    ent_coef: Real[0.0, 10.0] = 0.01
     """Entropy coefficient c2 (Table 2)."""
-    clip_value: bool = True
+    clip_value: Flag = True
     """Clip the critic against its rollout-time value (Eq. 8)."""
-    vf_clip_reduce: str = "max"
+    vf_clip_reduce: Literal["max", "min"] = "max"
     """Combine clipped/unclipped value errors by 'max' (PPO2) or 'min' (paper Eq. 9)."""
-    normalize_advantage: bool = True
+    normalize_advantage: Flag = True
     """Normalise advantages per minibatch (as SB3 and CleanRL)."""
-    max_grad_norm: float = 0.5
+    max_grad_norm: Real[1e-6, 1e6] = 0.5
     """Gradient-norm clip per network (SB3 default; the paper gives none)."""
-    reward_scale: float = 1.0
+    reward_scale: Real[1e-6, 1e6] = 1.0
     """Factor applied to env rewards before learning."""
-    log_std_init: float = -1.0
+    log_std_init: Real[-10.0, 2.0] = -1.0
     """Initial log standard deviation of the Gaussian policy [normalised action]."""
-    actor_output: str = "tanh"
+    actor_output: Literal["tanh", "softmax"] = "tanh"
     """Actor output: 'tanh' (default) or 'softmax' (Table 3 literally; see networks.py)."""
-    features: str = "allowance"
+    features: Literal["allowance", "raw"] = "allowance"
     """Network inputs: 'allowance' (observation plus log allowance and log rate) or 'raw' (networks.py)."""
-    reward_margin_mm: float = 0.015
+    reward_margin_mm: Real[0.0, 1.0] = 0.015
     """Safety margin of the learned-from reward above the target [mm]; 0: the env's reward (docstring)."""
-    band_mm: float = 0.05
+    band_mm: Real[0.001, 1.0] = 0.05
     """Tolerance band of the learned-from reward [mm] (the MDP's)."""
-    reward_pass_cost: float = 0.02
+    reward_pass_cost: Real[0.0, 10.0] = 0.02
     """Per-pass weight of the learned-from reward when the margin is > 0 (the MDP's default: 0.02)."""
-    adapt_samples: int = 50
+    adapt_samples: Count[0, 50] = 50
     """Most transitions a few-shot adaptation to a new task may collect."""
-    adapt_steps: int = 3
+    adapt_steps: Count[0, 1000] = 3
     """Gradient steps of a few-shot adaptation."""
-    adapt_lr: float = 1e-3
+    adapt_lr: Real[0.0, 1.0] = 1e-3
     """SGD step size of a few-shot adaptation."""
 
 
@@ -110,7 +112,7 @@ class PPO:
     Config = PPOConfig
 
     def __init__(self, config: PPOConfig | None = None, seed: int = 0, obs_dim=3, act_dim=3):
-        self.cfg = config if config is not None else self.Config()
+        self.cfg = check_config(config if config is not None else self.Config(), self.name)
         if self.cfg.vf_clip_reduce not in ("max", "min"):
             raise ConfigError(f"vf_clip_reduce {self.cfg.vf_clip_reduce!r} is unknown; known: max, min")
         self.seed = int(seed)

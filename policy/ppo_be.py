@@ -26,10 +26,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 
 from models.errors import ConfigError
+from models.schema import Count, Real
 from policy.better_experience import BetterExperiencePool, fit_guide
 from policy.buffers import Batch
 from policy.losses import evaluate
@@ -45,23 +47,23 @@ GUIDE_MODES = ("mixture", "mean_shift", "behaviour")
 class PPOBEConfig(PPOConfig):
     """Hyperparameters of PPO-BE (paper Table 2 defaults)."""
 
-    beta: float = 0.2
+    beta: Real[0.0, 1.0] = 0.2
     """Optimization factor beta of Eq. 5, in [0, 1) (Table 2: 0.2)."""
-    pool_m: int = 50
+    pool_m: Count[1, 100_000] = 50
     """Trajectories m in the better-experience pool (Table 2: 50)."""
-    pool_transitions: int = 1000
+    pool_transitions: Count[1, 10**8] = 1000
     """Transitions the better-experience pool holds at most (Table 2 P_BE: 1000)."""
-    pool_evict: str = "oldest"
+    pool_evict: Literal["oldest", "worst"] = "oldest"
     """Trajectory a full pool drops: 'oldest' (paper) or 'worst'."""
-    guide_mode: str = "mixture"
+    guide_mode: Literal["mixture", "mean_shift", "behaviour"] = "mixture"
     """How O(phi) enters Eq. 5: 'mixture', 'mean_shift' or 'behaviour' (module docstring)."""
-    guide_lr: float = 1e-3
+    guide_lr: Real[0.0, 1.0] = 1e-3
     """Adam learning rate of O(phi) (the paper gives none; eta_a used)."""
-    guide_epochs: int = 5
+    guide_epochs: Count[1, 1000] = 5
     """Passes over the pool per fit of O(phi) by Eq. 4."""
-    guide_batch_size: int = 250
+    guide_batch_size: Count[1, 10**8] = 250
     """Minibatch size of the Eq. 4 fit."""
-    vf_clip_reduce: str = "min"
+    vf_clip_reduce: Literal["max", "min"] = "min"
     """Combine clipped/unclipped value errors by 'max' (PPO2) or 'min' (paper Eq. 9)."""
 
 

@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from models.process import TARGET_RANGE_MM
+from models.schema import Count, Flag, Real
 from policy.checkpoint import load_checkpoint
 from policy.evaluate import evaluate, summary
 from policy.fuzzy import FuzzyController
@@ -58,27 +60,27 @@ GRADIENT_ALGOS = ("maml-ppo-be", "maml-vpg", "ppo-be", "sac", "ppo")
 class ReportConfig:
     """Budgets and sizes of the report's experiments."""
 
-    seeds: int = 5
+    seeds: Count[1, 1000] = 5
     """Independent seeds (training, tasks' hidden factors and evaluation)."""
-    t5_targets: tuple[float, ...] = field(default=(0.35, 0.8, 1.2))
+    t5_targets: tuple[Real[TARGET_RANGE_MM[0], TARGET_RANGE_MM[1]], ...] = field(default=(0.35, 0.8, 1.2))
     """TR-48 targets of the Table 5 analogue [mm]."""
-    t5_steps: int = 10_000
+    t5_steps: Count[1, 10**10] = 10_000
     """Training transitions per target and learner in the Table 5 analogue."""
-    t5_test_zones: int = 10
+    t5_test_zones: Count[1, 1_000_000] = 10
     """Test zones per target (the paper's 10 test samples)."""
-    t7_steps: int = 960_000
+    t7_steps: Count[1, 10**10] = 960_000
     """Training transitions of every learner in the Table 7 analogue."""
-    zones: int = 100
+    zones: Count[1, 1_000_000] = 100
     """Evaluation zones per test task."""
-    adapt_samples: int = 50
+    adapt_samples: Count[0, 50] = 50
     """Adaptation budget on a new task [transitions] (DESIGN.md: at most 50)."""
-    adapt_curve_steps: int = 3
+    adapt_curve_steps: Count[0, 100] = 3
     """Adaptation curves after 0..k gradient steps."""
-    curve_zones: int = 30
+    curve_zones: Count[1, 1_000_000] = 30
     """Zones per task for the adaptation curves and the train-task gap."""
-    gap_every: int = 4
+    gap_every: Count[1, 1000] = 4
     """Every k-th training task is evaluated for the train-task vs test-task gap."""
-    quick: bool = False
+    quick: Flag = False
     """Tiny learner configs (smoke test of the whole report)."""
 
 

@@ -5,13 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import asdict, replace
+import typing
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 
 import torch
 from tqdm.auto import tqdm
 
+from models import args as cli
 from models.errors import ConfigError
+from models.outputs import atomic_write, prepare_out_dir
+from models.schema import check_config
 from policy import report
 from policy.checkpoint import code_version
 from policy.fuzzy import rules_text
@@ -34,12 +38,10 @@ def run_report(
     Returns:
         The path of ``report.md``.
     """
-    if cfg.seeds < 1:
-        raise ConfigError(f"seeds = {cfg.seeds!r} must be >= 1")
+    check_config(cfg, "report")
     torch.set_num_threads(1)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    runs = Path(runs_dir) if runs_dir is not None else out / "runs"
+    out = prepare_out_dir(out_dir, "report folder")
+    runs = prepare_out_dir(runs_dir if runs_dir is not None else out / "runs", "runs folder")
     reused = runs.is_dir() and any(runs.rglob("run.json"))
     version = code_version()  # of the code this process runs (the tree may change while it runs)
     t0 = time.perf_counter()
@@ -50,7 +52,7 @@ def run_report(
     wall = time.perf_counter() - t0
     data = {"config": asdict(cfg), "command": command, "t5": t5, "t7": t7, "wall_s": wall, "runs_reused": reused}
     data["code_version"] = version
-    (out / "results.json").write_text(json.dumps(data))
+    atomic_write(out / "results.json", lambda p: p.write_text(json.dumps(data)))
     return write_markdown(cfg, t5, t7, out, command, wall, reused, version)
 
 
@@ -122,9 +124,7 @@ def write_markdown(
         "```",
         "",
     ]
-    path = out / "report.md"
-    path.write_text("\n".join(lines))
-    return path
+    return atomic_write(out / "report.md", lambda p: p.write_text("\n".join(lines)))
 
 
 def render(out_dir: str | Path, command: str = "", reused: bool | None = None) -> Path:
@@ -142,12 +142,43 @@ def render(out_dir: str | Path, command: str = "", reused: bool | None = None) -
     path = out / "results.json"
     if not path.is_file():
         raise ConfigError(f"no results to render: {str(path)!r} does not exist; run the report first")
-    data = json.loads(path.read_text())
-    conf = data["config"]
-    cfg = report.ReportConfig(**{**conf, "t5_targets": tuple(conf["t5_targets"])})
+    data, cfg = read_results(path)
     cmd = command or data.get("command", "")
     reused = data.get("runs_reused", False) if reused is None else reused
-    return write_markdown(cfg, data["t5"], data["t7"], out, cmd, data["wall_s"], reused, data.get("code_version"))
+    version = data.get("code_version")
+    try:
+        return write_markdown(cfg, data["t5"], data["t7"], out, cmd, data["wall_s"], reused, version)
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:  # a results file of another shape
+        why = f"{type(exc).__name__} {exc}"
+        raise ConfigError(f"results file {str(path)!r} does not hold a report's results: {why}") from None
+
+
+RESULT_KEYS = ("config", "t5", "t7", "wall_s")
+"""Keys a ``results.json`` must have."""
+
+
+def read_results(path: Path) -> tuple[dict, report.ReportConfig]:
+    """The results of an earlier report and their settings, checked; ConfigError names what is wrong."""
+    where = f"results file {str(path)!r}"
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"{where} is not readable JSON: {exc}") from None
+    missing = [k for k in RESULT_KEYS if not isinstance(data, dict) or k not in data]
+    if missing:
+        raise ConfigError(f"{where} lacks {', '.join(missing)}; it is not the results.json of `grindcell report`")
+    conf = data["config"]
+    if not isinstance(conf, dict) or not isinstance(data["t5"], list) or not isinstance(data["t7"], list):
+        raise ConfigError(f"{where}: config must be a table and t5, t7 lists")
+    if not data["t7"]:
+        raise ConfigError(f"{where}: t7 holds no seed's results")
+    known = {f.name for f in fields(report.ReportConfig)}
+    unknown = sorted(set(conf) - known)
+    if unknown:
+        raise ConfigError(f"{where}: config.{unknown[0]}: unknown key; known: {', '.join(sorted(known))}")
+    targets = conf.get("t5_targets", report.ReportConfig().t5_targets)
+    cfg = report.ReportConfig(**{**conf, "t5_targets": tuple(targets) if isinstance(targets, list) else targets})
+    return data, check_config(cfg, f"{where}: config")
 
 
 def budget_note(cfg: report.ReportConfig) -> list[str]:
@@ -185,12 +216,19 @@ def register(subparsers) -> None:
     """Add the ``report`` subcommand to the ``grindcell`` parser."""
     p = subparsers.add_parser("report", help="reproduce the paper's comparison over seeds (Markdown + PNG)")
     p.add_argument("--quick", action="store_true", help="one seed, tiny budgets (a smoke test)")
-    p.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5; 1 with --quick)")
-    p.add_argument("--t5-steps", type=int, default=None, help="Table 5 training transitions per target")
-    p.add_argument("--t7-steps", type=int, default=None, help="Table 7 training transitions per learner")
-    p.add_argument("--zones", type=int, default=None, help="evaluation zones per test task")
-    p.add_argument("--out", default="reports", help="output folder")
-    p.add_argument("--runs", default="runs/report", help="folder of the training runs (checkpoints are reused)")
+    hints = typing.get_type_hints(report.ReportConfig, include_extras=True)
+    for name, text in (
+        ("seeds", "number of seeds (default 5; 1 with --quick)"),
+        ("t5_steps", "Table 5 training transitions per target"),
+        ("t7_steps", "Table 7 training transitions per learner"),
+        ("zones", "evaluation zones per test task"),
+    ):
+        flag = "--" + name.replace("_", "-")
+        p.add_argument(flag, type=cli.arg(hints[name], name), default=None, help=text)
+    p.add_argument("--out", type=cli.text, default="reports", help="output folder")
+    p.add_argument(
+        "--runs", type=cli.text, default="runs/report", help="folder of the training runs (checkpoints are reused)"
+    )
     p.add_argument("--render-only", action="store_true", help="rewrite report.md from OUT/results.json, no runs")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
     p.set_defaults(func=_report)

@@ -7,17 +7,15 @@ catalogue nominal, default range 0.7-1.3, DESIGN.md), is known to the simulator 
 observation or decision maker ever reads it.
 """
 
-from __future__ import annotations
-
-import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydantic import model_validator
 
 from models.catalogue import Catalogue, default_catalogue
-from models.errors import ConfigError, check_range
-from models.process import TARGET_RANGE_MM, THICKNESS_RANGE_MM
+from models.errors import CatalogueError
+from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
+from models.schema import Count, Invalid, Name, Range, Real, check_tables, read_toml, schema, validate
 
 K_FACTOR_RANGE = (0.7, 1.3)
 """Default range of the hidden removal-coefficient factor (DESIGN.md realism floor)."""
@@ -25,48 +23,62 @@ WEAR_FACTOR_RANGE = (0.8, 1.25)
 """Default range of the hidden factor on the paper's wear and loading rates."""
 
 
-@dataclass(frozen=True)
+@schema("task")
 class Task:
-    """One grinding task.
+    """One grinding task; built checked (types, ranges, allowance), ``validate`` adds the catalogue."""
 
-    Attributes:
-        name: Identifier used in reports.
-        coating: Coating catalogue name.
-        target_mm: Target residual thickness H [mm].
-        grit: FEPA P grit of the sandpaper.
-        usage_s: Sandpaper usage time at the task's start [s].
-        thickness_mm: (low, high) range of a zone's initial mean thickness [mm].
-        k_factor: Hidden ratio of the true to the nominal removal coefficient [-].
-        wear_factor: Hidden multiplier on the paper's wear and loading rates [-].
-    """
+    name: Name
+    """Identifier used in reports."""
+    coating: Name
+    """Coating catalogue name."""
+    target_mm: Real[TARGET_RANGE_MM[0], TARGET_RANGE_MM[1]]
+    """Target residual thickness H [mm]."""
+    grit: Count[GRIT_RANGE[0], GRIT_RANGE[1]]
+    """FEPA P grit of the sandpaper (a catalogue grit)."""
+    usage_s: Real[0.0, 600.0]
+    """Sandpaper usage time at the task's start [s]."""
+    thickness_mm: Range[THICKNESS_RANGE_MM[0], THICKNESS_RANGE_MM[1]]
+    """(low, high) range of a zone's initial mean thickness [mm]; low at least the band above the target."""
+    k_factor: Real[0.2, 5.0] = 1.0
+    """Hidden ratio of the true to the nominal removal coefficient [-]."""
+    wear_factor: Real[0.2, 5.0] = 1.0
+    """Hidden multiplier on the paper's wear and loading rates [-]."""
 
-    name: str
-    coating: str
-    target_mm: float
-    grit: int
-    usage_s: float
-    thickness_mm: tuple[float, float]
-    k_factor: float = 1.0
-    wear_factor: float = 1.0
-
-    def validate(self, catalogue: Catalogue | None = None) -> Task:
-        """Check every field; return self. Raises ConfigError naming the field."""
-        cat = catalogue or default_catalogue()
-        cat.coating(self.coating)
-        cat.sandpaper(self.grit)
-        f = f"task.{self.name}"
-        check_range(f"{f}.target_mm", self.target_mm, *TARGET_RANGE_MM, "mm")
-        check_range(f"{f}.usage_s", self.usage_s, 0.0, 600.0, "s")
-        lo, hi = self.thickness_mm
-        check_range(f"{f}.thickness_mm[0]", lo, *THICKNESS_RANGE_MM, "mm")
-        check_range(f"{f}.thickness_mm[1]", hi, lo, THICKNESS_RANGE_MM[1], "mm")
-        if lo <= self.target_mm + 0.05:
-            raise ConfigError(
-                f"{f}.thickness_mm[0] = {lo!r} mm leaves no allowance above target_mm = "
-                f"{self.target_mm!r} mm; it must exceed target + 0.05 mm"
+    @model_validator(mode="after")
+    def _allowance(self):
+        lo = self.thickness_mm[0]
+        if lo < self.target_mm + BAND_MM:
+            raise Invalid(
+                ("target_mm",),
+                self.target_mm,
+                f"the target is not below the initial thickness: thickness_mm[0] = {lo!r} mm is less than the "
+                f"target plus the band ({BAND_MM:g} mm)",
+                f"target_mm <= thickness_mm[0] - {BAND_MM:g} mm",
             )
-        check_range(f"{f}.k_factor", self.k_factor, 0.2, 5.0)
-        check_range(f"{f}.wear_factor", self.wear_factor, 0.2, 5.0)
+        return self
+
+    def validate(self, catalogue: Catalogue | None = None) -> "Task":
+        """Check the coating and grit against a catalogue (the shipped one if None); return self."""
+        cat = catalogue or default_catalogue()
+        for key in ("coating", "grit"):
+            try:
+                cat.coating(self.coating) if key == "coating" else cat.sandpaper(self.grit)
+            except CatalogueError as exc:
+                raise CatalogueError(f"task.{self.name}.{key} = {getattr(self, key)!r}: {exc}") from None
+        return self
+
+
+@schema("", {"task": "task"})
+class TaskFile:
+    """A task file: one ``[[task]]`` table per task."""
+
+    task: tuple[Task, ...]
+    """The tasks (at least one)."""
+
+    @model_validator(mode="after")
+    def _some(self):
+        if not self.task:
+            raise Invalid(("task",), [], "no task", "at least one [[task]] table")
         return self
 
 
@@ -143,40 +155,22 @@ def load_tasks(path: str | Path, catalogue: Catalogue | None = None) -> list[Tas
 
     Returns:
         The tasks in file order.
+
+    Raises:
+        ConfigError: naming the file, the task, the key, the value and what is allowed.
     """
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"task file {str(p)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"task file {str(p)!r} is not valid TOML: {exc}") from None
-    rows = data.get("task")
-    if not isinstance(rows, list) or not rows:
-        raise ConfigError(f"task file {str(p)!r} needs at least one [[task]] table")
-    allowed = {"name", "coating", "target_mm", "grit", "usage_s", "thickness_mm", "k_factor", "wear_factor"}
-    tasks = []
-    for i, row in enumerate(rows):
-        extra = sorted(set(row) - allowed)
-        if extra:
-            raise ConfigError(f"task[{i}]: unknown field {extra[0]!r}; known: {', '.join(sorted(allowed))}")
-        missing = sorted(allowed - {"k_factor", "wear_factor"} - set(row))
-        if missing:
-            raise ConfigError(f"task[{i}]: missing field {missing[0]!r}")
-        th = row["thickness_mm"]
-        if not (isinstance(th, list) and len(th) == 2):
-            raise ConfigError(f"task[{i}].thickness_mm = {th!r} must be [low, high] in mm")
-        task = Task(
-            str(row["name"]),
-            str(row["coating"]),
-            row["target_mm"],
-            row["grit"],
-            row["usage_s"],
-            (th[0], th[1]),
-            row.get("k_factor", 1.0),
-            row.get("wear_factor", 1.0),
-        )
-        tasks.append(task.validate(catalogue))
+    source = f"task file {str(p)!r}"
+    data = read_toml(p, "task")
+    check_tables(data, {"task": "[[task]]"}, source)
+    tasks = list(validate(TaskFile, {"task": data.get("task", [])}, source).task)
+    for i, task in enumerate(tasks):
+        try:
+            task.validate(catalogue)
+        except CatalogueError as exc:
+            raise CatalogueError(
+                f"{source}: task[{i}] ({task.name}){str(exc).removeprefix(f'task.{task.name}')}"
+            ) from None
     return tasks
 
 

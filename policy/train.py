@@ -13,7 +13,9 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from models.errors import ConfigError
+from models.errors import ConfigError, Interrupted, check_range
+from models.interrupts import InterruptRequest
+from models.outputs import atomic_write
 from policy.checkpoint import (
     capture_rng,
     check_same_run,
@@ -79,15 +81,24 @@ class CurveLogger:
         self.flush()
 
     def flush(self) -> None:
-        """Write ``<group>.csv`` for every group from the rows."""
+        """Write ``<group>.csv`` for every group from the rows (each atomically)."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         for group in GROUPS:
             keys = sorted({k for r in self.rows for k in r if k.startswith(group + "/")})
-            with open(self.out_dir / f"{group}.csv", "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(["iteration", "timesteps", *(k.split("/", 1)[1] for k in keys)])
-                for r in self.rows:
-                    w.writerow([r["iteration"], r["timesteps"], *(r.get(k, "") for k in keys)])
+
+            def write(path: Path, keys=keys) -> None:
+                with open(path, "w", newline="") as fh:
+                    w = csv.writer(fh)
+                    w.writerow(["iteration", "timesteps", *(k.split("/", 1)[1] for k in keys)])
+                    for r in self.rows:
+                        w.writerow([r["iteration"], r["timesteps"], *(r.get(k, "") for k in keys)])
+
+            atomic_write(self.out_dir / f"{group}.csv", write)
+
+    @property
+    def files(self) -> tuple[Path, ...]:
+        """The CSV files of the curves."""
+        return tuple(self.out_dir / f"{group}.csv" for group in GROUPS)
 
 
 @dataclass
@@ -129,8 +140,17 @@ def train(
 
     Returns:
         The learner and where its files are.
+
+    Raises:
+        Interrupted: Ctrl-C or SIGTERM asked to stop; the run stopped after the iteration under
+            way, with a checkpoint of it (a second signal stops at once, leaving the last
+            checkpoint). Training again with the same arguments resumes to the result an
+            uninterrupted run gives.
     """
     out = Path(out_dir)
+    check_range("train.checkpoint_every", checkpoint_every, 1, 1e9)
+    if stop_after is not None:
+        check_range("train.stop_after", stop_after, 1, 1e12)
     learner = make_learner(algo, config, seed)
     cfg = dataclasses.asdict(learner.cfg)
     if tasks is None:
@@ -160,32 +180,40 @@ def train(
         "tasks": [getattr(t, "name", str(t)) for t in tasks],
         "iterations": n_iter,
     }
-    (out / "run.json").write_text(json.dumps(info, indent=2, default=str))
+    atomic_write(out / "run.json", lambda p: p.write_text(json.dumps(info, indent=2, default=str)))
     done_here = 0
     bar = tqdm(total=n_iter, initial=learner.iteration, desc=f"train {algo}", disable=not progress)
-    while learner.iteration < n_iter and (stop_after is None or done_here < stop_after):
-        stats = learner.iterate(workspace, env_factory)
-        done_here += 1
-        logger.log(learner.iteration, learner.num_timesteps, stats)
-        bar.update(1)
-        if "charts/episode_return" in stats:
-            bar.set_postfix(ret=f"{stats['charts/episode_return']:.3g}")
-        last = learner.iteration >= n_iter
-        if last or learner.iteration % checkpoint_every == 0 or done_here == stop_after:
-            save_checkpoint(
-                ckpt_path,
-                {
-                    "algo": algo,
-                    "seed": seed,
-                    "config": cfg,
-                    "iteration": learner.iteration,
-                    "learner": learner.state_dict(),
-                    "workspace": workspace,
-                    "rng": capture_rng(),
-                    "rows": logger.rows,
-                },
-            )
+    with InterruptRequest() as stop:  # Ctrl-C / SIGTERM: finish the iteration, checkpoint it, stop
+        while learner.iteration < n_iter and (stop_after is None or done_here < stop_after) and not stop.requested:
+            stats = learner.iterate(workspace, env_factory)
+            done_here += 1
+            logger.log(learner.iteration, learner.num_timesteps, stats)
+            bar.update(1)
+            if "charts/episode_return" in stats:
+                bar.set_postfix(ret=f"{stats['charts/episode_return']:.3g}")
+            last = learner.iteration >= n_iter
+            if last or learner.iteration % checkpoint_every == 0 or done_here == stop_after or stop.requested:
+                save_checkpoint(
+                    ckpt_path,
+                    {
+                        "algo": algo,
+                        "seed": seed,
+                        "config": cfg,
+                        "iteration": learner.iteration,
+                        "learner": learner.state_dict(),
+                        "workspace": workspace,
+                        "rng": capture_rng(),
+                        "rows": logger.rows,
+                    },
+                )
     bar.close()
+    if stop.requested and learner.iteration < n_iter:
+        kept = (ckpt_path, *logger.files, out / "run.json") if ckpt_path.exists() else (out / "run.json",)
+        raise Interrupted(
+            f"training stopped by {stop.requested} after iteration {learner.iteration} of {n_iter}; "
+            "the same command resumes it from the checkpoint",
+            kept=kept,
+        )
     return RunResult(learner, out, ckpt_path, learner.iteration, learner.iteration >= n_iter)
 
 

@@ -40,7 +40,9 @@ def test_out_of_range_catalogue_value_names_field_value_and_range(tmp_path):
     path = tmp_path / "coatings.toml"
     path.write_text(COATING.format(k="0.5"))
     with pytest.raises(
-        CatalogueError, match=r"^coating.TR-60.preston_k = 0.5 is out of range; allowed \[1e-06, 0.01\]$"
+        CatalogueError,
+        match=r"^coating catalogue file '.*': coating\.TR-60\.preston_k = 0\.5 is out of range; allowed: a finite "
+        r"number in \[1e-06, 0\.01\]$",
     ):
         Catalogue.load(coatings_path=path)
 
@@ -48,7 +50,9 @@ def test_out_of_range_catalogue_value_names_field_value_and_range(tmp_path):
 def test_missing_and_unknown_catalogue_fields_are_named(tmp_path):
     path = tmp_path / "coatings.toml"
     path.write_text(COATING.format(k="1e-4").replace("abrasiveness", "abrasivness"))
-    with pytest.raises(CatalogueError, match="unknown field 'abrasivness'; known: abrasiveness, density_g_cm3"):
+    with pytest.raises(
+        CatalogueError, match=r"coating\.TR-60\.abrasivness: unknown key; did you mean 'abrasiveness'\?"
+    ):
         Catalogue.load(coatings_path=path)
 
 
@@ -57,7 +61,9 @@ def test_sandpaper_grit_outside_fepa_range_is_refused(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(default_catalogue_text.replace("[sandpaper.800]", "[sandpaper.1200]"))
     assert text
-    with pytest.raises(CatalogueError, match=r"sandpaper.1200.grit = 1200 is out of range; allowed \[180, 800\]"):
+    with pytest.raises(
+        CatalogueError, match=r"sandpaper\.1200\.grit = 1200 is out of range; allowed: a whole number in \[180, 800\]"
+    ):
         Catalogue.load(sandpapers_path=path)
 
 
@@ -76,14 +82,17 @@ def test_paper_task_sets_have_24_and_5_tasks_that_validate():
 
 
 def test_invalid_task_value_names_field_value_and_range(tmp_path):
-    bad = Task("x", "TR-48", 5.0, 320, 10.0, (6.0, 7.0))
-    with pytest.raises(ConfigError, match=r"^task.x.target_mm = 5.0 mm is out of range; allowed \[0.2, 3\] mm$"):
-        bad.validate()
+    with pytest.raises(
+        ConfigError, match=r"^task\.target_mm = 5\.0 mm is out of range; allowed: a finite number in \[0\.2, 3\] mm$"
+    ):
+        Task("x", "TR-48", 5.0, 320, 10.0, (6.0, 7.0))
     path = tmp_path / "tasks.toml"
     path.write_text(
         '[[task]]\nname="a"\ncoating="TR-48"\ntarget_mm=0.8\ngrit=333\nusage_s=1.0\nthickness_mm=[1.5, 2.0]\n'
     )
-    with pytest.raises(CatalogueError, match="unknown sandpaper grit 333; known: 180, 240, 320, 400, 600, 800"):
+    with pytest.raises(
+        CatalogueError, match=r"task\[0\] \(a\)\.grit = 333: unknown sandpaper grit 333; known: 180, 240, "
+    ):
         load_tasks(path)
 
 

@@ -10,10 +10,11 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from cell.listen import DEFAULT_HOST, DEFAULT_PORT, check_bind
 from cell.scene import CellScene
 from cell.viewer.arm import joint_angles
 from cell.viewer.live_push import Frame, serve
-from cell.viewer.server import DEFAULT_HOST, DEFAULT_PORT, check_thickness
+from cell.viewer.server import check_thickness
 from models.errors import ConfigError, GrindcellError, check_range
 from models.process import BAND_MM
 
@@ -104,6 +105,7 @@ class LiveViewer:
         band_mm: float = BAND_MM,
     ) -> None:
         self.period_s = 1.0 / check_range("live.rate_hz", rate_hz, 1.0, 30.0, "Hz")
+        check_bind(host, port)
         self._n = len(scene.mesh_mm.vertices)
         ctx = multiprocessing.get_context("spawn")  # fork is unsafe in a process with threads
         shared = ctx.RawArray("d", self._n)

@@ -8,6 +8,7 @@ import numpy as np
 import trimesh
 import viser
 
+from cell.listen import DEFAULT_HOST, DEFAULT_PORT, check_bind
 from cell.scene import CellScene, SceneConfig, build_scene
 from cell.viewer.arm import ArmDrawing
 from cell.viewer.colormap import DeviationLut, colour_bar_html
@@ -15,10 +16,6 @@ from cell.viewer.glb import ColouredMeshGlb
 from models.errors import ConfigError
 from models.process import BAND_MM
 
-DEFAULT_HOST = "127.0.0.1"
-"""Interface the viewer binds to unless told otherwise: this machine only."""
-DEFAULT_PORT = 8080
-"""Port the viewer listens on by default (viser takes the next free one if it is busy)."""
 HOME_Q = (0.0, -1.9, 1.9, -1.57, -1.57, 0.0)
 """Joint angles shown before any are known [rad]: the tool above the part, pointing down."""
 TILE_VERTICES = 8192
@@ -106,6 +103,7 @@ class CellViewer:
         self.thickness_mm = np.full(n, np.nan)
         self._changed = np.zeros(n, dtype=bool)
         self._lock = threading.Lock()
+        check_bind(host, port)
         self.server = viser.ViserServer(host=host, port=port, label="grindcell", verbose=False)
         self.server.scene.set_up_direction("+z")
         apex = np.asarray(self.scene.config.apex_m, dtype=float)

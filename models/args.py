@@ -1,0 +1,108 @@
+"""Command-line arguments checked like config keys: typed from the schema types, refused before any work.
+
+``arg(Count[1, 100_000])`` is an argparse ``type=`` that parses the text and checks it
+against the schema type; a bad value is refused with the argument's name, the value and what
+is allowed (``argument --zones: 0 is out of range; allowed: a whole number in [1, 100000]``).
+``Parser`` turns every argparse error into a UsageError, which grindcell's main prints
+(exit 2) instead of argparse exiting from deep inside.
+"""
+
+import argparse
+import functools
+import typing
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import TypeAdapter, ValidationError
+
+from models.errors import UsageError
+from models.schema import PROBLEMS, Count, Name, describe, split_annotation, unit_of
+
+SEED_MAX = 2**32 - 1
+"""Largest seed an argument or config takes."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors raise UsageError (with its usage line) rather than exit."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        """Raise the parse error for grindcell's main to print."""
+        raise UsageError(message, self.format_usage())
+
+
+@functools.cache
+def _adapter(ann) -> TypeAdapter:
+    return TypeAdapter(ann)
+
+
+def arg(ann, name: str = "") -> Callable[[str], Any]:
+    """An argparse ``type=`` that parses text as the schema type ``ann`` and checks it.
+
+    Args:
+        ann: A schema type (``Count[1, 10]``, ``Real[0.0, 1.0]``, ``Name``, a ``Literal``).
+        name: The setting's name, for the unit in messages (``band_mm`` -> mm).
+
+    Returns:
+        The parse function; it raises argparse.ArgumentTypeError naming value and range.
+    """
+    base, _ = split_annotation(ann)
+    unit = unit_of(name)
+    allowed = describe(ann, unit)
+    adapter = _adapter(ann)
+
+    def parse(text: str):
+        try:
+            value = int(text) if base is int else float(text) if base is float else text
+        except ValueError:
+            kind = "a whole number" if base is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {kind}; allowed: {allowed}") from None
+        try:
+            return adapter.validate_python(value)
+        except ValidationError as exc:
+            problem = PROBLEMS.get(exc.errors()[0]["type"], "is refused")
+            raise argparse.ArgumentTypeError(f"{text} {problem}; allowed: {allowed}") from None
+
+    parse.__name__ = name or getattr(base, "__name__", "value")
+    parse.annotation = ann  # what the value is checked against (tests read it)
+    return parse
+
+
+def choices(ann) -> tuple | None:
+    """The values of a Literal schema type (for argparse ``choices=``), else None."""
+    base, _ = split_annotation(ann)
+    return typing.get_args(base) if typing.get_origin(base) is Literal else None
+
+
+def existing_file(what: str) -> Callable[[str], str]:
+    """An argparse ``type=`` taking the path of an existing regular file.
+
+    Args:
+        what: The file it must be, for messages (``"an episode TOML file"``).
+    """
+
+    def parse(text: str) -> str:
+        p = Path(text)
+        if not text or "\x00" in text:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a path; allowed: {what}")
+        if p.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} is a folder; allowed: {what}")
+        if not p.exists():
+            raise argparse.ArgumentTypeError(f"{text!r} does not exist; allowed: {what}")
+        if not p.is_file():
+            raise argparse.ArgumentTypeError(f"{text!r} is not a regular file; allowed: {what}")
+        return text
+
+    parse.__name__ = "path"
+    parse.annotation = Path
+    return parse
+
+
+seed = arg(Count[0, SEED_MAX], "seed")
+"""``--seed``: a whole number in [0, 2^32 - 1]."""
+port = arg(Count[1, 65535], "port")
+"""``--port``: a TCP port number."""
+text = arg(Name, "text")
+"""A non-empty string (paths, names)."""
+
+__all__ = ["SEED_MAX", "Parser", "arg", "choices", "existing_file", "port", "seed", "text"]

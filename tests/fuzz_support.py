@@ -1,0 +1,163 @@
+"""Helpers of the input fuzz tests: a small TOML writer, document locations, and contract checks."""
+
+from __future__ import annotations
+
+import math
+import re
+import typing
+from collections.abc import Iterator
+
+BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _string(text: str) -> str:
+    """A TOML basic string: quote, backslash and control characters escaped."""
+    out = []
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _key(k: str) -> str:
+    return k if BARE_KEY.match(k) else _string(k)
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        return _string(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(type(v))
+
+
+def dump_toml(doc: dict) -> str:
+    """TOML text of a document of scalars, tables, tables of tables and arrays of tables."""
+    lines = [f"{_key(k)} = {_value(v)}" for k, v in doc.items() if not _is_table(v) and not _is_array(v)]
+    for k, v in doc.items():
+        if _is_array(v):
+            for row in v:
+                lines += ["", f"[[{_key(k)}]]", *(f"{_key(a)} = {_value(b)}" for a, b in row.items())]
+        elif _is_table(v):
+            subs = {a: b for a, b in v.items() if _is_table(b)}
+            lines += ["", f"[{_key(k)}]", *(f"{_key(a)} = {_value(b)}" for a, b in v.items() if a not in subs)]
+            for a, b in subs.items():
+                lines += ["", f"[{_key(k)}.{_key(a)}]", *(f"{_key(c)} = {_value(d)}" for c, d in b.items())]
+    return "\n".join(lines) + "\n"
+
+
+def _is_table(v) -> bool:
+    return isinstance(v, dict)
+
+
+def _is_array(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def leaves(doc: dict) -> Iterator[tuple]:
+    """Paths to every key of a document's tables: ``("episode", "seed")``, ``("region", 1, "grit")``."""
+    for k, v in doc.items():
+        if _is_array(v):
+            for i, row in enumerate(v):
+                yield from ((k, i, a) for a in row)
+        elif _is_table(v):
+            for a, b in v.items():
+                if _is_table(b):
+                    yield from ((k, a, c) for c in b)
+                else:
+                    yield (k, a)
+
+
+def get(doc, path: tuple):
+    for p in path:
+        doc = doc[p]
+    return doc
+
+
+def put(doc, path: tuple, value) -> None:
+    get(doc, path[:-1])[path[-1]] = value
+
+
+def bounds(ann) -> tuple[float | None, float | None]:
+    """(ge, le) declared by a schema type's metadata, None where open."""
+    lo = hi = None
+    while typing.get_origin(ann) is typing.Annotated:
+        ann, *meta = typing.get_args(ann)
+        for m in meta:
+            lo = getattr(m, "ge", None) if getattr(m, "ge", None) is not None else lo
+            hi = getattr(m, "le", None) if getattr(m, "le", None) is not None else hi
+    return lo, hi
+
+
+def base_type(ann):
+    while typing.get_origin(ann) is typing.Annotated:
+        ann = typing.get_args(ann)[0]
+    return ann
+
+
+def within_contract(value, ann) -> bool:
+    """Whether an accepted value honours what its schema type declares (type, finiteness, range)."""
+    base = base_type(ann)
+    origin = typing.get_origin(base)
+    if origin is tuple:
+        args = typing.get_args(base)
+        items = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
+        return isinstance(value, tuple) and len(items) == len(value) and all(map(within_contract, value, items))
+    if origin is typing.Literal:
+        return value in typing.get_args(base)
+    if base is bool:
+        return isinstance(value, bool)
+    if base is int:
+        lo, hi = bounds(ann)
+        return type(value) is int and (lo is None or value >= lo) and (hi is None or value <= hi)
+    if base is float:
+        lo, hi = bounds(ann)
+        ok = isinstance(value, float) and math.isfinite(value)
+        return ok and (lo is None or value >= lo) and (hi is None or value <= hi)
+    if base is str:
+        return isinstance(value, str) and len(value) > 0 and "\x00" not in value
+    return True
+
+
+def misspell(name: str, choice: int, pos: int) -> str:
+    """One edit of ``name``: drop, double, swap or change a character."""
+    if not name:
+        return "x"
+    i = pos % len(name)
+    edits = (
+        name[:i] + name[i + 1 :],
+        name[:i] + name[i] + name[i:],
+        name[:i] + name[i + 1 : i + 2] + name[i] + name[i + 2 :],
+        name[:i] + ("x" if name[i] != "x" else "y") + name[i + 1 :],
+    )
+    return edits[choice % len(edits)] or "x"
+
+
+def variants(old) -> list:
+    """Bad and borderline neighbours of a shipped value: its type swapped, its sign, zero, NaN, its shape."""
+    nan, inf = math.nan, math.inf
+    if isinstance(old, bool):
+        return [int(old), str(old).lower(), not old, [old]]
+    if isinstance(old, int):
+        return [float(old), old + 0.5, -old, 0, -1, str(old), True, [old], old * 10**6, old + 1]
+    if isinstance(old, float):
+        whole = [int(old)] if old.is_integer() else []
+        return [*whole, old + 1e-9, -old, 0.0, nan, inf, -inf, str(old), [old], old * 1e6, True, old / 2]
+    if isinstance(old, str):
+        return [old.lower(), old + "x", "", old.upper(), 7, [old], old.replace("-", ""), old + "\x00"]
+    if isinstance(old, list) and old:
+        swapped = [str(x) for x in old]
+        return [old[:1], [*old, old[-1]], old[::-1], swapped, old[0], [nan, *old[1:]], [*old[:-1], -inf], []]
+    return [None]
