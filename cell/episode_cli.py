@@ -1,7 +1,8 @@
 """``grindcell episode``: run a full-cell episode headlessly and print the files it wrote.
 
 Everything is checked before planning: the arguments, the config file, the seed's output
-folder (created and test-written) and, with ``--view``, the viewer's address.
+folder (created and test-written), the decision maker's checkpoint and, with ``--view``, the
+viewer's address.
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ def _episode(args: argparse.Namespace) -> int:
     out = prepare_out_dir(cfg.seed_dir, "output folder")
     if args.view:
         check_bind(args.host, args.port)
+    if cfg.decision != "model-based":  # a checkpoint that does not load fails here, not after planning
+        from policy.decision import load_decision_maker
+
+        load_decision_maker(cfg.decision)
     from cell.episode import Episode
 
     t0 = time.perf_counter()

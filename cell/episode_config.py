@@ -60,13 +60,13 @@ class RegionSpec:
 
     @model_validator(mode="after")
     def _consistent(self):
-        lo = self.thickness_mm[0]
-        if lo < self.target_mm + BAND_MM:
+        lo, target = self.thickness_mm[0], self.target_mm
+        if lo < target + BAND_MM:
+            where = "above" if target >= lo else f"less than the band ({BAND_MM:g} mm) below"
             raise Invalid(
                 ("target_mm",),
-                self.target_mm,
-                f"the target is not below the as-sprayed thickness: thickness_mm[0] = {lo!r} mm is less than "
-                f"the target plus the band ({BAND_MM:g} mm)",
+                target,
+                f"the target is {where} the as-sprayed thickness, thickness_mm[0] = {lo!r} mm",
                 f"target_mm <= thickness_mm[0] - {BAND_MM:g} mm",
             )
         for key in ("axial_mm", "arc_mm"):

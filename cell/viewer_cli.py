@@ -42,6 +42,8 @@ def _view(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
 
         viewer = ReplayViewer(rec, host=args.host, port=args.port)
         what = f"replaying {args.recording} ({len(rec.passes['zone'])} passes, {viewer.timeline.end_s:.0f} s)"
+        if rec.attrs.get("complete", True) is False:
+            what += f", incomplete: stopped by {rec.attrs.get('stopped', 'an interrupt')}"
     else:
         from cell.viewer.server import CellViewer
 

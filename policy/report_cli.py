@@ -170,15 +170,20 @@ def read_results(path: Path) -> tuple[dict, report.ReportConfig]:
     conf = data["config"]
     if not isinstance(conf, dict) or not isinstance(data["t5"], list) or not isinstance(data["t7"], list):
         raise ConfigError(f"{where}: config must be a table and t5, t7 lists")
-    if not data["t7"]:
-        raise ConfigError(f"{where}: t7 holds no seed's results")
+    for key in ("t5", "t7"):
+        rows = data[key]
+        if not rows or not all(isinstance(r, dict) and r for r in rows):
+            raise ConfigError(f"{where}: {key} must hold one non-empty table per seed")
     known = {f.name for f in fields(report.ReportConfig)}
     unknown = sorted(set(conf) - known)
     if unknown:
         raise ConfigError(f"{where}: config.{unknown[0]}: unknown key; known: {', '.join(sorted(known))}")
     targets = conf.get("t5_targets", report.ReportConfig().t5_targets)
     cfg = report.ReportConfig(**{**conf, "t5_targets": tuple(targets) if isinstance(targets, list) else targets})
-    return data, check_config(cfg, f"{where}: config")
+    check_config(cfg, f"{where}: config")
+    if not len(data["t5"]) == len(data["t7"]) == cfg.seeds:
+        raise ConfigError(f"{where}: t5 and t7 must hold {cfg.seeds} seeds' results (config.seeds)")
+    return data, cfg
 
 
 def budget_note(cfg: report.ReportConfig) -> list[str]:

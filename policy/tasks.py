@@ -46,13 +46,13 @@ class Task:
 
     @model_validator(mode="after")
     def _allowance(self):
-        lo = self.thickness_mm[0]
-        if lo < self.target_mm + BAND_MM:
+        lo, target = self.thickness_mm[0], self.target_mm
+        if lo < target + BAND_MM:
+            where = "above" if target >= lo else f"less than the band ({BAND_MM:g} mm) below"
             raise Invalid(
                 ("target_mm",),
-                self.target_mm,
-                f"the target is not below the initial thickness: thickness_mm[0] = {lo!r} mm is less than the "
-                f"target plus the band ({BAND_MM:g} mm)",
+                target,
+                f"the target is {where} the initial thickness, thickness_mm[0] = {lo!r} mm",
                 f"target_mm <= thickness_mm[0] - {BAND_MM:g} mm",
             )
         return self

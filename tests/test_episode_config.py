@@ -56,7 +56,7 @@ def _refused(tmp_path, text, message: str) -> None:
             "region[0] (A).thickness_mm = 1.8 mm is not a list; allowed: a list of 2 with low <= high, each a finite "
             "number in [0, 10] mm",
         ),
-        ('name = "B"', "name = 7", "region[1].name = 7 is not text; allowed: non-empty text"),
+        ('name = "B"', "name = 7", "region[1].name = 7 is not text; allowed: non-empty text (no NUL)"),
         (
             'coating = "TR-42D"',
             'coating = "TR-50"',
@@ -65,11 +65,15 @@ def _refused(tmp_path, text, message: str) -> None:
         (
             "target_mm = 1.1",
             "target_mm = 2.5",
-            "region[1] (B).target_mm = 2.5 mm: the target is not below the as-sprayed thickness: thickness_mm[0] = "
-            "1.59 mm is less than the target plus the band (0.05 mm); allowed: target_mm <= thickness_mm[0] - 0.05 mm",
+            "region[1] (B).target_mm = 2.5 mm: the target is above the as-sprayed thickness, thickness_mm[0] = "
+            "1.59 mm; allowed: target_mm <= thickness_mm[0] - 0.05 mm",
         ),
         ("wear_trim = true", "wear_trim = 1", "episode.wear_trim = 1 is not true or false; allowed: true or false"),
-        ('out_dir = "runs/episode"', "out_dir = 5", "episode.out_dir = 5 is not text; allowed: non-empty text"),
+        (
+            'out_dir = "runs/episode"',
+            "out_dir = 5",
+            "episode.out_dir = 5 is not text; allowed: non-empty text (no NUL)",
+        ),
         (
             "[episode]",
             "[episod]",
@@ -86,6 +90,11 @@ def _refused(tmp_path, text, message: str) -> None:
 def test_bad_value_is_refused_naming_table_key_value_and_range(tmp_path, old, new, message):
     assert old in BASE
     _refused(tmp_path, BASE.replace(old, new, 1), f"FILE: {message}")
+
+
+def test_target_within_the_band_of_the_thickness_says_so(tmp_path):
+    with pytest.raises(ConfigError, match=r"target_mm = 1\.56 mm: the target is less than the band \(0\.05 mm\) below"):
+        _load(tmp_path, BASE.replace("target_mm = 1.1", "target_mm = 1.56"))
 
 
 def test_misspelled_key_names_the_closest_one(tmp_path):
