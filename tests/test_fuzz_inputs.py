@@ -7,7 +7,8 @@ subcommands in ``COMMANDS``. "Runs" means parsed and validated, never ground or 
 A case passes when it either loads, and every value it changed honours its declared type
 and range exactly (nothing coerced or clipped), or raises a GrindcellError whose message
 names the key (or the file, for a file that is not TOML text); anything else is a failure.
-The default suite runs about 700 cases, ``-m slow`` about ten times as many.
+The default suite runs 800 random cases and a grid of about 1700 (every key of every shipped
+file with each of its bad variants); ``-m slow`` adds 6000 random cases.
 """
 
 from __future__ import annotations
