@@ -22,7 +22,12 @@ The run, as a cell would do it:
      before a round once its usage exceeds the limit;
   5. the recording, the per-zone summary (Markdown), the whole-surface summary (summary.json:
      area-weighted figures over every coated vertex beside the gauge figures) and the plots
-     are written and their paths printed.
+     are written into the seed's own folder, ``<out_dir>/seed<N>/``, and their paths printed.
+
+Ctrl-C or SIGTERM stops a run between two control steps: the pass under way is dropped, the
+recording keeps the passes done (each with its thickness field; the passes of an unfinished
+round without their gauge readings) and is written with ``complete = false``, with the
+summaries and the plots of what was done; ``run`` then raises Interrupted listing those files.
 """
 
 from __future__ import annotations
@@ -48,9 +53,12 @@ from cell.summary import format_summary, plot_deviations, plot_thickness_maps, z
 from cell.surface_summary import finish_recording, write_summary_json
 from cell.wear_trim import spindle_trim
 from controllers.timing import TimingConfig, time_path
+from models.errors import Interrupted
 from models.field import ThicknessField
 from models.footprint import DiscGeometry
 from models.gauge import measure
+from models.interrupts import InterruptRequest, shielded
+from models.outputs import atomic_write, prepare_out_dir
 from models.process import BAND_MM, SPINDLE_RANGE_RPM
 from models.sandpaper import SandpaperState, work_for_usage_kj
 
@@ -107,8 +115,14 @@ class Episode:
         self.field: ThicknessField = self.plan.field
 
     def run(self) -> EpisodeResult:
-        """Grind every region; write recording, summary and plots; return their paths."""
+        """Grind every region; write recording, summary and plots; return their paths.
+
+        Raises:
+            Interrupted: Ctrl-C or SIGTERM stopped it; the files written (a partial recording
+                marked ``complete = false``, its summary and plots) are listed in ``kept``.
+        """
         cfg, plan = self.cfg, self.plan
+        prepare_out_dir(cfg.seed_dir)
         self.plant = CellPlant(self.scene)
         self.plant.reset(plan.q_home)
         self.rec = self._new_recording()
@@ -117,16 +131,35 @@ class Episode:
         self.decimate = max(1, round(1.0 / (cfg.signal_rate_hz * self.plant.dt)))
         self.paper, self.changes, self.t_cell = None, 0, 0.0
         self.bar = tqdm(total=len(plan.zones) * cfg.max_passes, desc="episode", unit="pass", disable=not self.progress)
-        for rp in plan.regions:
-            first = plan.zones[rp.zones[0]]
-            if self.paper is None or self.paper.grit != rp.spec.grit:
-                self._change_paper(first, f"P{rp.spec.grit} fitted for region {rp.spec.name}")
-            made = RegionRun(self, rp).run()
-            self.bar.update(len(rp.zones) * cfg.max_passes - made)
+        self.pending = None  # the passes of the round under way, until it is gauged
+        z = plan.zones[0]
+        try:
+            for rp in plan.regions:
+                z = plan.zones[rp.zones[0]]
+                if self.paper is None or self.paper.grit != rp.spec.grit:
+                    self._change_paper(z, f"P{rp.spec.grit} fitted for region {rp.spec.name}")
+                made = RegionRun(self, rp).run()
+                self.bar.update(len(rp.zones) * cfg.max_passes - made)
+        except KeyboardInterrupt as exc:
+            self.bar.close()
+            self._stopped(exc, z)
         self.bar.close()
         for ev in self.field.events:
             self.rec.event("substrate", self.t_cell, -1, f"{len(ev.vertices)} vertices ground to the substrate")
         return self._write(self.rec)
+
+    def _stopped(self, exc: KeyboardInterrupt, z: PlannedZone):
+        """Write what was done (marked incomplete) and raise Interrupted listing the files."""
+        if self.pending is not None:
+            buffered, before, zones = self.pending
+            self.flush(buffered, before, np.full(len(before), np.nan), zones)
+        done = len(self.rec.passes)
+        signal_name = exc.args[0] if exc.args else "Ctrl-C (SIGINT)"
+        why = f"{signal_name} during zone {z.label}, after {done} complete passes"
+        self.rec.attrs.update(complete=False, stopped=why)
+        self.rec.event("interrupted", self.t_cell, z.label, why)
+        result = self._write(self.rec)
+        raise Interrupted(f"episode stopped by {why}", kept=(result.recording, result.summary, *result.plots)) from None
 
     def _change_paper(self, z: PlannedZone, why: str) -> None:
         self.paper = self._fresh_paper(z.region.grit)
@@ -242,7 +275,16 @@ class Episode:
         return {"row": row, "signals": signals, "thickness": self.field.thickness_mm.astype(np.float32)}
 
     def flush(self, buffered: list[dict], before: np.ndarray, after: np.ndarray, zones: list) -> None:
-        """Add a round's passes to the recording, with the zones' measured means before and after it."""
+        """Add a round's passes to the recording, with the zones' measured means before and after it.
+
+        Each pass is recorded whole or not at all (Ctrl-C waits); ``after`` is NaN for the passes
+        of a round that was stopped before its gauge readings.
+        """
+        with shielded():
+            self._flush(buffered, before, after, zones)
+        self.pending = None
+
+    def _flush(self, buffered, before, after, zones) -> None:
         index = {z.label: i for i, z in enumerate(zones)}
         for b in buffered:
             i = index[b["row"]["zone"]]
@@ -295,6 +337,7 @@ class Episode:
             "config": _jsonable(asdict(self.cfg)),
             "code_version": _code_version(),
             "decision": self.cfg.decision,
+            "complete": True,
         }
         for z in plan.zones:
             attrs[f"zone{z.label}_region"] = z.region.name
@@ -315,18 +358,26 @@ class Episode:
         return rec
 
     def _write(self, rec: Recording) -> EpisodeResult:
-        out = Path(self.cfg.out_dir)
-        wall_s = time.perf_counter() - self.t_start
-        surface = finish_recording(rec, self.cfg.regions, wall_s, self.scene.mesh_mm.vertices)
-        path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
-        loaded = load_recording(path)
-        rows = zone_summary(loaded)
-        summary = out / "summary.md"
-        tmp = summary.with_suffix(".md.tmp")
-        tmp.write_text(format_summary(rows, surface) + "\n")
-        tmp.replace(summary)
-        summary_json = write_summary_json(surface, out / "summary.json")
-        plots = (plot_deviations(loaded, out / "deviations.png"), plot_thickness_maps(loaded, out / "thickness.png"))
+        """Write recording, summaries and plots into the seed's folder, each atomically.
+
+        Ctrl-C and SIGTERM wait until the files are written (a second one stops at once; the
+        files already renamed into place are complete).
+        """
+        out = self.cfg.seed_dir
+        with InterruptRequest():
+            wall_s = time.perf_counter() - self.t_start
+            surface = finish_recording(rec, self.cfg.regions, wall_s, self.scene.mesh_mm.vertices)
+            path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
+            loaded = load_recording(path)
+            rows = zone_summary(loaded)
+            head = "" if rec.attrs.get("complete", True) else f"**Incomplete**: stopped by {rec.attrs['stopped']}.\n\n"
+            text = head + format_summary(rows, surface) + "\n"
+            summary = atomic_write(out / "summary.md", lambda p: p.write_text(text))
+            summary_json = write_summary_json(surface, out / "summary.json")
+            plots = tuple(
+                atomic_write(out / name, lambda p, plot=plot: plot(loaded, p))
+                for name, plot in (("deviations.png", plot_deviations), ("thickness.png", plot_thickness_maps))
+            )
         return EpisodeResult(path, summary, plots, rows, summary_json)
 
 

@@ -124,6 +124,7 @@ class RegionRun:
             got = realised_dwell(chords, ep.on_chord, tp, process[i], shape[1], path) if resolved else dwell[j]
             planned[i] = max(float((chords.columns @ got)[self.gauge_rows[i]].mean()), 1e-9)
             buffered.append(ep.pass_record(self.zones[i], k, process[i], tp, log))
+            ep.pending = (buffered, self.meas.copy(), self.zones)
         before = self.meas.copy()
         for i in active:
             self.readings[i] = ep.read_gauge(self.zones[i])
