@@ -120,6 +120,6 @@ def test_live_viewer_follows_a_running_episode(tmp_path):
 def test_overground_event_names_what_tripped_it():
     """A zone stopped by one low reading says which reading and where the mean was."""
     region = types.SimpleNamespace(target_mm=1.0)
-    text = Episode._overground_text(region, np.array([1.03, 0.995, 1.02]))
+    text = Episode.overground_text(region, np.array([1.03, 0.995, 1.02]))
     assert text == "gauge reading 1 5.0 um below target (measured mean 15.0 um above it)"
-    assert Episode._overground_text(region, np.array([0.996, 1.0])) == "measured mean 2.0 um below target"
+    assert Episode.overground_text(region, np.array([0.996, 1.0])) == "measured mean 2.0 um below target"
