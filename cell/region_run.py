@@ -3,9 +3,13 @@
 Every zone not yet finished gets one pass per round. One decision maker acts for all of the
 region's zones at once (env i is zone i), from what the gauge read and the removal rate Ma the
 cell has observed. The round's position-resolved schedule is solved for all active zones
-together (cell.dwell_round). Rounds alternate the pass direction and take the raster phase that
-cancels the line-spacing ripple of the rounds before. After the round every active zone is
-gauged, its Ma updated from the measured removal, and the stop rule applied.
+together (cell.dwell_round). Rounds alternate the pass direction. The 20 mm gauge grid cannot see
+the ripple the raster lines leave (one and two line spacings), so the plan keeps account of it:
+what each round's planned removal leaves on that scale beside its aim is accumulated, every
+round takes the raster phase whose lines best cancel it, and the round's map asks for it back
+where the line-by-line dwell can. After the round every active zone is gauged, its points'
+thickness filtered over the passes (models.gauge_filter), its Ma updated from the measured
+removal, and the stop rule applied.
 
 Sandpaper. The paper is changed before a pass once its usage exceeds the limit. Every pass of a
 round is held, by the spindle trim along it (cell.wear_trim), at the paper capability the round
@@ -31,32 +35,38 @@ from cell.dwell_round import (
 )
 from cell.episode_plan import AIM_MM, RegionPlan
 from controllers.raster import reversed_path
-from models.gauge_map import interpolate
-from models.zone_pass import ripple_harmonics
-from policy.zone_dynamics import action_to_process
+from models.gauge_filter import PointFilter
+from models.gauge_map import interpolate, smoothing_operator
+from models.process import FEED_RANGE_MM_S, SPINDLE_RANGE_RPM
+from policy.zone_dynamics import action_to_process, process_to_action
 
 
-def phasors(phase: float) -> np.ndarray:
-    """exp(2 pi i h phase) of the ripple harmonics h = 1, 2 of a raster shifted by ``phase`` spacings."""
-    return np.exp(2j * np.pi * np.array([1.0, 2.0]) * phase)
+RIPPLE_SIGMA = 0.6
+"""Width of the smoothing that separates the ripple of the raster lines from the map, in line spacings."""
 
 
-def best_phase(phases: list[float], ripple: np.ndarray, pass_ripple: np.ndarray) -> int:
-    """Index of the raster phase whose ripple best cancels the ripple of the rounds so far.
+def equivalent_process(process: np.ndarray, share: np.ndarray) -> np.ndarray:
+    """The uniform pass that removes what each scheduled pass did: (F, Rs, Ms) with Rs / Ms scaled.
 
-    A pass of depth d at force F leaves a ripple with the line spacing s as period, whose
-    harmonics h = 1, 2 are the phasors ``d c_h(F) exp(2 pi i h phase)``
-    (models.zone_pass.ripple_harmonics: a few % of d, largest at low force, of opposite sign at
-    low and high force). The phase taken brings the accumulated phasors nearest zero; with four
-    phases a quarter spacing apart both harmonics can be cancelled.
+    The round's schedule may give a zone less than its decision maker's pass would have removed
+    at the uniform feed (``share`` < 1: the region's common share, the room to shape). The
+    decision maker is shown the pass it effectively got, so that its own removal estimate is
+    not biased by what the schedule changed: removal scales as Rs / Ms, so the feed is raised
+    by 1 / share, and what the feed range cannot take is taken by the spindle speed.
 
     Args:
-        phases: The planned raster phases [line spacings].
-        ripple: Accumulated phasors of the rounds so far, (2,) complex [mm].
-        pass_ripple: Mean d c_h(F) of the coming round, (2,) [mm].
+        process: (F, Rs, Ms) per zone, (N, 3).
+        share: Realised intensity relative to the uniform pass, (N,).
+
+    Returns:
+        (F, Rs, Ms) per zone, (N, 3), within the action ranges.
     """
-    cost = [float(np.sum(np.abs(ripple + pass_ripple * phasors(ph)) ** 2)) for ph in phases]
-    return int(np.argmin(cost))
+    out = np.array(process, dtype=float)
+    r = np.maximum(np.asarray(share, dtype=float), 1e-6)
+    feed = np.clip(out[:, 2] / r, *FEED_RANGE_MM_S)
+    out[:, 1] = np.clip(out[:, 1] * r * feed / out[:, 2], *SPINDLE_RANGE_RPM)
+    out[:, 2] = feed
+    return out
 
 
 class RegionRun:
@@ -83,10 +93,13 @@ class RegionRun:
         self.gauge_uv = episode.plan.uv_mm[np.concatenate([z.gauge for z in self.zones])]
         self.readings = [episode.read_gauge(z) for z in self.zones]
         self.meas = np.array([r.mean() for r in self.readings])
+        self.filters = [PointFilter(r, episode.cfg.gauge_sigma_mm) for r in self.readings]
+        self.smooth = smoothing_operator(rp.uv_mm, RIPPLE_SIGMA * self.zones[0].path.spacing_mm)
+        self.fine = np.zeros(len(rp.vertices))  # planned fine-scale residual the gauge cannot see [mm]
+        self.estimate = [r.copy() for r in self.readings]
         self.ma = np.full(n, episode.bridge.nominal_rate(self.region, episode.paper))
         self.capability = episode.capability(self.region)
         self.done = np.zeros(n, bool)
-        self.ripple = np.zeros(2, complex)
         self.phases = [v[0] for v in self.zones[0].variants]
 
     def run(self) -> int:
@@ -109,44 +122,66 @@ class RegionRun:
         process = action_to_process(actions)
         active = np.flatnonzero(~self.done)
         depth = np.array([ep.bridge.predicted_depth(region, self.ma[i], process[i]) for i in range(n)])
-        spacing = self.zones[0].path.spacing_mm
-        c_h = np.mean([depth[i] * ripple_harmonics(process[i, 0], self.exponent, spacing) for i in active], axis=0)
-        phase = best_phase(self.phases, self.ripple, c_h)
-        passes = self._passes(active, process, depth, k % 2 == 1, phase)
-        dwell = self._schedule(passes, active, process, depth)
+        passes, _ = self._phase_and_schedule(active, process, depth, k % 2 == 1)
+        dwell, target = self._schedule(passes, active, process, depth)
         resolved = cfg.feed_mode == "resolved"
-        planned, buffered = np.ones(n), []
+        share, buffered = np.ones(n), []  # realised intensity relative to the uniform pass, per zone
+        planned = np.zeros(len(self.rp.vertices))  # the round's planned removal over the region
         for j in range(len(passes)) if k % 2 == 0 else range(len(passes) - 1, -1, -1):
             i, path, q, chords = passes[j]
             changed |= ep.change_paper_if_worn(self.zones[i])
             shape = chord_commands(path, chords, dwell[j], process[i]) if resolved else None
             tp, log = ep.run_pass(self.zones[i], process[i], path, q, self.ma[i], chords, shape, self.capability)
             got = realised_dwell(chords, ep.on_chord, tp, process[i], shape[1], path) if resolved else dwell[j]
-            planned[i] = max(float((chords.columns @ got)[self.gauge_rows[i]].mean()), 1e-9)
+            rows, removal = self.gauge_rows[i], chords.columns @ got
+            planned += removal
+            share[i] = float(removal[rows].mean()) / max(float(chords.columns[rows].sum(axis=1).mean()), 1e-12)
             buffered.append(ep.pass_record(self.zones[i], k, process[i], tp, log))
             ep.pending = (buffered, self.meas.copy(), self.zones)
+        residual = planned - target
+        self.fine += residual - self.smooth @ residual
         before = self.meas.copy()
         for i in active:
             self.readings[i] = ep.read_gauge(self.zones[i])
             self.meas[i] = self.readings[i].mean()
+            self.estimate[i] = self.filters[i].step(self.readings[i], planned[self.gauge_rows[i]])
         ep.flush(buffered, before, self.meas, self.zones)
         removed = before - self.meas
-        scale = float(np.mean(removed[active])) / max(float(np.mean(depth[active])), 1e-9)
-        self.ripple += scale * c_h * phasors(self.phases[phase])
         ended = np.zeros(n, bool)
         for i in active:
             # the removal as if the pass had run at the uniform feed, which Ma is defined for
-            self.ma[i] = ep.bridge.updated_rate(region, self.ma[i], removed[i] * depth[i] / planned[i], process[i])
+            self.ma[i] = ep.bridge.updated_rate(region, self.ma[i], removed[i] / max(share[i], 1e-6), process[i])
             in_band, over = ep.finished(region, self.readings[i])
             ended[i] = in_band or over
             if over:
                 ep.rec.event("overground", ep.t_cell, self.zones[i].label, ep.overground_text(region, self.readings[i]))
         truncated = changed or ep.paper.usage_s > cfg.paper_usage_limit_s or k == cfg.max_passes - 1
         next_obs = ep.bridge.observation(region, self.meas, self.ma)
-        self.dm.observe(actions, next_obs, ended, np.full(n, truncated) & ~self.done, {"final_obs": next_obs})
+        ran = process_to_action(equivalent_process(process, share)).astype(np.float32)
+        self.dm.observe(ran, next_obs, ended, np.full(n, truncated) & ~self.done, {"final_obs": next_obs})
         self.done |= ended
         ep.advance_bar(len(active), region.name, int((~self.done).sum()))
         return len(active)
+
+    def _phase_and_schedule(self, active, process, depth, backwards: bool) -> tuple[list, np.ndarray]:
+        """The round's passes at the raster phase whose line ripple best cancels what is left.
+
+        For every planned phase, the uniform passes' fine-scale part (what differs from their own
+        smoothed map: the ripple of one and two line spacings), scaled to the round's depth, is
+        added to the fine-scale residual the earlier rounds were planned to leave; the phase with
+        the smallest sum over the active zones wins. With the feed uniform this also works, since
+        it only moves the lines.
+        """
+        best, best_cost = None, np.inf
+        on = np.isin(self.zone_of, active)
+        for phase in range(len(self.phases)):
+            passes = self._passes(active, process, depth, backwards, phase)
+            uniform = sum(p[3].columns @ np.ones(p[3].columns.shape[1]) for p in passes)
+            ripple = uniform - self.smooth @ uniform
+            cost = float(np.sum(((self.fine + ripple) * on) ** 2))
+            if cost < best_cost:
+                best, best_cost = passes, cost
+        return best, None
 
     def _passes(self, active, process, depth, backwards: bool, phase: int) -> list:
         """Each active zone's pass of the round: (zone position, path, q, chords with their columns)."""
@@ -162,16 +197,27 @@ class RegionRun:
             out.append((i, path, q, chords))
         return out
 
-    def _schedule(self, passes, active, process, depth) -> list[np.ndarray]:
-        """The round's relative intensity per chord of every active zone (cell.dwell_round)."""
+    def _schedule(self, passes, active, process, depth) -> tuple[list[np.ndarray], np.ndarray]:
+        """The round's relative intensity per chord of every active zone, and its wanted removal map.
+
+        The map is the round's share of the excess (cell.dwell_round.round_map), less what the
+        earlier rounds' schedules were planned to leave on the scale of the raster lines (the
+        part of their planned removal that differs from their aim by ripple of one and two line
+        spacings): the gauge grid cannot see it, so the plan keeps account of it and takes it
+        back where the line-by-line dwell can. The map returned is the share of the excess alone,
+        against which the round's planned removal is accounted.
+        """
         cfg, region = self.ep.cfg, self.region
-        excess = interpolate(self.gauge_uv, np.concatenate(self.readings), self.rp.uv_mm, cfg.gauge_interpolation)
+        excess = interpolate(self.gauge_uv, np.concatenate(self.estimate), self.rp.uv_mm, cfg.gauge_interpolation)
         excess -= region.target_mm + AIM_MM
-        e_zone = np.array([r.mean() - region.target_mm - AIM_MM for r in self.readings])
+        e_zone = np.array([r.mean() - region.target_mm - AIM_MM for r in self.estimate])
         chords = [p[3] for p in passes]
         target, wclass, _ = round_map(chords, process[active], excess, self.zone_of, active, depth, e_zone)
+        aim = target
+        if cfg.feed_mode == "resolved":  # take back the fine-scale ridges earlier rounds were planned to leave
+            aim = np.where(wclass == 1.0, np.maximum(target - self.fine, 0.0), target)
         weights = self.ep.field.areas_mm2[self.rp.vertices] * wclass
-        return schedule(chords, process[active], target, weights, cfg.feed_mode == "resolved")
+        return schedule(chords, process[active], aim, weights, cfg.feed_mode == "resolved"), target
 
 
-__all__ = ["RegionRun", "best_phase", "phasors"]
+__all__ = ["RegionRun", "equivalent_process"]

@@ -1,8 +1,8 @@
 """The gauge map of a region: measurement points on a grid, and their readings interpolated over it.
 
 The cell gauges each coated region on a regular grid (20 mm by default, paper section 4.2) in
-the region's surface coordinates (u across the raster lines, v along them), from a quarter of a
-spacing inside one edge to as far inside the other. Between the points
+the region's surface coordinates (u across the raster lines, v along them), from a tenth of a
+spacing (2 mm) inside one edge to as far inside the other. Between the points
 the thickness is estimated by interpolating the readings:
   * ``"rbf"`` (default): a thin-plate spline with a linear trend (scipy RBFInterpolator),
     the smoothest interpolant of scattered data; it reproduces long-wavelength build
@@ -14,6 +14,7 @@ the thickness is estimated by interpolating the readings:
 from __future__ import annotations
 
 import numpy as np
+from scipy import sparse
 from scipy.interpolate import LinearNDInterpolator, RBFInterpolator
 from scipy.spatial import cKDTree
 
@@ -23,10 +24,10 @@ INTERPOLATIONS = ("rbf", "linear", "nearest")
 """Ways of interpolating the gauge readings over a region."""
 
 
-def grid_points(uv_mm: np.ndarray, grid_mm: float, inset_share: float = 0.25) -> np.ndarray:
+def grid_points(uv_mm: np.ndarray, grid_mm: float, inset_share: float = 0.1) -> np.ndarray:
     """Indices of the region points nearest the nodes of a grid at most ``grid_mm`` apart.
 
-    Along u and v the nodes run from ``inset_share * grid_mm`` inside one edge of the region to
+    Along u and v the nodes run from ``inset_share * grid_mm`` (2 mm at 20 mm) inside one edge to
     as far inside the other, at equal steps of at most ``grid_mm``: the map is read up to the
     region's edges (where the raster's coverage is hardest to keep even) instead of being
     extrapolated there. A node counts when a region point lies within a quarter of the grid
@@ -84,4 +85,28 @@ def interpolate(uv_points: np.ndarray, values: np.ndarray, uv_query: np.ndarray,
     return RBFInterpolator(p, y, kernel="thin_plate_spline", degree=1)(q)
 
 
-__all__ = ["INTERPOLATIONS", "grid_points", "interpolate"]
+def smoothing_operator(uv_mm: np.ndarray, sigma_mm: float) -> sparse.csr_matrix:
+    """Gaussian smoothing over scattered surface points, as a row-normalised sparse matrix.
+
+    ``S @ f`` is f averaged with weights exp(-d^2 / 2 sigma^2) over the points within 3 sigma.
+    ``f - S @ f`` keeps what varies on scales of the order of sigma and below: with sigma a
+    little over half a raster line spacing, the ripple the lines leave (period one and two
+    spacings), which a 20 mm gauge grid cannot see.
+
+    Args:
+        uv_mm: Points [mm], (M, 2).
+        sigma_mm: Kernel width [mm].
+
+    Returns:
+        (M, M) sparse matrix whose rows sum to 1.
+    """
+    check_range("smoothing sigma_mm", sigma_mm, 1e-3, 1e3, "mm")
+    uv = np.asarray(uv_mm, dtype=float)
+    tree = cKDTree(uv)
+    pairs = tree.sparse_distance_matrix(tree, 3.0 * sigma_mm, output_type="coo_matrix")
+    w = np.exp(-0.5 * (pairs.data / sigma_mm) ** 2)
+    m = sparse.csr_matrix((w, (pairs.row, pairs.col)), shape=(len(uv), len(uv))) + sparse.identity(len(uv))
+    return sparse.diags(1.0 / np.asarray(m.sum(axis=1)).ravel()) @ m
+
+
+__all__ = ["INTERPOLATIONS", "grid_points", "interpolate", "smoothing_operator"]
