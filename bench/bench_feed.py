@@ -45,7 +45,11 @@ def main() -> None:
         t0 = time.perf_counter()
         result = Episode(cfg, progress=True).run()
         summary = json.loads(result.summary_json.read_text())
-        results[mode] = {"std_um": _zone_std_um(result.recording), "summary": summary, "wall_s": time.perf_counter() - t0}
+        results[mode] = {
+            "std_um": _zone_std_um(result.recording),
+            "summary": summary,
+            "wall_s": time.perf_counter() - t0,
+        }
         print(f"{mode}: recording {result.recording}, summary {result.summary_json}")
     print("| zone | std uniform [um] | std resolved [um] | ratio |\n|---|---|---|---|")
     ratios = []

@@ -125,9 +125,10 @@ def round_map(chords, process, excess_mm, zone_of, active, depth_mm, zone_mean_e
     excess. The round takes the smallest of them, and no more than any zone's pass can give its
     points with room to shape (where a decision maker chose its strongest pass no chord can get
     more, so the share is capped at the ``quantile`` of ``g_max u(x) / e(x)`` over the zone's
-    points, u the uniform pass's removal and g_max from ``dwell_bounds``). One share for the whole region keeps the wanted map
-    continuous across zone borders and brings the zones to the band in step, so that no zone is
-    finished while its neighbour still has a deep pass to make beside it.
+    points, u the uniform pass's removal and g_max from ``dwell_bounds``). One share for the
+    whole region keeps the wanted map continuous across zone borders and brings the zones to
+    the band in step, so that no zone is finished while its neighbour still has a deep pass to
+    make beside it.
 
     Args:
         chords: The active zones' chords, aligned with ``active``.
@@ -236,12 +237,12 @@ def realised_dwell(chords: Chords, on_chord: np.ndarray, tp: TimedPath, process,
 __all__ = [
     "FINISHED_WEIGHT",
     "Chords",
-    "pass_table",
     "chord_commands",
     "dwell_bounds",
-    "sample_chords",
+    "pass_table",
     "realised_dwell",
     "round_map",
+    "sample_chords",
     "schedule",
     "zone_chords",
 ]

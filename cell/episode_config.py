@@ -16,8 +16,8 @@ from models.catalogue import default_catalogue
 from models.errors import ConfigError
 from models.gauge import GAUGE_GRID_MM
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
-from models.spray import SprayModel
 from models.schema import Count, Flag, Invalid, Name, Range, Real, Vector, check_tables, read_toml, schema, validate
+from models.spray import SprayModel
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 DEFAULT_EPISODE = ASSETS / "episodes" / "default.toml"

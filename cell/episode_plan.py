@@ -159,6 +159,38 @@ def line_grid_origin(u_mm: np.ndarray, spacing_mm: float) -> float:
     return 0.5 * (lo + hi) - 0.5 * n * spacing_mm
 
 
+@dataclass(frozen=True)
+class _Draft:
+    """A region sprayed, gauged, checked and zoned, before its rasters are planned."""
+
+    spec: RegionSpec
+    index: int
+    vertices: np.ndarray
+    uv_mm: np.ndarray
+    gauge: np.ndarray
+    k_factor: float
+    line_origin_mm: float
+    strips: tuple[np.ndarray, ...]
+
+
+def _draft_region(r: RegionSpec, index: int, rv, uv, thickness, cfg, model, spacing, rng) -> _Draft:
+    """Spray a region, draw its hidden factor, gauge it, check it and cut it into zone strips."""
+    thickness[rv] = sprayed(r, uv, rng)
+    k_factor = float(rng.uniform(*cfg.k_factor_range))
+    local = grid_points(uv, cfg.gauge_grid_mm)
+    readings = measure(thickness[rv[local]], rng, cfg.gauge_sigma_mm)
+    estimate = interpolate(uv[local], readings, uv, cfg.gauge_interpolation)
+    origin = line_grid_origin(uv[:, 0], spacing)
+    check_region(r, uv, uv[local], readings, model, cfg, spacing)
+    excess = estimate - r.target_mm - AIM_MM
+    tiles = tile_region(uv, excess, cfg.zone_max_ratio, cfg.zone_min_size_mm, origin, spacing, axes=(0,))
+    gauge_mask = np.zeros(len(rv), bool)
+    gauge_mask[local] = True
+    for t in tiles:
+        check_zone(r, t, uv, gauge_mask)
+    return _Draft(r, index, rv, uv, rv[local], k_factor, origin, tuple(t.members for t in tiles))
+
+
 def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> EpisodePlan:
     """Spray, gauge and zone the part, check it, and plan and solve every zone's raster pass.
 
@@ -180,7 +212,7 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
     owner = np.full(len(v), -1)
     spacing = line_spacing_mm(RasterConfig())
     model = ZonePassModel(spacing)
-    regions, strips = [], []
+    drafts = []
     for ri, r in enumerate(cfg.regions):
         rv = np.flatnonzero(in_box(uv_all, r))
         if rv.size == 0:
@@ -188,50 +220,32 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
         if np.any(owner[rv] >= 0):
             raise ConfigError(f"region.{r.name} overlaps region.{cfg.regions[int(owner[rv].max())].name}")
         owner[rv] = ri
-        uv = uv_all[rv]
-        thickness[rv] = sprayed(r, uv, rng)
         target[rv] = r.target_mm
-        k_factor = float(rng.uniform(*cfg.k_factor_range))
-        local = grid_points(uv, cfg.gauge_grid_mm)
-        readings = measure(thickness[rv[local]], rng, cfg.gauge_sigma_mm)
-        estimate = interpolate(uv[local], readings, uv, cfg.gauge_interpolation)
-        origin = line_grid_origin(uv[:, 0], spacing)
-        check_region(r, uv, uv[local], readings, model, cfg, spacing)
-        tiles = tile_region(
-            uv, estimate - r.target_mm - AIM_MM, cfg.zone_max_ratio, cfg.zone_min_size_mm, origin, spacing, axes=(0,)
-        )
-        gauge_local = np.zeros(len(rv), bool)
-        gauge_local[local] = True
-        members = []
-        for t in tiles:
-            check_zone(r, t, uv, gauge_local)
-            members.append(t.members)
-        regions.append((r, rv, uv, rv[local], k_factor, origin, tiles))
-        strips.append(members)
+        drafts.append(_draft_region(r, ri, rv, uv_all[rv], thickness, cfg, model, spacing, rng))
     field = ThicknessField(v, mesh.vertex_normals, thickness, np.full(len(v), -1), vertex_areas(mesh))
     ik = cell_path_ik(scene, robot)
-    zones, region_plans, q = [], [], Q_GUESS
-    for ri, ((r, rv, uv, gauge, k_factor, origin, tiles), members) in enumerate(zip(regions, strips)):
+    zones, regions, q = [], [], Q_GUESS
+    for d in drafts:
         first = len(zones)
-        for ti, m in enumerate(members):
+        for si, members in enumerate(d.strips):
             label = len(zones)
-            zv = rv[m]
+            zv = d.vertices[members]
             field.zone[zv] = label
-            raster_v = _raster_vertices(uv_all, owner, ri, r, zv, ti == 0, ti == len(members) - 1, cfg.raster_margin_mm)
+            edge = (si == 0, si == len(d.strips) - 1)
+            raster_v = _raster_vertices(uv_all, owner, d.spec, zv, *edge, cfg.raster_margin_mm)
             variants = []
             for phase in raster_phases(cfg.raster_phases):
-                rc = RasterConfig(phase=phase, grid_origin_mm=origin)
-                path = plan_zone(mesh, label, raster_v, rc)
-                qs = ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)
-                variants.append((phase, path, qs))
+                path = plan_zone(mesh, label, raster_v, RasterConfig(phase=phase, grid_origin_mm=d.line_origin_mm))
+                variants.append((phase, path, ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)))
             q = variants[0][2][-1]
-            gz = np.intersect1d(gauge, zv)
-            zones.append(PlannedZone(label, r, zv, gz, variants[0][1], variants[0][2], k_factor, tuple(variants), ri))
-        region_plans.append(RegionPlan(r, rv, uv, gauge, tuple(range(first, len(zones))), k_factor))
-    return EpisodePlan(field, zones, region_plans, target, uv_all, zones[0].q[0], model)
+            gauge = np.intersect1d(d.gauge, zv)
+            _, path, qs = variants[0]
+            zones.append(PlannedZone(label, d.spec, zv, gauge, path, qs, d.k_factor, tuple(variants), d.index))
+        regions.append(RegionPlan(d.spec, d.vertices, d.uv_mm, d.gauge, tuple(range(first, len(zones))), d.k_factor))
+    return EpisodePlan(field, zones, regions, target, uv_all, zones[0].q[0], model)
 
 
-def _raster_vertices(uv_all, owner, ri, r: RegionSpec, zone_v, first: bool, last: bool, margin_mm: float):
+def _raster_vertices(uv_all, owner, r: RegionSpec, zone_v, first: bool, last: bool, margin_mm: float):
     """Vertices a zone's raster is sliced over: the zone, and beyond the region's u-edges for the
     first and last strips the masked surround within ``margin_mm`` (never another region)."""
     if margin_mm <= 0 or not (first or last):

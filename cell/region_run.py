@@ -40,7 +40,6 @@ from models.gauge_map import interpolate, smoothing_operator
 from models.process import FEED_RANGE_MM_S, SPINDLE_RANGE_RPM
 from policy.zone_dynamics import action_to_process, process_to_action
 
-
 RIPPLE_SIGMA = 0.6
 """Width of the smoothing that separates the ripple of the raster lines from the map, in line spacings."""
 

@@ -22,6 +22,7 @@ as little from them as its footprint allows.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,7 +102,7 @@ def _difference_operator(chains: tuple[np.ndarray, ...], n: int) -> sparse.csr_m
     rows, cols, vals, k = [], [], [], 0
     for c in chains:
         c = np.asarray(c, dtype=np.intp)
-        for a, b in zip(c[:-1], c[1:]):
+        for a, b in itertools.pairwise(c):
             rows += [k, k]
             cols += [a, b]
             vals += [-1.0, 1.0]
@@ -122,7 +123,7 @@ def solve_dwell(problem: DwellProblem, smoothing: float = 0.3, prior: float = 0.
         g per chord, within [lower, upper], (J,).
     """
     a = sparse.csr_matrix(problem.influence)
-    n, j = a.shape
+    j = a.shape[1]
     lo, hi = np.asarray(problem.lower, dtype=float), np.asarray(problem.upper, dtype=float)
     if lo.shape != (j,) or hi.shape != (j,) or np.any(lo > hi) or np.any(lo < 0):
         raise ConfigError(f"dwell bounds must be (J,) = ({j},) with 0 <= lower <= upper")

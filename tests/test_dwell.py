@@ -40,7 +40,7 @@ def _plate_problem(ms: float = 6.0):
 
 def test_the_feed_solver_reproduces_a_known_removal_map():
     """A map made by a known feed schedule is reproduced to 1 % of its mean depth (rms), 3 % at worst."""
-    a, pts, chains = _plate_problem()
+    a, _, chains = _plate_problem()
     ms = 6.0
     lo, hi = np.full(a.shape[1], ms / 10.0), np.full(a.shape[1], ms / 2.0)
     # a smooth schedule within the feed range: relative dwell 0.7-1.3 varying along and across the lines
