@@ -312,13 +312,19 @@ class Episode:
 
         ``"mean"`` stops as the zone MDP does, when the measured mean is in band; ``"all_points"``
         (a process engineer's rule) stops when every gauge reading is in band, or when a reading
-        is already below the target (another pass could only deepen it).
+        is already below the target (another pass could only deepen it). With a guard g
+        (``stop_guard_mm``), readings in band but within g of its top still ask for one more
+        light pass, unless the lowest reading is within g of the target (the pass would take
+        it below): a zone is not left at the top of the band, where the points between the
+        gauge readings spill over it.
         """
         d = np.asarray(readings_mm) - region.target_mm
         dev = float(d.mean())
         if self.cfg.stop_rule == "mean":
             return 0.0 <= dev <= BAND_MM, dev < 0.0
-        return bool(d.min() >= 0.0 and d.max() <= BAND_MM), bool(dev < 0.0 or d.min() < 0.0)
+        g = self.cfg.stop_guard_mm
+        in_band = d.min() >= 0.0 and d.max() <= BAND_MM and (d.max() <= BAND_MM - g or d.min() < g)
+        return bool(in_band), bool(dev < 0.0 or d.min() < 0.0)
 
     @staticmethod
     def overground_text(region, readings_mm: np.ndarray) -> str:
