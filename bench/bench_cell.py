@@ -23,10 +23,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cell.loop import CellLoop, controller_model, sweep_reference
+from cell.loop import CellLoop, sweep_reference
 from cell.plant import CellPlant, PlantConfig
 from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
+from controllers.robot_model import controller_model
 from models.field import ThicknessField
 
 Q_GUESS = np.array([0.0, -1.6, 1.6, -1.6, -1.57, 0.0])

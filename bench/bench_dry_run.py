@@ -13,10 +13,10 @@ from pathlib import Path
 
 from timer_peer import c_timer_loop, python_timer_loop  # beside this script, first on sys.path
 
-from cell.hardware.dry_run import DryRunConfig
-from cell.hardware.episode_trajectory import episode_trajectory
+from cell.dry_run.episode_trajectory import episode_trajectory
+from cell.dry_run.runner import DryRunConfig
+from cell.dry_run.stack import default_trajectory, dry_run_on_emulators
 from cell.hardware.limits import load_limits
-from cell.hardware.stack import default_trajectory, dry_run_on_emulators
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -200,9 +200,10 @@ def _with_live(scene, target, port: int):
 
 def _cell_toll(scene, target, update_s: float) -> dict:
     """Full cell loop (500 Hz controllers, contact, removal on the surface) alone and with the live view."""
-    from cell.loop import CellLoop, controller_model, sweep_reference
+    from cell.loop import CellLoop, sweep_reference
     from cell.plant import CellPlant
     from cell.removal_hook import RemovalInLoop
+    from controllers.robot_model import controller_model
     from models.field import ThicknessField
 
     plant, robot = CellPlant(scene), controller_model()

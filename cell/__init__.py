@@ -15,7 +15,6 @@ _EXPORTS = {
     "TangentPlaneContact": "cell.contact",
     "CellLoop": "cell.loop",
     "LoopLog": "cell.loop",
-    "controller_model": "cell.loop",
     "joint_reference": "cell.loop",
     "sweep_reference": "cell.loop",
     "tool_pose_on_surface": "cell.loop",

@@ -8,7 +8,7 @@ import sys
 
 from models.errors import GrindcellError
 
-SUBCOMMAND_MODULES = ("policy.cli", "policy.report_cli", "cell.episode_cli", "cell.viewer_cli", "cell.hardware.cli")
+SUBCOMMAND_MODULES = ("policy.cli", "policy.report_cli", "cell.episode_cli", "cell.viewer_cli", "cell.dry_run.cli")
 """Modules that each add their subcommands through ``register(subparsers)``."""
 
 

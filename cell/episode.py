@@ -31,7 +31,7 @@ from tqdm import tqdm
 from cell.decision_bridge import DecisionBridge
 from cell.episode_config import EpisodeConfig
 from cell.episode_plan import PlannedZone, plan_episode
-from cell.loop import CellLoop, controller_model
+from cell.loop import CellLoop
 from cell.plant import CellPlant
 from cell.recording import Recording, load_recording
 from cell.removal_hook import RemovalInLoop
@@ -39,6 +39,7 @@ from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
 from cell.wear_trim import spindle_trim
 from controllers.raster import RasterConfig, reversed_path
+from controllers.robot_model import controller_model
 from controllers.timing import TimingConfig, time_path
 from models.field import ThicknessField
 from models.gauge import measure

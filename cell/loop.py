@@ -8,20 +8,16 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from cell import names
-from cell.hardware.plant_backend import CONFIGURATION, TCP_POSITION, PlantBackend
+from cell.hardware.interface import HardwareBackend
+from cell.hardware.plant_backend import CONFIGURATION, TCP_POSITION
 from cell.plant import CellPlant
 from cell.removal_hook import RemovalInLoop
 from controllers.force_control import ForceController, ForceGains
 from controllers.joint_control import JointController, JointGains
-from controllers.robot_model import RobotModel
-from controllers.safety import SafetyLimits, check_joint_speeds
+from controllers.robot_model import RobotModel, controller_model
+from controllers.safety import SetpointLimits, check_joint_speeds
 from controllers.spindle import SpindleController, SpindleGains
 from models.errors import ConfigError
-
-
-def controller_model() -> RobotModel:
-    """The controller's Pinocchio model of the cell's robot (same MJCF as the plant)."""
-    return RobotModel(names.ROBOT_MJCF, names.ARM_JOINTS, names.TCP_SITE, names.STROKE_JOINT, names.FT_SITE)
 
 
 def joint_reference(times_s: np.ndarray, q_knots: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -155,18 +151,19 @@ class LoopLog:
 class CellLoop:
     """Runs the controllers against the plant, one control step (2 ms) per backend write.
 
-    The controllers see the cell only through the hardware boundary: each claims its state
-    and command interfaces once (``assign``) from the plant's backend
-    (``cell.hardware.plant_backend.PlantBackend``, zero-copy views into MuJoCo's memory), and
-    every step is the ros2_control cycle read - update - write. The loop itself reads its
-    log from the same state interfaces.
+    The controllers see the cell only through the hardware boundary
+    (``cell.hardware.interface.HardwareBackend``): each claims its state and command
+    interfaces once (``assign``) from the backend's slot tables (for the MuJoCo plant,
+    zero-copy views into its memory), and every step is the ros2_control cycle
+    ``read_slots`` - update - ``write_slots``. The loop itself reads its log from the same
+    state interfaces and the backend's clock.
     """
 
     def __init__(
         self,
-        plant: CellPlant | PlantBackend,
+        plant: CellPlant | HardwareBackend,
         robot: RobotModel | None = None,
-        limits: SafetyLimits | None = None,
+        limits: SetpointLimits | None = None,
         joint_gains: JointGains | None = None,
         force_gains: ForceGains | None = None,
         spindle_gains: SpindleGains | None = None,
@@ -175,33 +172,36 @@ class CellLoop:
         """Wire the controllers to a plant.
 
         Args:
-            plant: The simulated cell, or its backend (whose removal hook ``removal`` replaces
-                when given).
+            plant: The simulated cell (its backend is taken, ``CellPlant.backend``), or a
+                backend exporting the cell's torque-level interfaces (whose step observer
+                ``removal`` replaces when given).
             robot: Controller model; built from the MJCF when None.
-            limits: Safety limits for every command.
+            limits: Set-point limits of every command.
             joint_gains: Joint tracking gains.
             force_gains: Force-loop settings.
             spindle_gains: Spindle-loop gains.
             removal: Removal in the loop, or None for none.
         """
-        if isinstance(plant, PlantBackend):
+        if isinstance(plant, HardwareBackend):
             hw = plant
             if removal is not None:
                 hw.removal = removal
         else:
-            hw = PlantBackend(plant, removal)
+            hw = plant.backend(removal)
         self.hardware = hw
         """The boundary the controllers talk to."""
-        self.plant = hw.plant
         self.robot = robot or controller_model()
-        self.limits = limits or SafetyLimits()
+        self.limits = limits or SetpointLimits()
         dt = hw.dt
+        if dt is None:
+            raise ConfigError(f"CellLoop steps a simulation; backend {hw.name!r} has no control period dt")
         self.joint = JointController(self.robot, joint_gains, dt)
         self.force = ForceController(dt, self.robot.tool, force_gains, self.limits)
         self.spindle = SpindleController(dt, spindle_gains, self.limits)
+        state, command = hw.slot_tables()
         for c in (self.joint, self.force, self.spindle):
-            c.assign(hw.state.view, hw.command.view)
-        view = hw.state.view
+            c.assign(state.view, command.view)
+        view = state.view
         self._log_views = (
             view(*CONFIGURATION[:6]),
             view("disc/contact_force"),
@@ -212,8 +212,8 @@ class CellLoop:
 
     @property
     def removal(self) -> RemovalInLoop | None:
-        """Removal in the loop (the backend's), or None."""
-        return self.hardware.removal
+        """Removal in the loop (the backend's step observer), or None."""
+        return getattr(self.hardware, "removal", None)
 
     @removal.setter
     def removal(self, removal: RemovalInLoop | None) -> None:
@@ -277,7 +277,7 @@ class CellLoop:
             self.force.set_force(force_n)
         self.force.scale = 1.0 if scale is None else scale[0]
         hw, joint, force, spindle = self.hardware, self.joint, self.force, self.spindle
-        read, write, data = hw.read_slots, hw.write_slots, hw.plant.data
+        read, write = hw.read_slots, hw.write_slots
         q, touch, stroke, speed, tcp_pos = self._log_views
         n = len(q_ref)
         log = np.empty((n, 6))
@@ -293,7 +293,7 @@ class CellLoop:
             force.control()
             spindle.control()
             write()
-            log[k] = (data.time, force.setpoint_n, force.measured_n, touch[0], stroke[0], speed[0])
+            log[k] = (hw.time_s, force.setpoint_n, force.measured_n, touch[0], stroke[0], speed[0])
             tcp[k] = tcp_pos
             q_log[k] = q
         if not (np.all(np.isfinite(log)) and np.all(np.isfinite(q_log))):

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+# The robot's names are defined beside the controller's model (one definition), re-exported here.
+from controllers.robot_names import ARM_JOINTS, FT_SITE, ROBOT_MJCF, STROKE_JOINT, TCP_SITE  # noqa: F401
+
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 """The repository's assets folder."""
-ROBOT_MJCF = ASSETS_DIR / "mjcf" / "ur5e_grinder.xml"
-"""MJCF of the arm with force actuator, spindle and disc; the controller's model reads it too."""
 
-ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
-"""The six arm joints, base to flange (also the names of their torque motors)."""
-STROKE_JOINT = "fca_stroke"
-"""Prismatic joint of the force actuator's carriage (0 = retracted) [m]."""
 SPINDLE_JOINT = "spindle_rotor"
 """Hinge of the disc about the spindle axis."""
 
@@ -23,10 +20,6 @@ SPINDLE_ACTUATOR = "spindle_motor"
 
 FLANGE_SITE = "flange"
 """Robot flange frame (UR tool flange)."""
-TCP_SITE = "tcp"
-"""Tool frame at the pressed rim point: z along the actuator axis, x from disc centre to it (feed, u)."""
-FT_SITE = "ft_sensor"
-"""Force sensor frame at the spindle mount."""
 
 SPINDLE_BODY = "spindle"
 """Spindle housing, the body the force sensor carries."""

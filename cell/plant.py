@@ -10,6 +10,7 @@ import numpy as np
 
 from cell import names
 from cell.contact import TangentPlaneContact, friction_basis, plane_quat
+from cell.hardware.plant_backend import PlantBackend, StepObserver
 from cell.scene import CellScene
 from models.errors import ConfigError, check_range
 
@@ -147,6 +148,14 @@ class CellPlant:
     def time_s(self) -> float:
         """Simulated time [s]."""
         return float(self.data.time)
+
+    def backend(self, removal: StepObserver | None = None) -> PlantBackend:
+        """Return the plant behind the hardware boundary (its motors and sensors as slots).
+
+        Args:
+            removal: Observes every control period (removal in the loop); None for none.
+        """
+        return PlantBackend(self, removal)
 
     @property
     def stroke_m(self) -> float:

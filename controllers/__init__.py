@@ -14,7 +14,7 @@ _EXPORTS = {
     "ForceGains": "controllers.force_control",
     "SpindleController": "controllers.spindle",
     "SpindleGains": "controllers.spindle",
-    "SafetyLimits": "controllers.safety",
+    "SetpointLimits": "controllers.safety",
     "FORCE_LIMITS_N": "controllers.safety",
     "SPINDLE_LIMITS_RPM": "controllers.safety",
     "check_joint_speeds": "controllers.safety",

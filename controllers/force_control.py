@@ -8,7 +8,7 @@ import numpy as np
 
 from controllers.joint_control import InterfaceView
 from controllers.robot_model import ToolParams
-from controllers.safety import SafetyLimits
+from controllers.safety import SetpointLimits
 
 GRAVITY_M_S2 = 9.81
 """Standard gravity [m/s^2] (world -z)."""
@@ -55,7 +55,7 @@ class ForceController:
     """
 
     def __init__(
-        self, dt: float, tool: ToolParams, gains: ForceGains | None = None, limits: SafetyLimits | None = None
+        self, dt: float, tool: ToolParams, gains: ForceGains | None = None, limits: SetpointLimits | None = None
     ):
         """Build the loop.
 
@@ -68,7 +68,7 @@ class ForceController:
         self.dt = float(dt)
         self.tool = tool
         self.gains = gains or ForceGains()
-        self.limits = limits or SafetyLimits()
+        self.limits = limits or SetpointLimits()
         self._axis = [float(x) for x in np.asarray(tool.axis_in_sensor)]
         self.command_n = 0.0
         self.measured_n = 0.0

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from controllers import robot_names
 from models.errors import ConfigError, UnreachablePose, unknown_name
 
 
@@ -54,7 +55,7 @@ class RobotModel:
         """Parse the MJCF and build the model.
 
         Args:
-            mjcf_path: MJCF of the robot (cell.names.ROBOT_MJCF).
+            mjcf_path: MJCF of the robot (``robot_names.ROBOT_MJCF``).
             arm_joints: The six arm joint names, base to flange.
             tool_frame: Site of the tool frame (becomes a Pinocchio frame).
             stroke_joint: Prismatic joint of the force actuator.
@@ -228,3 +229,9 @@ def _find_parent(root: ET.Element, tag: str, name: str) -> ET.Element:
 def _subtree_mass(body: ET.Element) -> float:
     """Sum of the ``inertial`` masses of a body and its descendants [kg]."""
     return sum(float(el.get("mass", 0.0)) for b in body.iter("body") for el in b.findall("inertial"))
+
+
+def controller_model() -> RobotModel:
+    """The controller's Pinocchio model of the cell's robot (the same MJCF as the plant)."""
+    n = robot_names
+    return RobotModel(n.ROBOT_MJCF, n.ARM_JOINTS, n.TCP_SITE, n.STROKE_JOINT, n.FT_SITE)

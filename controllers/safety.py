@@ -17,8 +17,11 @@ SPINDLE_LIMITS_RPM = SPINDLE_RANGE_RPM
 
 
 @dataclass(frozen=True)
-class SafetyLimits:
-    """Limits every command passes before it reaches the cell.
+class SetpointLimits:
+    """Limits of the set-points the cell's own loops accept: force, spindle speed, tool pose.
+
+    The episode's loops refuse a set-point outside them (SafetyLimitError); the hardware
+    boundary's ``cell.hardware.limits.HardwareLimits`` derive from them and may only narrow them.
 
     Attributes:
         force_n: Allowed force command (low, high) [N].

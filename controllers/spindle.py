@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 
 from controllers.joint_control import InterfaceView
-from controllers.safety import SafetyLimits
+from controllers.safety import SetpointLimits
 
 SPEED = "spindle/velocity"
 """State interface of the disc speed sensor [rad/s]."""
@@ -32,7 +32,7 @@ class SpindleGains:
 class SpindleController:
     """PI speed loop with clamping anti-windup: tau = kp e + ki int(e), |tau| <= limit."""
 
-    def __init__(self, dt: float, gains: SpindleGains | None = None, limits: SafetyLimits | None = None):
+    def __init__(self, dt: float, gains: SpindleGains | None = None, limits: SetpointLimits | None = None):
         """Build the loop.
 
         Args:
@@ -42,7 +42,7 @@ class SpindleController:
         """
         self.dt = float(dt)
         self.gains = gains or SpindleGains()
-        self.limits = limits or SafetyLimits()
+        self.limits = limits or SetpointLimits()
         self.command_rad_s = 0.0
         self._integral = 0.0
         self._views: tuple = ()

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cell.loop import CellLoop, controller_model, joint_reference, sweep_reference
+from cell.loop import CellLoop, joint_reference, sweep_reference
 from cell.plant import CellPlant, PlantConfig
 from cell.scene import SceneConfig, build_scene
 from controllers.force_control import ForceController
-from controllers.safety import SafetyLimits
+from controllers.robot_model import controller_model
+from controllers.safety import SetpointLimits
 from models.errors import ConfigError, SafetyLimitError
 
 Q_GUESS = np.array([0.0, -1.6, 1.6, -1.6, -1.57, 0.0])
@@ -90,7 +91,7 @@ def test_spindle_command_outside_100_to_600_rpm_is_refused(cell):
 
 
 def test_tool_pose_outside_the_workspace_is_refused_with_a_clear_error():
-    limits = SafetyLimits()
+    limits = SetpointLimits()
     with pytest.raises(
         SafetyLimitError,
         match=r"^tool pose z = -0.5 m is outside the safety limits; allowed \[-0.2, 0.9\] m$",

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cell.loop import CellLoop, controller_model, joint_reference
+from cell.loop import CellLoop, joint_reference
 from cell.plant import CellPlant
 from cell.scene import SceneConfig, build_scene
 from controllers.joint_control import JointGains
+from controllers.robot_model import controller_model
 
 Q_HOLD = np.array([0.3, -1.2, 1.4, -1.8, -1.57, 0.2])
 

@@ -7,11 +7,12 @@ import pytest
 
 from cell.episode_config import EpisodeConfig, RegionSpec
 from cell.episode_plan import plan_episode
-from cell.loop import CellLoop, controller_model
+from cell.loop import CellLoop
 from cell.plant import CellPlant
 from cell.scene import SceneConfig, build_scene
 from controllers.ik import IKConfig, target_rotation
 from controllers.raster import RasterConfig
+from controllers.robot_model import controller_model
 from controllers.timing import TimingConfig, time_path
 
 SMALL = RegionSpec("S", "TR-48", 0.8, 240, (1.05, 1.15), axial_mm=(-40.0, 0.0), arc_mm=(-60.0, -20.0), patches=1)

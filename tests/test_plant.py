@@ -8,10 +8,11 @@ import trimesh
 
 from cell import names
 from cell.contact import TangentPlaneContact
-from cell.loop import CellLoop, controller_model, joint_reference, sweep_reference
+from cell.loop import CellLoop, joint_reference, sweep_reference
 from cell.plant import CellPlant
 from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
+from controllers.robot_model import controller_model
 from models.cabin import cabin_mesh
 from models.catalogue import Catalogue
 from models.errors import ConfigError

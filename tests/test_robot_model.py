@@ -8,9 +8,8 @@ import pinocchio as pin
 import pytest
 
 from cell import names
-from cell.loop import controller_model
 from cell.scene import SceneConfig, build_scene
-from controllers.robot_model import RobotModel
+from controllers.robot_model import RobotModel, controller_model
 from models.errors import CatalogueError, UnreachablePose
 
 

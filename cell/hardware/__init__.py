@@ -1,52 +1,35 @@
-"""Hardware-in-the-loop layer: the hardware boundary, network backends, supervisor, dry runs."""
+"""The hardware boundary: interfaces and slots, plant and network backends, registers, supervisor, watchdog, limits.
+
+It imports nothing above it in ``cell/`` (the loop, the episode and the dry run build on it).
+"""
 
 from __future__ import annotations
 
 from importlib import import_module
 
 # Public name -> defining module. Imported on first use (PEP 562), so that the emulator
-# processes, which import a few submodules only, start without h5py and the whole stack.
+# processes, which import a few submodules only, start without the whole boundary.
 _EXPORTS = {
     "CompositeBackend": "cell.hardware.interface",
-    "ControllerKinematics": "cell.hardware.kinematics",
-    "DHArm": "cell.hardware.kinematics",
     "DeviceMap": "cell.hardware.registers",
-    "DryRunConfig": "cell.hardware.dry_run",
-    "DryRunReport": "cell.hardware.dry_run_report",
-    "Endpoints": "cell.hardware.stack",
-    "HOME_Q": "cell.hardware.kinematics",
     "HardwareBackend": "cell.hardware.interface",
     "HardwareInterface": "cell.hardware.interface",
-    "HilLog": "cell.hardware.hil_log",
-    "InterfaceSpec": "cell.hardware.interface",
+    "HardwareLimits": "cell.hardware.limits",
+    "InterfaceSpec": "cell.hardware.specs",
     "JointStreamBackend": "cell.hardware.arm_backend",
-    "MujocoJointTwin": "cell.hardware.emulators.mujoco_twin",
     "ModbusDeviceBackend": "cell.hardware.modbus_backend",
     "PlantBackend": "cell.hardware.plant_backend",
     "SafeStop": "cell.hardware.watchdog",
+    "SafetySupervisor": "cell.hardware.supervisor",
     "Slot": "cell.hardware.slots",
     "SlotTable": "cell.hardware.slots",
-    "SafetyLimits": "cell.hardware.limits",
-    "SafetySupervisor": "cell.hardware.supervisor",
-    "StandoffTrajectory": "cell.hardware.trajectory",
     "SupervisorEvent": "cell.hardware.supervisor",
-    "ToolKinematics": "cell.hardware.kinematics",
-    "TwinBackend": "cell.hardware.twin_backend",
     "Watchdog": "cell.hardware.watchdog",
     "WatchdogEvent": "cell.hardware.watchdog",
-    "ZoneSetpoints": "cell.hardware.episode_trajectory",
-    "default_trajectory": "cell.hardware.stack",
-    "dry_run_on_emulators": "cell.hardware.stack",
-    "episode_trajectory": "cell.hardware.episode_trajectory",
+    "comm_timeouts_s": "cell.hardware.registers",
     "load_device_map": "cell.hardware.registers",
     "load_limits": "cell.hardware.limits",
-    "load_trajectory": "cell.hardware.trajectory",
-    "make_kinematics": "cell.hardware.kinematics",
-    "network_backend": "cell.hardware.stack",
-    "raster_trajectory": "cell.hardware.trajectory",
-    "read_log": "cell.hardware.hil_log",
-    "run_dry_run": "cell.hardware.dry_run",
-    "supervised": "cell.hardware.stack",
+    "load_registers": "cell.hardware.registers",
 }
 
 __all__ = sorted(_EXPORTS)

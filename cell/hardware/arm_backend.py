@@ -8,13 +8,8 @@ import time
 from collections.abc import Mapping
 
 from cell.hardware import joint_stream as gjs
-from cell.hardware.interface import (
-    HardwareBackend,
-    InterfaceSpec,
-    arm_command_specs,
-    arm_state_specs,
-    joint_names,
-)
+from cell.hardware.interface import HardwareBackend
+from cell.hardware.specs import InterfaceSpec, arm_command_specs, arm_state_specs, joint_names
 from models.errors import HardwareError
 
 
@@ -23,7 +18,8 @@ class JointStreamBackend(HardwareBackend):
 
     A state is fresh when it is newer than the last fresh one and answers one of the last
     two commands sent (a reply at most one cycle late); a delayed stream whose answers lag
-    further is not fresh, however regularly it arrives.
+    further is not fresh, however regularly it arrives. ``answered_at`` is the time the
+    command a fresh state answers was sent.
     """
 
     name = "arm"
@@ -45,6 +41,8 @@ class JointStreamBackend(HardwareBackend):
         self._q_names = [f"arm/{j}/position" for j in joint_names()]
         self._qd_names = [f"arm/{j}/velocity" for j in joint_names()]
         self._q_of, self._qd_of = operator.itemgetter(*self._q_names), operator.itemgetter(*self._qd_names)
+        self._sent_at: dict[int, float] = {}  # seq -> when it was sent [s], the last few
+        self._answered_at = float("nan")
         self.stats = {"sent": 0, "received": 0, "stale_dropped": 0, "malformed": 0}
         self.last_rtt_s = float("nan")
 
@@ -110,8 +108,10 @@ class JointStreamBackend(HardwareBackend):
             state["arm/status"] = float(newest.status)
             state["arm/fault"] = 1.0 if newest.status & gjs.STATUS_FAULT else 0.0
             state["arm/fresh"] = 1.0
+            self._answered_at = self._sent_at.get(newest.echo_seq, self._answered_at)
             self.last_rtt_s = (time.monotonic_ns() - newest.echo_t_ns) * 1e-9
         state["arm/connected"] = 1.0 if self._connected else 0.0
+        state["arm/answered_at"] = self._answered_at
 
     def write(self, command: Mapping[str, float], now_s: float) -> None:
         if self._sock is None:
@@ -121,6 +121,10 @@ class JointStreamBackend(HardwareBackend):
         data = gjs.pack_command(
             flags, self._seq, time.monotonic_ns(), self.period_us, self._q_of(command), self._qd_of(command)
         )
+        sent_at = self._sent_at
+        sent_at[self._seq] = now_s
+        if len(sent_at) > 8:
+            del sent_at[next(iter(sent_at))]
         try:
             self._sock.send(data)
             self.stats["sent"] += 1

@@ -2,79 +2,39 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
+
+from cell.hardware.slots import SlotTable, slots
+from cell.hardware.specs import InterfaceSpec
 from models.errors import ConfigError, HardwareError, unknown_name
-
-#: Arm joints driven over the joint stream (a 6-DOF arm).
-NUM_JOINTS = 6
-
-
-def joint_names(n: int = NUM_JOINTS) -> tuple[str, ...]:
-    """Return the joint names ``joint_1`` .. ``joint_n``."""
-    return tuple(f"joint_{k + 1}" for k in range(n))
-
-
-@dataclass(frozen=True)
-class InterfaceSpec:
-    """One named state or command interface, ``<component>/<quantity>``.
-
-    Attributes:
-        name: Full interface name, e.g. ``arm/joint_1/position``.
-        unit: Unit of the value, e.g. ``rad``, ``N``, ``rpm``, ``1`` for words and flags.
-        doc: One line saying what the value is.
-    """
-
-    name: str
-    unit: str
-    doc: str = ""
-
-
-def arm_state_specs(n: int = NUM_JOINTS) -> tuple[InterfaceSpec, ...]:
-    """State interfaces of the arm: joint positions and velocities, status and link health."""
-    specs = []
-    for j in joint_names(n):
-        specs.append(InterfaceSpec(f"arm/{j}/position", "rad", f"measured {j} angle"))
-        specs.append(InterfaceSpec(f"arm/{j}/velocity", "rad/s", f"measured {j} rate"))
-    return (*specs, *health_specs("arm"))
-
-
-def arm_command_specs(n: int = NUM_JOINTS) -> tuple[InterfaceSpec, ...]:
-    """Command interfaces of the arm: joint position references, velocity feed-forward, enable."""
-    specs = []
-    for j in joint_names(n):
-        specs.append(InterfaceSpec(f"arm/{j}/position", "rad", f"{j} reference"))
-        specs.append(InterfaceSpec(f"arm/{j}/velocity", "rad/s", f"{j} feed-forward"))
-    return (*specs, InterfaceSpec("arm/enable", "1", "1 enables motion"))
-
-
-def health_specs(component: str) -> tuple[InterfaceSpec, ...]:
-    """Link-health state interfaces every backend publishes for its component.
-
-    ``status`` is the device's status word, ``fault`` is 1 while the device reports a fault,
-    ``fresh`` is 1 when a new readback arrived since the previous read, ``connected`` is 1
-    while the transport is up.
-    """
-    return (
-        InterfaceSpec(f"{component}/status", "1", "device status word"),
-        InterfaceSpec(f"{component}/fault", "1", "1 while the device reports a fault"),
-        InterfaceSpec(f"{component}/fresh", "1", "1 if new readback since the last read"),
-        InterfaceSpec(f"{component}/connected", "1", "1 while the link is up"),
-    )
 
 
 class HardwareBackend:
     """One hardware component behind the boundary (ros2_control ``SystemInterface``).
 
-    Subclasses declare their interfaces and implement ``read`` and ``write``; ``read``
-    must never block longer than a small fraction of the control period: network backends
-    hand the newest sample they hold and report ``<component>/fresh`` = 0 when nothing new
-    came in.
+    Two ways to use a backend, both declared here:
+
+    - the set-point level, ``read(state, now_s)`` / ``write(command, now_s)`` on maps by
+      interface name (the dry run, against network devices); ``read`` must never block
+      longer than a small fraction of the control period: network backends hand the newest
+      sample they hold and report ``<component>/fresh`` = 0 when nothing new came in;
+    - the zero-copy level, ``slot_tables()`` once, then ``read_slots()`` / ``write_slots()``
+      every cycle, with controllers holding numpy views of the slots (``cell.loop.CellLoop``).
+      A backend that owns its memory (the MuJoCo plant) exports views into it; by default a
+      backend serves its dict interfaces through a buffer of its own, read and written at
+      the monotonic clock.
+
+    Subclasses declare their interfaces and implement ``read`` and ``write``.
     """
 
     name: str = "backend"
+    dt: float | None = None
+    """Period one ``write_slots`` advances a simulated backend [s]; None for real-time hardware."""
+    _tables: tuple[SlotTable, SlotTable] | None = None
 
     def state_interfaces(self) -> tuple[InterfaceSpec, ...]:
         """Return the state interfaces this backend fills on ``read``."""
@@ -107,6 +67,38 @@ class HardwareBackend:
             now_s: Monotonic time of the cycle [s].
         """
         raise NotImplementedError
+
+    @property
+    def time_s(self) -> float:
+        """The backend's clock [s]: monotonic time by default, simulated time for a simulation."""
+        return time.monotonic()
+
+    def slot_tables(self) -> tuple[SlotTable, SlotTable]:
+        """Return the (state, command) slot tables; controllers claim views of them once.
+
+        By default they lie over two buffers of this object, which ``read_slots`` fills from
+        ``read`` and ``write_slots`` hands to ``write``.
+        """
+        if self._tables is None:
+            st, cm = self.state_interfaces(), self.command_interfaces()
+            self._state_memory, self._command_memory = np.zeros(len(st)), np.zeros(len(cm))
+            self._state_map: dict[str, float] = dict.fromkeys((s.name for s in st), 0.0)
+            self._tables = (
+                SlotTable("state", slots(st, self._state_memory)),
+                SlotTable("command", slots(cm, self._command_memory)),
+            )
+        return self._tables
+
+    def read_slots(self) -> None:
+        """Refresh the state slots with the newest readback (before the controllers run)."""
+        state, _ = self.slot_tables()
+        self.read(self._state_map, self.time_s)
+        self._state_memory[:] = [self._state_map[n] for n in state.names]
+
+    def write_slots(self) -> None:
+        """Apply the command slots (after the controllers ran)."""
+        _, command = self.slot_tables()
+        self.write(dict(zip(command.names, self._command_memory.tolist())), self.time_s)
 
     def __enter__(self) -> HardwareBackend:
         self.connect()

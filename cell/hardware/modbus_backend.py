@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from cell.hardware.interface import HardwareBackend, InterfaceSpec, health_specs
+from cell.hardware.interface import HardwareBackend
 from cell.hardware.modbus_link import InlineModbusLink, ThreadModbusLink
 from cell.hardware.registers import DeviceMap
+from cell.hardware.specs import InterfaceSpec, health_specs
 from models.errors import HardwareError, unknown_name
 
 _SETPOINTS = {"spindle": "speed_setpoint", "actuator": "force_setpoint"}
@@ -20,7 +21,8 @@ class ModbusDeviceBackend(HardwareBackend):
     and submits it when no request is in flight; ``read`` takes the reply, if any. A
     readback is *fresh* when it answers the latest submitted block: the device copies
     ``sequence`` into ``sequence_echo`` when it applies a block, so a reply that only
-    repeats an older echo (a stalled device) is not fresh either.
+    repeats an older echo (a stalled device) is not fresh either. ``answered_at`` is the
+    time the block a fresh reply answers was submitted.
     """
 
     def __init__(
@@ -56,11 +58,14 @@ class ModbusDeviceBackend(HardwareBackend):
         self._echo = device_map.state_register("sequence_echo")
         self._status = device_map.state_register("status_word")
         self._seq = 0
+        self._sent_at = float("nan")  # when the block with sequence ``_seq`` was sent [s]
+        self._answered_at = float("nan")
         # per-cycle decoding without building dicts: (interface, register, word index)
         at = {r.name: i for i, r in enumerate(device_map.state)}
         self._decoders = [(r.interface, r, at[r.name]) for r in self._state_regs]
         self._echo_at, self._status_at, self._n_state = at[self._echo.name], at[self._status.name], len(at)
         self._key_fault, self._key_fresh = f"{component}/fault", f"{component}/fresh"
+        self._key_answered = f"{component}/answered_at"
         self._key_connected, self._key_enable = f"{component}/connected", f"{component}/enable"
 
     @property
@@ -96,11 +101,14 @@ class ModbusDeviceBackend(HardwareBackend):
             if len(words) != self._n_state:
                 self.map.decode_state(words)  # raises, naming the sizes
             fresh = int(self._echo.decode(words[self._echo_at])) == self._seq
+            if fresh:
+                self._answered_at = self._sent_at
             for name, reg, at in self._decoders:
                 state[name] = reg.decode(words[at])
             status = int(self._status.decode(words[self._status_at]))
             state[self._key_fault] = 1.0 if status & self._fault_mask else 0.0
         state[self._key_fresh] = 1.0 if fresh else 0.0
+        state[self._key_answered] = self._answered_at
         state[self._key_connected] = 1.0 if self.link.connected else 0.0
 
     def write(self, command: Mapping[str, float], now_s: float) -> None:
@@ -112,4 +120,4 @@ class ModbusDeviceBackend(HardwareBackend):
         }
         words = self.map.encode_command(values)  # SafetyLimitError if a value does not fit
         if self.link.submit(words, now_s):
-            self._seq = seq
+            self._seq, self._sent_at = seq, now_s

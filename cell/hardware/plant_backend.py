@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-from cell.hardware.interface import HardwareBackend, InterfaceSpec, joint_names
+import numpy as np
+
+from cell.hardware.interface import HardwareBackend
 from cell.hardware.slots import SlotTable, slots
-
-if TYPE_CHECKING:
-    from cell.plant import CellPlant
-    from cell.removal_hook import RemovalInLoop
+from cell.hardware.specs import InterfaceSpec, joint_names
 
 _AXES = "xyz"
 
@@ -24,6 +23,46 @@ TOOL_Z = tuple(f"tcp/rotation.{a}z" for a in _AXES)
 TCP_POSITION = tuple(f"tcp/position.{a}" for a in _AXES)
 
 
+class SimulatedPlant(Protocol):
+    """What the backend needs of a simulated cell (``cell.plant.CellPlant`` is one).
+
+    Arrays are the simulator's own memory (1-D float64), indices are positions in them.
+    """
+
+    dt: float
+    time_s: float
+    qpos: np.ndarray
+    qvel: np.ndarray
+    sensordata: np.ndarray
+    ctrl: np.ndarray
+    tcp_pos: np.ndarray
+    tcp_rot: np.ndarray
+    arm_qpos_index: int
+    arm_qvel_index: int
+    qpos_index_stroke: int
+    qpos_index_spindle: int
+    sensor_index_force: int
+    sensor_index_torque: int
+    sensor_index_touch: int
+    sensor_index_stroke: int
+    sensor_index_spindle: int
+    ctrl_index_arm: int
+    ctrl_index_force: int
+    ctrl_index_spindle: int
+
+    def advance(self) -> None:
+        """Advance one control period under the commands in ``ctrl``."""
+        ...
+
+
+class StepObserver(Protocol):
+    """Something that looks at the plant after every control period (removal in the loop)."""
+
+    def observe(self, plant) -> None:
+        """Observe the plant after one step."""
+        ...
+
+
 class PlantBackend(HardwareBackend):
     """The simulated cell behind the boundary, at the level of its motors and sensors.
 
@@ -32,7 +71,8 @@ class PlantBackend(HardwareBackend):
     interfaces are views into ``MjData.ctrl`` (joint torques, the force actuator's valve
     force, the spindle motor torque); ``write`` advances the plant one control period under
     them and lets the removal hook observe the step. The same controllers drive it that
-    would drive a torque-controlled cell: ``cell.loop.CellLoop`` runs only against this.
+    would drive a torque-controlled cell: ``cell.loop.CellLoop`` runs against it through the
+    base class's slot interface (``slot_tables``, ``read_slots``, ``write_slots``).
 
     State interfaces: ``arm/joint_k/position`` [rad] and ``arm/stroke/position`` [m],
     ``arm/rotor/position`` [rad] (the model's configuration, qpos order),
@@ -49,7 +89,7 @@ class PlantBackend(HardwareBackend):
 
     name = "plant"
 
-    def __init__(self, plant: CellPlant, removal: RemovalInLoop | None = None):
+    def __init__(self, plant: SimulatedPlant, removal: StepObserver | None = None):
         """Export the plant's interfaces.
 
         Args:
@@ -108,7 +148,11 @@ class PlantBackend(HardwareBackend):
     @property
     def time_s(self) -> float:
         """Simulated time [s]."""
-        return self.plant.data.time
+        return self.plant.time_s
+
+    def slot_tables(self) -> tuple[SlotTable, SlotTable]:
+        """Return the views into the simulator's memory: (state, command)."""
+        return self.state, self.command
 
     def read_slots(self) -> None:
         """Refresh the state slots: nothing to do, MuJoCo wrote them in the last step."""

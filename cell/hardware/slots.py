@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cell.hardware.interface import InterfaceSpec
+from cell.hardware.specs import InterfaceSpec
 from models.errors import ConfigError, unknown_name
 
 

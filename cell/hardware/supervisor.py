@@ -8,8 +8,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cell.hardware.interface import joint_names
-from cell.hardware.limits import SafetyLimits
+from cell.hardware.limits import HardwareLimits
+from cell.hardware.specs import joint_names
 
 
 class SupervisorEvent(NamedTuple):
@@ -58,7 +58,7 @@ class SafetySupervisor:
 
     def __init__(
         self,
-        limits: SafetyLimits,
+        limits: HardwareLimits,
         tool_position: Callable[[np.ndarray], np.ndarray],
         period_s: float,
     ):

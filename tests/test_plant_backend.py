@@ -5,14 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cell.hardware.interface import InterfaceSpec
+from cell.hardware.specs import InterfaceSpec
+from cell.dry_run.emulators.mujoco_twin import MujocoJointTwin
 from cell.hardware.plant_backend import CONFIGURATION, PlantBackend
 from cell.hardware.slots import SlotTable, slots
-from cell.loop import CellLoop, controller_model, sweep_reference
+from cell.loop import CellLoop, sweep_reference
 from cell.plant import CellPlant
 from cell.scene import SceneConfig, build_scene
 from controllers.force_control import ForceController
 from controllers.joint_control import JointController
+from controllers.robot_model import controller_model
 from controllers.spindle import SpindleController
 from models.errors import CatalogueError, ConfigError
 
@@ -98,8 +100,6 @@ def test_a_claim_over_slots_not_evenly_spaced_is_refused_naming_them():
 
 
 def test_the_mujoco_twin_runs_the_cells_joint_controller_through_the_boundary():
-    from cell.hardware.emulators.mujoco_twin import MujocoJointTwin
-
     twin = MujocoJointTwin(Q_GUESS)
     assert np.shares_memory(twin.joint._tau, twin.plant.ctrl)
     target = Q_GUESS + 0.01

@@ -1,4 +1,4 @@
-"""Per-cycle HIL log in memory, written atomically to HDF5 (temporary file, then rename)."""
+"""Per-cycle dry-run log in memory, written atomically to HDF5 (temporary file, then rename)."""
 
 from __future__ import annotations
 
@@ -11,22 +11,24 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from cell.hardware.interface import InterfaceSpec
+from cell.hardware.specs import InterfaceSpec
 from models.errors import RecordingError
 
 FORMAT = "grindcell-hil-log"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 PHASES = {"handshake": 0, "approach": 1, "run": 2, "finish": 3, "safe_stop": 4}
 
 
 class HilLog:
     """Growable per-cycle arrays; ``save`` writes them in one atomic step.
 
-    File layout (``format = "grindcell-hil-log"``, ``format_version = 1``):
+    File layout (``format = "grindcell-hil-log"``, ``format_version = 2``; version 1 had no
+    ``wake_s``):
 
-    - ``/cycles/{index, t_s, t_mono_s, work_s, phase}``: one row per control cycle; ``t_s``
-      from the first cycle [s], ``t_mono_s`` the monotonic clock [s] (to compare with outside
-      events), ``work_s`` the cycle's compute time [s], ``phase`` the code in ``PHASES``.
+    - ``/cycles/{index, t_s, t_mono_s, work_s, wake_s, phase}``: one row per control cycle;
+      ``t_s`` from the first cycle [s], ``t_mono_s`` the monotonic clock [s] (to compare with
+      outside events), ``work_s`` the cycle's compute time [s], ``wake_s`` its wake-up
+      latency (start minus the deadline it slept to) [s], ``phase`` the code in ``PHASES``.
     - ``/state/values`` (N, S) with attribute ``names`` (state interfaces) and ``units``.
     - ``/command/requested`` and ``/command/sent`` (N, C) with ``names`` and ``units``.
     - ``/events/supervisor`` and ``/events/watchdog``: one JSON object per event (strings).
@@ -61,6 +63,7 @@ class HilLog:
             "t_s": np.zeros(capacity),
             "t_mono_s": np.zeros(capacity),
             "work_s": np.zeros(capacity),
+            "wake_s": np.zeros(capacity),
             "phase": np.zeros(capacity, dtype=np.int8),
             "state": np.zeros((capacity, ns)),
             "requested": np.zeros((capacity, nc)),
@@ -74,6 +77,7 @@ class HilLog:
         self,
         t_s: float,
         t_mono_s: float,
+        wake_s: float,
         phase: int,
         state: Mapping[str, float],
         requested: Mapping[str, float],
@@ -83,7 +87,7 @@ class HilLog:
         if self.n == len(self.cols["t_s"]):
             self._alloc(2 * self.n)
         i, c = self.n, self.cols
-        c["t_s"][i], c["t_mono_s"][i], c["phase"][i] = t_s, t_mono_s, phase
+        c["t_s"][i], c["t_mono_s"][i], c["wake_s"][i], c["phase"][i] = t_s, t_mono_s, wake_s, phase
         c["state"][i] = self._state_row(state)
         try:
             c["requested"][i] = self._command_row(requested)
@@ -122,7 +126,7 @@ class HilLog:
                     f.attrs[k] = v if isinstance(v, int | float | str) else json.dumps(v)
                 g = f.create_group("cycles")
                 g["index"] = np.arange(n)
-                for k in ("t_s", "t_mono_s", "work_s", "phase"):
+                for k in ("t_s", "t_mono_s", "work_s", "wake_s", "phase"):
                     g[k] = c[k][:n]
                 for group, key, specs in (
                     ("state", "values", self.state_specs),

@@ -1,4 +1,4 @@
-"""Arm kinematics of the HIL layer: the controller's model, a DH stand-in, Jacobian, retract IK."""
+"""Arm kinematics of the dry run: the model protocol, a DH stand-in, Jacobian, IK and the retract."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from models.errors import ConfigError, UnreachablePose
 
 
 class ToolKinematics(Protocol):
-    """What the HIL layer needs of a robot model."""
+    """What the dry run needs of a robot model."""
 
     def tool_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Tool position (3,) [m] and rotation (3, 3) in the base frame for joint angles (6,) [rad]."""
@@ -35,7 +35,7 @@ _UR5E_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
 class DHArm:
     """A serial arm in standard Denavit-Hartenberg form with a tool offset.
 
-    The supervisor needs the tool position (workspace box) and the watchdog a retract along
+    The supervisor needs the tool position (workspace box) and the safe stop a retract along
     the tool normal. By default these come from ``ControllerKinematics`` (the controller's
     Pinocchio model, same joint convention, the MJCF's own tool offsets); this standard-DH
     6-DOF arm (UR5e parameters by default, Universal Robots' published DH table) is the
@@ -90,52 +90,6 @@ class DHArm:
     def tool_position(self, q) -> np.ndarray:
         """Return the tool-centre-point position (3,) [m] for joint angles ``q`` [rad]."""
         return self.tool_pose(q)[0]
-
-
-class ControllerKinematics:
-    """The controller's Pinocchio model (``controllers.robot_model``, built from the MJCF).
-
-    The tool-centre point is taken with the force actuator's carriage at the stroke the
-    path IK plans at (``controllers.ik.IKConfig.stroke_m``, mid-stroke), so tool positions
-    here are the planner's TCP positions.
-    """
-
-    def __init__(self, robot=None, stroke_m: float | None = None):
-        """Wrap a ``RobotModel``.
-
-        Args:
-            robot: The model; the cell's controller model when None (imported lazily).
-            stroke_m: Carriage stroke of the TCP [m]; the IK's working point when None.
-        """
-        try:
-            if robot is None:
-                from cell.loop import controller_model
-
-                robot = controller_model()
-            if stroke_m is None:
-                from controllers.ik import IKConfig
-
-                stroke_m = IKConfig().stroke_m
-        except ImportError as exc:
-            raise ConfigError(f"the controller's robot model is not available: {exc}") from exc
-        self.robot = robot
-        self.stroke_m = float(stroke_m)
-
-    def tool_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
-        rot, pos = self.robot.frame_pose(self.robot.full_q(np.asarray(q, dtype=float), self.stroke_m))
-        return pos, rot
-
-    def tool_position(self, q) -> np.ndarray:
-        return self.tool_pose(q)[0]
-
-
-def make_kinematics(name: str = "controller") -> ToolKinematics:
-    """Return ``controller`` (the Pinocchio model from the MJCF, the default) or ``stand-in`` (DH arm)."""
-    if name == "stand-in":
-        return DHArm()
-    if name == "controller":
-        return ControllerKinematics()
-    raise ConfigError(f"unknown kinematics {name!r}; known: controller, stand-in")
 
 
 def pose_error(p, r, p_goal, r_goal) -> np.ndarray:

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.hardware.hil_log import PHASES, HilLog
-from cell.hardware.interface import joint_names
+from cell.dry_run.log import PHASES, HilLog
+from cell.hardware.specs import joint_names
 
 SETTLE_S = 0.5
 """Force and spindle errors count as settled this long after their set-point last changed [s]."""
@@ -40,17 +40,27 @@ class DryRunReport:
     """What a dry run did (units in the key names; times of events are monotonic [s]).
 
     Attributes:
-        status: ``completed``, ``safe_stop`` or ``error``.
+        status: ``completed``; ``completed_with_rejections`` when the run went to its end but
+            the supervisor rejected at least one command (it sent a safe value instead);
+            ``safe_stop`` (the watchdog stopped the cell), ``interrupted`` (the operator did,
+            SIGINT or SIGTERM: the safe stop ran) or ``error``.
         error: The error message when status is ``error``.
         cycles: Cycles run (= rows in the log).
         duration_s: Wall time from the first to the last cycle [s].
         period_s: Nominal period [s].
         cycle_time_s: Compute time of a cycle (read, supervise, write, log) p50/p99/max [s].
         cycle_period_s: Start-to-start interval p50/p99/max [s].
+        wake_latency_s: How late each cycle woke after the deadline it slept to, p50/p99/max [s].
         deadline_misses: Cycles whose work ended after their deadline.
         skipped_ticks: Deadlines passed over after misses.
         tracking: Command (previous cycle) vs readback errors during the ``run`` phase, rms
             and max; ``*_settled`` only ``SETTLE_S`` after the set-point last changed.
+        supervisor_counts: Clamped and rejected commands: ``{"clamp": n, "reject": n,
+            "by_interface": {interface: {"clamp": n, "reject": n}}}``.
+        stalls: Late readbacks split by cause (``stall_counts``): per device the episodes the
+            host caused (the loop itself was late) and those the device caused (the loop ran on
+            time), with the worst age of each [ms]; ``host_stalls`` counts the distinct host
+            stalls (one seen by every device counts once); ``limit_ms`` the stall limits.
         supervisor_events: Every clamp or rejection.
         watchdog_events: Every watchdog observation.
         safe_stop: Trigger and duration of the safe stop, if any.
@@ -70,6 +80,9 @@ class DryRunReport:
     deadline_misses: int
     skipped_ticks: int
     tracking: dict[str, dict]
+    wake_latency_s: dict[str, float] = field(default_factory=dict)
+    supervisor_counts: dict = field(default_factory=dict)
+    stalls: dict = field(default_factory=dict)
     supervisor_events: list[dict] = field(default_factory=list)
     watchdog_events: list[dict] = field(default_factory=list)
     safe_stop: dict | None = None
@@ -99,6 +112,22 @@ class DryRunReport:
             f"cycle period [ms]: p50 {cp['p50'] * 1e3:.3f}  p99 {cp['p99'] * 1e3:.3f}  max {cp['max'] * 1e3:.3f}",
             f"deadline misses: {self.deadline_misses} (skipped ticks {self.skipped_ticks})",
         ]
+        wl = self.wake_latency_s
+        if wl:
+            lines.append(
+                f"wake-up latency [ms]: p50 {wl['p50'] * 1e3:.3f}  p99 {wl['p99'] * 1e3:.3f}  max {wl['max'] * 1e3:.3f}"
+            )
+        sc = self.supervisor_counts
+        if sc:
+            lines.append(f"supervisor: {sc['clamp']} commands clamped, {sc['reject']} rejected")
+        st = self.stalls
+        if st:
+            lines.append(
+                f"stalls (readback late): {st['host_stalls']} host (the loop itself late, worst "
+                f"{st['worst_host_ms']:.1f} ms), {st['device_stalls']} device (loop on time, worst "
+                f"{st['worst_device_ms']:.1f} ms); stall limits [ms] "
+                + ", ".join(f"{d} {v:g}" for d, v in st["limit_ms"].items())
+            )
         tr = self.trajectory
         if tr.get("source"):
             lines.append(f"trajectory: {tr['source']}, standoff {tr.get('standoff_mm', 0):g} mm")
@@ -118,20 +147,59 @@ class DryRunReport:
             kinds[k] = kinds.get(k, 0) + 1
         for k, n in sorted(kinds.items()):
             lines.append(f"supervisor: {n} x {k}")
-        late: dict[str, list[int]] = {}
         for e in self.watchdog_events:
-            if e["kind"] == "late":
-                late.setdefault(e["device"], [])
-            elif e["kind"] == "recovered":
-                late.setdefault(e["device"], []).append(e["missed_cycles"])
-            else:
-                lines.append(f"watchdog: cycle {e['cycle']} {e['device']} {e['kind']}: {e['detail']}")
-        for dev, gaps in sorted(late.items()):
-            worst = max(gaps) if gaps else "open"
-            lines.append(f"watchdog: {dev} late readback {len(gaps)} times, worst {worst} cycles")
+            if e["kind"] not in ("late", "recovered"):
+                cause = f" ({e['cause']} stall)" if e["cause"] else ""
+                lines.append(f"watchdog: cycle {e['cycle']} {e['device']} {e['kind']}{cause}: {e['detail']}")
+        for dev, c in sorted(st.get("by_device", {}).items()):
+            lines.append(
+                f"watchdog: {dev} readback late {c['host'] + c['device']} times: {c['host']} host, "
+                f"{c['device']} device, worst {c['worst_ms']:.1f} ms"
+            )
         if self.safe_stop:
             lines.append(f"safe stop: {json.dumps(self.safe_stop)}")
         return "\n".join(lines)
+
+
+def _supervisor_counts(events) -> dict:
+    counts = {"clamp": 0, "reject": 0, "by_interface": {}}
+    for e in events:
+        counts[e.action] += 1
+        per = counts["by_interface"].setdefault(e.interface, {"clamp": 0, "reject": 0})
+        per[e.action] += 1
+    return counts
+
+
+def _stalls(watchdog) -> dict:
+    """Late-readback episodes by device and cause, from the watchdog's events."""
+    by_device = {d: {"host": 0, "device": 0, "worst_ms": 0.0} for d in watchdog.devices}
+    worst = {"host": 0.0, "device": 0.0}
+    host_cycles, device_stalls = set(), 0
+    first: dict[str, int] = {}
+    episodes = []  # (device, first cycle, worst age [s], cause)
+    for e in watchdog.events:
+        if e.kind == "late":
+            first[e.device] = e.cycle
+        elif e.kind == "recovered" and e.device in first:
+            episodes.append((e.device, first.pop(e.device), e.age_s, e.cause))
+    episodes += [(d, c, age, cause) for d, (age, cause, c) in watchdog.open_episodes().items()]
+    for device, cycle, age_s, cause in episodes:
+        d = by_device[device]
+        d[cause] += 1
+        d["worst_ms"] = max(d["worst_ms"], 1e3 * age_s)
+        worst[cause] = max(worst[cause], 1e3 * age_s)
+        if cause == "host":
+            host_cycles.add(cycle)
+        else:
+            device_stalls += 1
+    return {
+        "host_stalls": len(host_cycles),
+        "device_stalls": device_stalls,
+        "worst_host_ms": worst["host"],
+        "worst_device_ms": worst["device"],
+        "by_device": by_device,
+        "limit_ms": {d: 1e3 * v for d, v in watchdog.limit_s.items()},
+    }
 
 
 def _tracking(log: HilLog, arm) -> dict[str, dict]:
@@ -205,6 +273,9 @@ def build_report(
         deadline_misses=misses,
         skipped_ticks=skipped,
         tracking=_tracking(log, arm) if n > 1 else {},
+        wake_latency_s=_stats(log.cols["wake_s"][:n]),
+        supervisor_counts=_supervisor_counts(sup_events),
+        stalls=_stalls(watchdog),
         supervisor_events=[e._asdict() for e in sup_events],
         watchdog_events=[e._asdict() for e in watchdog.events],
         safe_stop=safe,

@@ -12,14 +12,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from cell.hardware.emulators.faults import control_request
+from cell.dry_run.emulators.faults import control_request
 from models.errors import HardwareError, unknown_name
 
 _REPO = Path(__file__).resolve().parents[3]
 _MODULES = {
-    "arm": ("cell.hardware.emulators.arm", ()),
-    "spindle": ("cell.hardware.emulators.modbus_device", ("--device", "spindle")),
-    "actuator": ("cell.hardware.emulators.modbus_device", ("--device", "actuator")),
+    "arm": ("cell.dry_run.emulators.arm", ()),
+    "spindle": ("cell.dry_run.emulators.modbus_device", ("--device", "spindle")),
+    "actuator": ("cell.dry_run.emulators.modbus_device", ("--device", "actuator")),
 }
 DEVICES = tuple(_MODULES)
 
@@ -96,6 +96,7 @@ def spawn_emulator(device: str, *args: str) -> EmulatorProcess:
         stderr=err,
         env=env,
         cwd=_REPO,
+        start_new_session=True,  # a terminal's Ctrl-C goes to the dry run, which stops the cell through them
     )
     return EmulatorProcess(device, proc, err)
 

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from cell.dry_run.cli import main as cli_main
+from cell.dry_run.emulators.mujoco_twin import MAX_CATCH_UP_S, MujocoJointTwin
+from cell.dry_run.episode_trajectory import STANDOFF_MM, episode_trajectory
+from cell.dry_run.controller_kinematics import ControllerKinematics
+from cell.dry_run.kinematics import HOME_Q
+from cell.dry_run.log import PHASES, read_log
 from cell.episode_config import load_episode_config
-from cell.hardware.cli import main as cli_main
-from cell.hardware.emulators.mujoco_twin import MAX_CATCH_UP_S, MujocoJointTwin
-from cell.hardware.episode_trajectory import STANDOFF_MM, episode_trajectory
-from cell.hardware.hil_log import PHASES, read_log
-from cell.hardware.kinematics import HOME_Q, ControllerKinematics
 from cell.hardware.limits import load_limits
 from cell.scene import SceneConfig, build_scene
 from models.errors import ConfigError
@@ -115,11 +116,9 @@ def test_mujoco_twin_tracks_joint_references_at_the_pace_of_its_commands():
 
 
 def test_planned_episode_zone_dry_runs_on_loopback_with_the_mujoco_twin(small_episode, tmp_path):
-    limits = tmp_path / "limits.toml"  # a shared, busy machine must not trip the 3-cycle stall limit
-    limits.write_text("format_version = 1\n[safe_stop]\nstall_cycles = 50\n")
-    out = tmp_path / "run"
+    out = tmp_path / "run"  # the shipped limits: a busy machine's stops stay under their 100 ms
     argv = ["dry-run", "--episode", str(small_episode), "--duration-s", "2.5", "--twin", "mujoco"]
-    rc = cli_main([*argv, "--limits", str(limits), "--out", str(out)])
+    rc = cli_main([*argv, "--out", str(out)])
     report = json.loads((out / "report.json").read_text())
     assert rc == 0, report["status"]
     zone = report["trajectory"]["zones"][0]

@@ -4,18 +4,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cell import names
+from cell.decision_bridge import DecisionBridge
+from cell.dry_run.controller_kinematics import ControllerKinematics
+from cell.dry_run.trajectory import StandoffTrajectory
+from cell.episode import Episode
 from cell.episode_config import EpisodeConfig, load_episode_config
-from cell.hardware.kinematics import ControllerKinematics
-from cell.hardware.limits import CELL, SafetyLimits
-from cell.hardware.trajectory import StandoffTrajectory
+from cell.episode_plan import cell_path_ik
+from cell.hardware.limits import CELL, HardwareLimits
+from controllers.ik import IKConfig
+from controllers.raster import ZonePath
+from controllers.timing import TimingConfig, time_path
 from models.errors import check_range
-
-if TYPE_CHECKING:
-    from controllers.raster import ZonePath
+from models.sandpaper import SandpaperState
+from policy.zone_dynamics import action_to_process
 
 STANDOFF_MM = 20.0
 """Default standoff of the tool from the surface along the normal [mm]."""
@@ -66,9 +71,6 @@ def min_standoff_mm(episode) -> float:
     Without contact a commanded force drives the carriage to its extended end stop, which
     puts the disc ``stroke_max - IKConfig.stroke_m`` closer to the surface than planned.
     """
-    from cell import names
-    from controllers.ik import IKConfig
-
     model = episode.scene.model
     stroke_max = float(model.jnt_range[model.joint(names.STROKE_JOINT).id][1])
     return 1e3 * (stroke_max - IKConfig().stroke_m) + STANDOFF_CLEARANCE_MM
@@ -90,10 +92,6 @@ def decision_setpoints(episode, zones: int, force_n=None, spindle_rpm=None, feed
         spindle_rpm: Fixed spindle speed Rs [rpm], or None.
         feed_mm_s: Fixed feed Ms [mm/s], or None.
     """
-    from cell.decision_bridge import DecisionBridge
-    from models.sandpaper import SandpaperState
-    from policy.zone_dynamics import action_to_process
-
     fixed = (force_n, spindle_rpm, feed_mm_s)
     flags = all(v is not None for v in fixed)
     plan, cfg = episode.plan, episode.cfg
@@ -122,7 +120,7 @@ def episode_trajectory(
     force_n: float | None = None,
     spindle_rpm: float | None = None,
     feed_mm_s: float | None = None,
-    limits: SafetyLimits | None = None,
+    limits: HardwareLimits | None = None,
 ) -> StandoffTrajectory:
     """Plan an episode and return its first zones' passes as a standoff trajectory.
 
@@ -149,12 +147,8 @@ def episode_trajectory(
     Returns:
         The trajectory; ``meta`` lists the zones and their set-points.
     """
-    from cell.episode import Episode
-    from cell.episode_plan import cell_path_ik
-    from controllers.timing import TimingConfig, time_path
-
     cfg = config if isinstance(config, EpisodeConfig) else load_episode_config(config)
-    limits = limits or SafetyLimits()
+    limits = limits or HardwareLimits()
     ep = Episode(cfg, progress=False)
     plan, scene, robot = ep.plan, ep.scene, ep.robot
     check_range("dry_run.zones", zones, 1, len(plan.zones))

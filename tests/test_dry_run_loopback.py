@@ -11,27 +11,25 @@ import time
 import numpy as np
 import pytest
 
-from cell.hardware.cli import main as cli_main
-from cell.hardware.dry_run import DryRunConfig, run_dry_run
-from cell.hardware.emulators.launch import EmulatorSet, spawn_emulator, wait_ready
-from cell.hardware.hil_log import PHASES, read_log
+from cell.dry_run.cli import main as cli_main
+from cell.dry_run.emulators.launch import EmulatorSet, spawn_emulator, wait_ready
+from cell.dry_run.log import PHASES, read_log
+from cell.dry_run.runner import DryRunConfig, run_dry_run
+from cell.dry_run.stack import Endpoints, default_trajectory, network_backend, supervised
+from cell.dry_run.trajectory import StandoffTrajectory
 from cell.hardware.limits import load_limits
-from cell.hardware.stack import Endpoints, default_trajectory, network_backend, supervised
-from cell.hardware.trajectory import StandoffTrajectory
 from models.errors import HardwareError
 
 PERIOD = 0.002
 DEVICES = ("arm", "spindle", "actuator")
-STALL_CYCLES = 50  # 100 ms
 # The emulators are real child processes; each test stops them (EmulatorSet is a context
-# manager). The machine running the tests may be shared and busy: a starved emulator can miss
-# a few 2 ms cycles, which would trip the shipped 3-cycle stall limit at random. So these
-# tests raise the limit to STALL_CYCLES and inject faults that exceed it by far; the exact
-# 3-cycle rule is tested in test_hil_units.py.
+# manager). The tests run under the shipped stall limits (100 ms per device), which a shared,
+# busy machine's stops of a few tens of milliseconds stay under; the injected faults exceed
+# them by far. The exact age rule is tested in test_hardware.py.
 
 
 def _limits():
-    return dataclasses.replace(load_limits(), stall_cycles=STALL_CYCLES, safe_stop_timeout_s=1.0)
+    return dataclasses.replace(load_limits(), safe_stop_timeout_s=1.0)
 
 
 @contextlib.contextmanager

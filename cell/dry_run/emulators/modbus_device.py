@@ -11,13 +11,13 @@ import time
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from cell.hardware.emulators.devices import (
+from cell.dry_run.emulators.devices import (
     FAULT_INJECTED,
     FAULT_REQUEST,
     ForceActuatorModel,
     SpindleModel,
 )
-from cell.hardware.emulators.faults import (
+from cell.dry_run.emulators.faults import (
     Faults,
     WireStats,
     announce_ready,
@@ -34,7 +34,7 @@ _ACTUAL = {"spindle": "speed_actual", "actuator": "force_actual"}
 class ModbusDeviceEmulator:
     """Device model + register map + faults behind one pymodbus ``SimDevice``.
 
-    Run ``python -m cell.hardware.emulators.modbus_device --device spindle --port 0``; it
+    Run ``python -m cell.dry_run.emulators.modbus_device --device spindle --port 0``; it
     prints one line ``READY {"device": ..., "port": ..., "control_port": ...}`` on stdout once
     it listens. It serves the register map of ``assets/hil/registers.toml``, applies every
     command block to the device model, and rejects (does not apply, sets status bit

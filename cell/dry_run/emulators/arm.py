@@ -9,10 +9,11 @@ import time
 
 import numpy as np
 
+from cell.dry_run.emulators.faults import Faults, announce_ready, check_bind_host, run_emulator, start_control_port
+from cell.dry_run.emulators.twin import JointTwin, make_twin
+from cell.dry_run.kinematics import HOME_Q
 from cell.hardware import joint_stream as gjs
-from cell.hardware.emulators.faults import Faults, announce_ready, check_bind_host, run_emulator, start_control_port
-from cell.hardware.emulators.twin import JointTwin, make_twin
-from cell.hardware.kinematics import HOME_Q
+from cell.hardware.registers import load_registers
 from models.errors import ConfigError, HardwareError
 
 JOINT_LIMIT_RAD = 2 * np.pi
@@ -21,10 +22,15 @@ JOINT_LIMIT_RAD = 2 * np.pi
 class ArmEmulator(asyncio.DatagramProtocol):
     """The GJS1 server side: command in, twin step, one state out.
 
-    Run ``python -m cell.hardware.emulators.arm --port 0``; it prints ``READY {"device":
+    Run ``python -m cell.dry_run.emulators.arm --port 0``; it prints ``READY {"device":
     "arm", "port": ..., "control_port": ...}`` once it listens. Each valid command advances
     the twin over the time since the previous one (under the previous references), applies
     the new references and answers with one state datagram (see ``cell.hardware.joint_stream``).
+
+    Its own communication timeout (``[arm] comm_timeout_s`` of the register file, at least two
+    of the controller's periods): when no valid command came for that long, the arm holds its
+    measured position from that instant on (references frozen, feed-forward zero) and sets
+    status bit2 until the next command; the control port's ``stats`` reports ``holding``.
 
     The twin is stepped one control period ahead right after each answer, under the
     references just applied, while the controller works on its next cycle; a command that
@@ -34,14 +40,16 @@ class ArmEmulator(asyncio.DatagramProtocol):
     arrival (the commands hold over the period they rule), without the step on the reply path.
     """
 
-    def __init__(self, twin: JointTwin, faults: Faults):
+    def __init__(self, twin: JointTwin, faults: Faults, comm_timeout_s: float = 0.02):
         """Build the emulator.
 
         Args:
             twin: The joint twin that moves.
             faults: The injected faults (shared with the control port).
+            comm_timeout_s: Without a valid command for this long the arm holds [s].
         """
-        self.twin, self.faults = twin, faults
+        self.twin, self.faults, self.comm_timeout_s = twin, faults, comm_timeout_s
+        self.period_s = 0.002
         self.transport: asyncio.DatagramTransport | None = None
         self.q_ref = np.array(twin.q, dtype=float)
         self.qd_ff = np.zeros(6)
@@ -63,10 +71,19 @@ class ArmEmulator(asyncio.DatagramProtocol):
     def connection_made(self, transport) -> None:
         self.transport = transport
 
+    def timeout_s(self) -> float:
+        """The communication timeout in force [s]: the file's, at least two controller periods."""
+        return max(self.comm_timeout_s, 2.0 * self.period_s)
+
     def stats(self) -> dict:
-        """Return the wire statistics for the control port."""
+        """Return the wire statistics and the arm's state now, for the control port."""
+        now = time.monotonic()
+        self._advance_to(now)
         seen = bool(np.all(np.isfinite(self.q_ref_min)))
         return {
+            "q": self.twin.q.tolist(),
+            "holding": now - self.t_last > self.timeout_s(),
+            "comm_timeout_s": self.timeout_s(),
             **self.counts,
             "q_ref_min": self.q_ref_min.tolist() if seen else None,
             "q_ref_max": self.q_ref_max.tolist() if seen else None,
@@ -91,14 +108,11 @@ class ArmEmulator(asyncio.DatagramProtocol):
             return
         self.last_seq = cmd.seq
         self.counts["commands"] += 1
-        timeout = max(10 * cmd.period_us * 1e-6, 0.02)
-        dt = now - self.t_last
+        period = self.period_s = max(cmd.period_us * 1e-6, 1e-5)
+        timed_out = now - self.t_last > self.timeout_s()
+        if now - self.t_twin > 0.5 * period:  # late (or first) command: bring the twin up to now first
+            self._advance_to(now)
         self.t_last = now
-        timed_out = dt > timeout
-        period = cmd.period_us * 1e-6
-        behind = now - self.t_twin
-        if behind > 0.5 * period:  # late (or first) command: bring the twin up to now first
-            self._step(timed_out or not self.enabled or self.faults.fault, behind)
         q_ref = np.asarray(cmd.q_ref)
         qd_ff = np.asarray(cmd.qd_ff)
         self.enabled = bool(cmd.flags & gjs.FLAG_ENABLE)
@@ -130,6 +144,18 @@ class ArmEmulator(asyncio.DatagramProtocol):
         self._send(reply, addr)
         self._step(not self.enabled or self.faults.fault, period)  # ahead, off the reply path
 
+    def _advance_to(self, now: float) -> None:
+        """Simulate the twin up to ``now``: under the references until the timeout, holding after."""
+        if now <= self.t_twin:
+            return
+        hold = not self.enabled or self.faults.fault
+        t_hold = self.t_last + self.timeout_s()
+        if self.t_twin < t_hold:
+            run = min(now, t_hold) - self.t_twin
+            self._step(hold, run)
+        if now > self.t_twin:
+            self._step(True, now - self.t_twin)
+
     def _step(self, hold: bool, dt: float) -> None:
         """Advance the twin ``dt`` [s] under the current references, or holding where it is."""
         self.twin.step(self.twin.q.copy() if hold else self.q_ref, np.zeros(6) if hold else self.qd_ff, dt)
@@ -160,7 +186,7 @@ async def serve(args: argparse.Namespace) -> None:
     faults = Faults()
     faults.update({"delay_s": args.delay_s, "drop_prob": args.drop_prob})  # validated
     twin = make_twin(args.twin, _parse_q0(args.q0))
-    emu = ArmEmulator(twin, faults)
+    emu = ArmEmulator(twin, faults, load_registers(args.registers).arm.comm_timeout_s)
     loop = asyncio.get_running_loop()
     transport, _ = await loop.create_datagram_endpoint(lambda: emu, local_addr=(host, args.port))
     port = transport.get_extra_info("sockname")[1]
@@ -180,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--q0", default=",".join(str(v) for v in HOME_Q), help="start pose [rad]")
     ap.add_argument("--delay-s", type=float, default=0.0, help="reply delay [s]")
     ap.add_argument("--drop-prob", type=float, default=0.0, help="reply drop probability")
+    ap.add_argument("--registers", default=None, help="register file TOML (its [arm] comm_timeout_s)")
     args = ap.parse_args(argv)
     return run_emulator(serve, args)
 

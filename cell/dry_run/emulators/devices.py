@@ -10,7 +10,10 @@ FAULT_NONE, FAULT_INJECTED, FAULT_REQUEST, FAULT_COMM = 0, 1, 2, 3
 class _CommandedDevice:
     """What both devices share: set-point, enable, fault code and the command timeout.
 
-    Subclasses define ``advance(now_s)``, which moves their state to ``now_s``.
+    Without a command block for ``comm_timeout_s`` the device goes to its safe state on its
+    own (its target becomes zero), from that instant exactly: ``advance`` integrates up to it
+    under the set-point and from it under zero. Subclasses define ``_integrate(dt, target)``,
+    which moves their state over ``dt`` [s] towards ``target``.
     """
 
     def __init__(self, comm_timeout_s: float, now_s: float):
@@ -21,12 +24,28 @@ class _CommandedDevice:
         self.t = now_s
         self.last_cmd_t = now_s
 
+    def timed_out(self, now_s: float | None = None) -> bool:
+        """True when no command came for longer than the timeout (at ``now_s``, or the model's time)."""
+        return (self.t if now_s is None else now_s) - self.last_cmd_t > self.comm_timeout
+
+    def _target(self, timed_out: bool) -> float:
+        return self.setpoint if (self.enabled and not timed_out and not self.fault_code) else 0.0
+
     def target(self) -> float:
         """Return the set-point the device regulates to (0 when disabled, faulted or timed out)."""
-        live = self.t - self.last_cmd_t <= self.comm_timeout
-        return self.setpoint if (self.enabled and live and not self.fault_code) else 0.0
+        return self._target(self.timed_out())
 
     def advance(self, now_s: float) -> None:
+        """Advance the state to ``now_s`` [s], going to the safe state at the timeout instant."""
+        t_out = self.last_cmd_t + self.comm_timeout
+        if self.t < t_out < now_s:
+            self._integrate(t_out - self.t, self._target(False))
+            self.t = t_out
+        if now_s > self.t:
+            self._integrate(now_s - self.t, self._target(now_s > t_out))
+            self.t = now_s
+
+    def _integrate(self, dt: float, target: float) -> None:
         raise NotImplementedError
 
     def command(self, enable: bool, setpoint: float, now_s: float) -> None:
@@ -58,11 +77,8 @@ class SpindleModel(_CommandedDevice):
         self.accel, self.decel = accel_rpm_s, decel_rpm_s
         self.speed = 0.0
 
-    def advance(self, now_s: float) -> None:
-        """Advance the ramp to ``now_s`` [s]."""
-        dt = max(0.0, now_s - self.t)
-        self.t = now_s
-        err = self.target() - self.speed
+    def _integrate(self, dt: float, target: float) -> None:
+        err = target - self.speed
         step = min(err, self.accel * dt) if err > 0 else max(err, -self.decel * dt)
         self.speed += step
 
@@ -95,11 +111,7 @@ class ForceActuatorModel(_CommandedDevice):
         self.force = 0.0
         self.position = 0.0
 
-    def advance(self, now_s: float) -> None:
-        """Advance the force lag and the piston to ``now_s`` [s]."""
-        dt = max(0.0, now_s - self.t)
-        self.t = now_s
-        f_set = self.target()
+    def _integrate(self, dt: float, f_set: float) -> None:
         self.force = f_set + (self.force - f_set) * math.exp(-dt / self.tau)
         goal = self.stroke if f_set > 0.0 else 0.0
         move = self.speed * dt

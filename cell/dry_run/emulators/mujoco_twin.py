@@ -6,6 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from cell.plant import CellPlant
+from cell.scene import SceneConfig, build_scene
+from controllers.joint_control import JointController
+from controllers.robot_model import controller_model
 from models.errors import ConfigError
 
 MAX_CATCH_UP_S = 0.1
@@ -21,7 +25,8 @@ class MujocoJointTwin:
     Each plant step (``plant.dt``, 2 ms) runs the cell's joint loop
     ``controllers.joint_control.JointController`` (PID plus Pinocchio gravity compensation)
     against the plant through the same hardware boundary as ``cell.loop.CellLoop``
-    (``cell.hardware.plant_backend.PlantBackend``: read, ``control(q_ref, qd_ff)``, write),
+    (``cell.hardware.plant_backend.PlantBackend``: ``read_slots``, ``control(q_ref, qd_ff)``,
+    ``write_slots``),
     so the twin's arm is driven by the episode's own controller code. The force actuator
     and spindle get no command (zero force and torque: GJS1 carries joint references only; the
     Modbus emulators model those devices), so the carriage rests on an end stop.
@@ -42,12 +47,6 @@ class MujocoJointTwin:
             scene: A ``cell.scene.CellScene``; a cell with a small cabin mesh when None.
             robot: The controller's ``RobotModel``; built from the MJCF when None.
         """
-        from cell.hardware.plant_backend import PlantBackend
-        from cell.loop import controller_model
-        from cell.plant import CellPlant
-        from cell.scene import SceneConfig, build_scene
-        from controllers.joint_control import JointController
-
         q = np.array(q0, dtype=float)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
             raise ConfigError(f"twin q0 must be 6 finite angles [rad]; got {q.tolist()}")
@@ -56,9 +55,10 @@ class MujocoJointTwin:
         self.robot = robot or controller_model()
         self.plant = CellPlant(scene)
         self.plant.reset(q)
-        self.hardware = PlantBackend(self.plant)
+        self.hardware = self.plant.backend()
         self.joint = JointController(self.robot, dt=self.plant.dt)
-        self.joint.assign(self.hardware.state.view, self.hardware.command.view)
+        state, command = self.hardware.slot_tables()
+        self.joint.assign(state.view, command.view)
         self._clock_s = 0.0
         self.plant_steps = 0
 

@@ -70,7 +70,7 @@ def make_twin(spec: str, q0) -> JointTwin:
     if spec == "first-order":
         return FirstOrderJointTwin(q0)
     if spec == "mujoco":
-        spec = "cell.hardware.emulators.mujoco_twin:mujoco_twin"
+        spec = "cell.dry_run.emulators.mujoco_twin:mujoco_twin"
     mod_name, _, attr = spec.partition(":")
     if not attr:
         raise ConfigError(f"twin {spec!r} must be 'first-order', 'mujoco' or 'package.module:factory'")

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from cell.hardware.emulators.faults import control_request
+from cell.dry_run.emulators.faults import control_request
 from models.errors import HardwareError
 
 

@@ -1,4 +1,4 @@
-"""Unit tests of the HIL layer without processes: maps, protocol, supervisor, watchdog, log."""
+"""The hardware boundary without processes: register maps, GJS1, supervisor, watchdog, limits, backends."""
 
 from __future__ import annotations
 
@@ -8,20 +8,21 @@ import math
 import numpy as np
 import pytest
 
+from cell.dry_run.emulators.twin import make_twin
+from cell.dry_run.kinematics import HOME_Q, DHArm, jacobian, pose_error, retract_target
+from cell.dry_run.log import HilLog, read_log
+from cell.dry_run.runner import DryRunConfig, run_dry_run
+from cell.dry_run.stack import default_trajectory, supervised
+from cell.dry_run.trajectory import raster_trajectory
+from cell.dry_run.twin_backend import TwinBackend
 from cell.hardware import joint_stream as gjs
-from cell.hardware.dry_run import DryRunConfig, run_dry_run
-from cell.hardware.emulators.twin import make_twin
-from cell.hardware.hil_log import HilLog, read_log
-from cell.hardware.interface import CompositeBackend, HardwareBackend, InterfaceSpec
-from cell.hardware.kinematics import HOME_Q, DHArm, jacobian, pose_error, retract_target
-from cell.hardware.limits import SafetyLimits, load_limits
+from cell.hardware.interface import CompositeBackend, HardwareBackend
+from cell.hardware.specs import InterfaceSpec
+from cell.hardware.limits import HardwareLimits, load_limits
 from cell.hardware.registers import load_device_map
-from cell.hardware.stack import default_trajectory, supervised
 from cell.hardware.supervisor import SafetySupervisor
-from cell.hardware.trajectory import raster_trajectory
-from cell.hardware.twin_backend import TwinBackend
 from cell.hardware.watchdog import SafeStop, Watchdog
-from controllers.safety import SafetyLimits as CellLimits
+from controllers.safety import SetpointLimits
 from models.errors import ConfigError, HardwareError, SafetyLimitError
 
 ARM = DHArm()
@@ -61,10 +62,13 @@ def test_register_map_with_a_gap_is_refused_naming_the_register(tmp_path):
     text = load_device_map.__globals__["DEFAULT_REGISTERS"].read_text()
     bad = tmp_path / "registers.toml"
     bad.write_text(text.replace('name = "speed_setpoint"\naddress = 1', 'name = "speed_setpoint"\naddress = 5'))
-    with pytest.raises(ConfigError, match=r"spindle.command\[1\].address = 5; the block must be contiguous"):
+    with pytest.raises(ConfigError, match=rf"^{bad}: spindle: command\[1\].address = 5; the block must be contiguous"):
         load_device_map("spindle", bad)
-    with pytest.raises(ConfigError, match="unknown device 'chiller'; known: actuator, spindle"):
+    with pytest.raises(ConfigError, match="unknown Modbus device 'chiller'; known: actuator, spindle"):
         load_device_map("chiller")
+    bad.write_text(text.replace("comm_timeout_s = 0.2", "comm_timout_s = 0.2", 1))
+    with pytest.raises(ConfigError, match=r"unknown key spindle.model.comm_timout_s; did you mean 'comm_timeout_s'\?"):
+        load_device_map("actuator", bad)  # the whole file is checked, whichever device is asked for
 
 
 def test_gjs1_datagrams_round_trip_and_malformed_ones_are_refused():
@@ -129,19 +133,41 @@ def test_composite_backend_refuses_two_backends_claiming_one_interface():
         CompositeBackend([Dummy("a"), Dummy("b")])
 
 
-def test_watchdog_trips_on_the_fourth_missed_cycle_and_logs_late_and_recovered():
-    wd = Watchdog(("spindle",), stall_cycles=3)
-    ok = {"spindle/fresh": 1.0, "spindle/connected": 1.0, "spindle/fault": 0.0}
-    stale = ok | {"spindle/fresh": 0.0}
-    assert wd.update(ok, 0, 0.0) is None
-    assert wd.update(stale, 1, 0.0) is None
-    assert wd.update(ok, 2, 0.0) is None
-    assert [(e.kind, e.missed_cycles) for e in wd.events] == [("late", 1), ("recovered", 1)]
-    trips = [wd.update(stale, k, 0.0) for k in range(3, 8)]
-    assert [t is not None for t in trips] == [False, False, False, True, False]
-    assert trips[3].kind == "stall" and trips[3].missed_cycles == 4
-    wd2 = Watchdog(("arm",))
-    assert wd2.update({"arm/fresh": 1.0, "arm/connected": 1.0, "arm/fault": 1.0}, 0, 0.0).kind == "fault"
+def _readback(t_sent: float, fresh: bool = True, device: str = "spindle") -> dict[str, float]:
+    return {f"{device}/fresh": float(fresh), f"{device}/answered_at": t_sent, f"{device}/connected": 1.0}
+
+
+def test_watchdog_trips_when_the_readback_gets_older_than_the_limit_and_names_a_device_stall():
+    period = 0.002
+    wd = Watchdog(("spindle",), {"spindle": 0.010}, 1.5 * period)
+    assert wd.update(_readback(0.0), 1, period) is None  # answers the command sent at t = 0
+    assert wd.update(_readback(period, fresh=False), 2, 2 * period) is None  # 4 ms old: late
+    assert wd.update(_readback(2 * period), 3, 3 * period) is None
+    assert [(e.kind, e.cause, e.age_s) for e in wd.events] == [
+        ("late", "device", pytest.approx(0.004)),
+        ("recovered", "device", pytest.approx(0.004)),
+    ]
+    trips = [wd.update(_readback(0.0, fresh=False), k, k * period) for k in range(4, 12)]
+    # the last fresh readback answers the command of t = 4 ms: over 10 ms from t = 16 ms on (cycle 8)
+    assert [t is not None for t in trips] == [False, False, False, False, True, False, False, False]
+    assert trips[4].kind == "stall" and trips[4].cause == "device" and trips[4].age_s == pytest.approx(0.012)
+    assert wd.trip is trips[4]
+    wd2 = Watchdog(("arm",), {"arm": 0.1}, 0.003)
+    fault = _readback(0.0, device="arm") | {"arm/fault": 1.0}
+    assert wd2.update(fault, 0, 0.002).kind == "fault"
+
+
+def test_a_late_loop_is_a_host_stall_even_when_the_readback_it_then_finds_is_fresh():
+    period = 0.002
+    wd = Watchdog(("arm", "spindle"), {"arm": 0.010, "spindle": 0.010}, 1.5 * period)
+    for k in range(1, 5):
+        assert wd.update(_readback((k - 1) * period) | _readback((k - 1) * period, device="arm"), k, k * period) is None
+    # the loop is stopped for 20 ms after cycle 4; cycle 5 finds the answers to cycle 4's commands
+    t5 = 4 * period + 0.020
+    trip = wd.update(_readback(4 * period) | _readback(4 * period, device="arm"), 5, t5, lateness_s=0.020 - period)
+    assert trip is not None and (trip.kind, trip.cause, trip.device) == ("stall", "host", "arm")
+    assert [e.cause for e in wd.events if e.kind == "stall"] == ["host", "host"]
+    assert "18.0 ms of it the loop itself was late" in trip.detail
 
 
 def test_safe_stop_zeroes_force_ramps_the_spindle_down_and_retracts_along_the_normal():
@@ -174,28 +200,70 @@ def test_raster_keeps_the_tool_height_and_joint_speeds_below_the_limits():
     z = [ARM.tool_position(q)[2] for q in traj.q[::50]]
     assert np.ptp(z) < 1e-5  # 2 mm IK knots, linear in joint space between them
     speed = np.abs(np.diff(traj.q, axis=0)).max(axis=0) / traj.dt_s
-    assert np.all(speed < np.asarray(SafetyLimits().qd_max_rad_s))
+    assert np.all(speed < np.asarray(HardwareLimits().qd_max_rad_s))
     assert traj.force_n[0] == 0.0 and traj.force_n[-1] == 40.0
 
 
-def test_limits_out_of_range_are_refused_naming_the_field(tmp_path):
+def test_limits_out_of_range_are_refused_naming_the_file_the_field_and_the_range(tmp_path):
     bad = tmp_path / "limits.toml"
     bad.write_text("format_version = 1\n[force]\nmin_n = 15.0\nmax_n = 5.0\n")
-    with pytest.raises(ConfigError, match=r"force.max_n = 5.0 N is out of range; allowed \[15, 65\] N"):
+    with pytest.raises(ConfigError, match=rf"^{bad}: force.max_n = 5.0 N is out of range; allowed \[15, 65\] N$"):
+        load_limits(bad)
+    bad.write_text("format_version = 1\n[force]\nmin_n = 40.0\nmax_n = 30.0\n")
+    with pytest.raises(ConfigError, match=rf"^{bad}: force.max_n = 30.0 N is out of range; allowed \[40, 65\] N$"):
+        load_limits(bad)
+    bad.write_text('format_version = 1\n[watchdog]\nstall_limit_ms = { arm = "fast" }\n')
+    with pytest.raises(
+        ConfigError, match=rf"^{bad}: watchdog.stall_limit_ms.arm = 'fast' must be a number in \[1, 10000\] ms$"
+    ):
+        load_limits(bad)
+    bad.write_text("format_version = 1\n[watchdog]\nstall_limit_ms = { arm = 0.5 }\n")
+    with pytest.raises(ConfigError, match=r"stall_limit_ms.arm = 0.5 ms is out of range; allowed \[1, 10000\] ms$"):
         load_limits(bad)
 
 
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[force]\nmax_force = 50.0\n", "unknown key force.max_force; did you mean 'max_n'? known: max_n, min_n"),
+        ("[watchdg]\n", "unknown table watchdg; did you mean 'watchdog'? known: "),
+        ("[safe_stop]\nstall_cycles = 3\n", "unknown key safe_stop.stall_cycles; did you mean "),
+        ("[spindle]\nmax_rpm = true\n", "spindle.max_rpm = True must be a number in [100, 600] rpm"),
+        (
+            "[joints]\nvelocity_max_rad_s = [1.0, 1.0]\n",
+            "joints.velocity_max_rad_s = [1.0, 1.0] must be a list of 6 values",
+        ),
+        ("[workspace]\nmin_m = [0.0, 0.0, nan]\n", "workspace.min_m.2 = nan must be a finite number"),
+    ],
+)
+def test_limits_file_is_strict_about_tables_keys_types_and_shapes(tmp_path, text, message):
+    bad = tmp_path / "limits.toml"
+    bad.write_text("format_version = 1\n" + text)
+    with pytest.raises(ConfigError) as err:
+        load_limits(bad)
+    assert str(err.value).startswith(f"{bad}: ") and message in str(err.value), str(err.value)
+
+
+def test_unreadable_hardware_files_name_the_file_and_what_is_wrong(tmp_path):
+    with pytest.raises(ConfigError, match=rf"^{tmp_path}: is a folder; expected a TOML file of safety limits$"):
+        load_limits(tmp_path)
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(ConfigError, match=rf"^{binary}: not UTF-8 text \(byte 0\)"):
+        load_limits(binary)
+    binary.write_text("format_version = 2\n")
+    with pytest.raises(ConfigError, match=rf"^{binary}: format_version = 2 must be 1$"):
+        load_limits(binary)
+
+
 def test_hardware_limits_derive_from_the_cells_and_may_only_narrow_them(tmp_path):
-    cell, hw = CellLimits(), load_limits()
+    cell, hw = SetpointLimits(), load_limits()
     assert (hw.force_min_n, hw.force_max_n) == cell.force_n and hw.spindle_max_rpm == cell.spindle_rpm[1]
     assert hw.reach_m == cell.reach_m and hw.shoulder_m == cell.shoulder_m
-    assert SafetyLimits().workspace_min_m == (cell.workspace_x_m[0], cell.workspace_y_m[0], cell.workspace_z_m[0])
+    assert HardwareLimits().workspace_min_m == (cell.workspace_x_m[0], cell.workspace_y_m[0], cell.workspace_z_m[0])
     wide = tmp_path / "wide.toml"
     wide.write_text("format_version = 1\n[spindle]\nmax_rpm = 900.0\n")
     with pytest.raises(ConfigError, match=r"spindle.max_rpm = 900.0 rpm is out of range; allowed \[100, 600\] rpm"):
-        load_limits(wide)
-    wide.write_text("format_version = 1\n[force]\nmax_force = 50.0\n")
-    with pytest.raises(ConfigError, match=r"unknown key force.max_force; known: max_n, min_n"):
         load_limits(wide)
 
 
@@ -210,11 +278,11 @@ def test_hil_log_is_written_atomically_and_reads_back(tmp_path):
     specs = (InterfaceSpec("spindle/speed", "rpm"),)
     log = HilLog(specs, specs, capacity=2)
     for k in range(5):
-        log.append(0.002 * k, 10 + 0.002 * k, 2, {"spindle/speed": k}, {"spindle/speed": k}, {"spindle/speed": k})
+        log.append(0.002 * k, 10 + 0.002 * k, 1e-4, 2, {"spindle/speed": k}, {"spindle/speed": k}, {"spindle/speed": k})
     path = log.save(tmp_path / "run" / "log.h5", {"watchdog": [{"kind": "late"}]}, {"rate_hz": 500.0})
     assert sorted(p.name for p in path.parent.iterdir()) == ["log.h5"]
     back = read_log(path)
-    assert back["cycles"]["index"].tolist() == [0, 1, 2, 3, 4]
+    assert back["cycles"]["index"].tolist() == [0, 1, 2, 3, 4] and back["cycles"]["wake_s"].tolist() == [1e-4] * 5
     assert back["state"][:, 0].tolist() == [0, 1, 2, 3, 4]
     assert back["events"]["watchdog"] == [{"kind": "late"}]
 
@@ -227,14 +295,17 @@ def test_dry_run_against_the_in_process_twin_completes_and_logs_every_cycle(tmp_
     assert report.status == "completed", report.summary()
     assert report.tracking["tool_position_m"]["rms"] < 1e-3
     assert report.tracking["spindle/speed_rpm"]["samples"] > 0
-    assert report.watchdog_events == [] and report.supervisor_events == []
+    assert report.supervisor_events == [] and report.safe_stop is None
+    # the twin always answers: a late readback can only be the loop's own (a busy machine)
+    assert {e["cause"] for e in report.watchdog_events} <= {"host"}
+    assert report.stalls["device_stalls"] == 0
     log = read_log(tmp_path / "twin.h5")
     assert log["cycles"]["index"].tolist() == list(range(report.cycles))
     assert log["attrs"]["format"] == "grindcell-hil-log"
 
 
 def test_the_arm_twin_is_pluggable_by_module_and_factory_name():
-    twin = make_twin("cell.hardware.emulators.twin:FirstOrderJointTwin", HOME_Q)
+    twin = make_twin("cell.dry_run.emulators.twin:FirstOrderJointTwin", HOME_Q)
     twin.step(np.array(HOME_Q) + 0.01, np.zeros(6), 0.1)
     assert twin.q == pytest.approx(np.array(HOME_Q) + 0.01, abs=1e-5)
     with pytest.raises(ConfigError, match=r"twin 'plant' must be 'first-order', 'mujoco' or 'package\.module:factory'"):

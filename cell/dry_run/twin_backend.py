@@ -7,18 +7,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from cell.hardware.emulators.devices import ForceActuatorModel, SpindleModel
-from cell.hardware.emulators.twin import FirstOrderJointTwin, JointTwin
-from cell.hardware.interface import (
-    HardwareBackend,
-    InterfaceSpec,
-    arm_command_specs,
-    arm_state_specs,
-    health_specs,
-    joint_names,
-)
-from cell.hardware.kinematics import HOME_Q
+from cell.dry_run.emulators.devices import ForceActuatorModel, SpindleModel
+from cell.dry_run.emulators.twin import FirstOrderJointTwin, JointTwin
+from cell.dry_run.kinematics import HOME_Q
+from cell.hardware.interface import HardwareBackend
 from cell.hardware.registers import load_device_map
+from cell.hardware.specs import InterfaceSpec, arm_command_specs, arm_state_specs, health_specs, joint_names
 
 _Q = [f"arm/{j}/position" for j in joint_names()]
 _QD = [f"arm/{j}/velocity" for j in joint_names()]
@@ -52,6 +46,8 @@ class TwinBackend(HardwareBackend):
         self.qd_ff = np.zeros(6)
         self.enabled = False
         self.t = now
+        self.written_at = float("nan")
+        """When the last command was applied [s]: every readback answers it."""
 
     def state_interfaces(self) -> tuple[InterfaceSpec, ...]:
         return (
@@ -90,10 +86,11 @@ class TwinBackend(HardwareBackend):
             state[f"{c}/fault"] = 0.0
             state[f"{c}/fresh"] = 1.0
             state[f"{c}/connected"] = 1.0
+            state[f"{c}/answered_at"] = self.written_at
 
     def write(self, command: Mapping[str, float], now_s: float) -> None:
         dt = max(0.0, now_s - self.t)
-        self.t = now_s
+        self.t = self.written_at = now_s
         hold = not self.enabled
         self.twin.step(self.twin.q.copy() if hold else self.q_ref, np.zeros(6) if hold else self.qd_ff, dt)
         self.enabled = command["arm/enable"] >= 0.5

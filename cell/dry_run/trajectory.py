@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.hardware.kinematics import ToolKinematics, make_kinematics, solve_ik
+from cell.dry_run.controller_kinematics import make_kinematics
+from cell.dry_run.kinematics import ToolKinematics, solve_ik
 from models.errors import ConfigError, check_range
 
 

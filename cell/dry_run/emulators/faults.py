@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import ipaddress
 import json
+import os
 import socket
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -131,7 +133,7 @@ async def start_control_port(faults: Faults, stats: Callable[[], dict], port: in
     Requests: ``{"op": "faults", "delay_s": 0.01, "drop_prob": 1.0, "fault": true,
     "stall": false}`` (any subset; sets and returns the faults), ``{"op": "stats"}``
     (returns the emulator's wire statistics: every set-point it received, min and max).
-    From a shell: ``python -m cell.hardware.emulators.inject CONTROL_PORT --drop-prob 1``.
+    From a shell: ``python -m cell.dry_run.emulators.inject CONTROL_PORT --drop-prob 1``.
     """
     loop = asyncio.get_running_loop()
     transport, _ = await loop.create_datagram_endpoint(
@@ -168,24 +170,42 @@ def announce_ready(info: dict) -> None:
     the garbage collector's later passes, so that a full pass, which would otherwise walk that
     whole heap and hold a reply back for milliseconds, stays short while serving.
     """
-    import gc
-    import json
-
     gc.collect()
     gc.freeze()
     print("READY " + json.dumps(info), flush=True)
 
 
+async def _exit_with_parent(serving, poll_s: float = 0.5) -> None:
+    """Stop serving once the process that started this one is gone (it was re-parented)."""
+    parent = os.getppid()
+    while os.getppid() == parent:
+        await asyncio.sleep(poll_s)
+    serving.cancel()
+
+
+async def _serve_until_orphaned(serve, args) -> None:
+    serving = asyncio.ensure_future(serve(args))
+    watch = asyncio.ensure_future(_exit_with_parent(serving))
+    try:
+        await serving
+    except asyncio.CancelledError:
+        pass
+    finally:
+        watch.cancel()
+
+
 def run_emulator(serve, args) -> int:
     """Run an emulator's ``serve(args)`` coroutine; report a start-up failure on one line.
+
+    The launcher starts emulators in a session of their own (a Ctrl-C in the terminal reaches
+    the dry run, which stops the cell through them, not the emulators themselves), so an
+    emulator ends itself when its parent is gone, e.g. after a ``kill -9`` of the dry run.
 
     Returns:
         The process exit code: 0 on a clean stop (Ctrl-C included), 2 on a failure.
     """
-    import asyncio
-
     try:
-        asyncio.run(serve(args))
+        asyncio.run(_serve_until_orphaned(serve, args))
     except KeyboardInterrupt:
         return 0
     except Exception as exc:  # report any start-up failure on one line for the launcher

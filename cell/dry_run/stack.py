@@ -1,4 +1,4 @@
-"""Assembly of the HIL stack: network backends, supervised boundary, emulator-backed dry run."""
+"""Assembly of the dry-run stack: network backends, supervised boundary, emulator-backed dry run."""
 
 from __future__ import annotations
 
@@ -7,17 +7,18 @@ from pathlib import Path
 
 import numpy as np
 
+from cell.dry_run.controller_kinematics import make_kinematics
+from cell.dry_run.emulators.launch import EmulatorSet
+from cell.dry_run.kinematics import HOME_Q, ToolKinematics
+from cell.dry_run.report import DryRunReport
+from cell.dry_run.runner import DryRunConfig, run_dry_run
+from cell.dry_run.trajectory import StandoffTrajectory, raster_trajectory
 from cell.hardware.arm_backend import JointStreamBackend
-from cell.hardware.dry_run import DryRunConfig, run_dry_run
-from cell.hardware.dry_run_report import DryRunReport
-from cell.hardware.emulators.launch import EmulatorSet
 from cell.hardware.interface import CompositeBackend, HardwareInterface
-from cell.hardware.kinematics import HOME_Q, ToolKinematics, make_kinematics
-from cell.hardware.limits import SafetyLimits
+from cell.hardware.limits import HardwareLimits
 from cell.hardware.modbus_backend import ModbusDeviceBackend
-from cell.hardware.registers import load_device_map
+from cell.hardware.registers import comm_timeouts_s, load_device_map
 from cell.hardware.supervisor import SafetySupervisor
-from cell.hardware.trajectory import StandoffTrajectory, raster_trajectory
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,23 @@ def network_backend(
     )
 
 
-def supervised(backend, limits: SafetyLimits, period_s: float, arm: ToolKinematics | None = None) -> HardwareInterface:
+def check_stall_limits(limits: HardwareLimits, period_s: float, registers: str | Path | None = None) -> None:
+    """Refuse stall limits under two periods or not below the Modbus drives' own comm timeouts.
+
+    Args:
+        limits: The hardware limits.
+        period_s: Control period [s].
+        registers: Register file whose ``comm_timeout_s`` the limits are checked against; the
+            shipped one when None.
+    """
+    own = comm_timeouts_s(registers)
+    own.pop("arm")  # the arm's own timeout holds it still: its safe state, whichever fires first
+    limits.check_against(period_s, own)
+
+
+def supervised(
+    backend, limits: HardwareLimits, period_s: float, arm: ToolKinematics | None = None
+) -> HardwareInterface:
     """Wrap ``backend`` in the boundary with a safety supervisor on ``arm`` (the controller's model)."""
     arm = arm or make_kinematics()
     return HardwareInterface(backend, SafetySupervisor(limits, arm.tool_position, period_s))
@@ -83,7 +100,7 @@ def default_trajectory(
 def dry_run_on_emulators(
     log_path: str | Path,
     traj: StandoffTrajectory,
-    limits: SafetyLimits,
+    limits: HardwareLimits,
     config: DryRunConfig | None = None,
     registers: str | Path | None = None,
     extra: dict[str, tuple[str, ...]] | None = None,
@@ -113,9 +130,13 @@ def dry_run_on_emulators(
     """
     config = config or DryRunConfig()
     period = 1.0 / config.rate_hz
+    check_stall_limits(limits, period, registers)
     extra = dict(extra or {})
     if "--q0" not in extra.get("arm", ()):  # the emulated arm starts where the trajectory does
         extra["arm"] = (*extra.get("arm", ()), "--q0", ",".join(repr(float(v)) for v in traj.q[0]))
+    if registers is not None:  # the emulators serve the register file the backends read
+        for d in ("arm", "spindle", "actuator"):
+            extra[d] = (*extra.get(d, ()), "--registers", str(registers))
     with EmulatorSet(extra, emulator_rt_priority) as emus:
         if on_start is not None:
             on_start(emus)
