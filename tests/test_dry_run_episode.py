@@ -10,9 +10,9 @@ import pytest
 from scipy.spatial import cKDTree
 
 from cell.dry_run.cli import main as cli_main
+from cell.dry_run.controller_kinematics import ControllerKinematics
 from cell.dry_run.emulators.mujoco_twin import MAX_CATCH_UP_S, MujocoJointTwin
 from cell.dry_run.episode_trajectory import STANDOFF_MM, episode_trajectory
-from cell.dry_run.controller_kinematics import ControllerKinematics
 from cell.dry_run.kinematics import HOME_Q
 from cell.dry_run.log import PHASES, read_log
 from cell.episode_config import load_episode_config

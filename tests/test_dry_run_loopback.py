@@ -119,8 +119,8 @@ def test_injected_faults_raise_watchdog_events_and_stop_the_cell(tmp_path, devic
         t_fault = {}
 
         def inject():
+            t_fault["t"] = time.monotonic()  # the fault may act before the control port's reply returns
             emus[device].faults(**fault)
-            t_fault["t"] = time.monotonic()
 
         timer = _at(0.7, inject)
         report = run_dry_run(hw, traj, limits, tmp_path / "log.h5")
@@ -130,7 +130,12 @@ def test_injected_faults_raise_watchdog_events_and_stop_the_cell(tmp_path, devic
     if kind == "stall":
         assert "late" in [e["kind"] for e in events]
     assert report.status == "safe_stop"
-    assert report.safe_stop["trigger"]["device"] == device
+    trip = report.safe_stop["trigger"]
+    assert trip["device"] == device
+    if kind == "stall":  # the loop ran on time: a device stall, caught within the limit (+ a busy machine's slack)
+        assert trip["cause"] == "device"
+        assert trip["t_s"] - t_fault["t"] < limits.stall_limit_s(device) + 0.05
+        assert report.stalls["device_stalls"] >= 1
 
 
 def test_out_of_range_commands_are_never_sent_on_the_wire(tmp_path, shared_emulators):

@@ -17,9 +17,9 @@ from cell.dry_run.trajectory import raster_trajectory
 from cell.dry_run.twin_backend import TwinBackend
 from cell.hardware import joint_stream as gjs
 from cell.hardware.interface import CompositeBackend, HardwareBackend
-from cell.hardware.specs import InterfaceSpec
 from cell.hardware.limits import HardwareLimits, load_limits
 from cell.hardware.registers import load_device_map
+from cell.hardware.specs import InterfaceSpec
 from cell.hardware.supervisor import SafetySupervisor
 from cell.hardware.watchdog import SafeStop, Watchdog
 from controllers.safety import SetpointLimits
@@ -139,7 +139,7 @@ def _readback(t_sent: float, fresh: bool = True, device: str = "spindle") -> dic
 
 def test_watchdog_trips_when_the_readback_gets_older_than_the_limit_and_names_a_device_stall():
     period = 0.002
-    wd = Watchdog(("spindle",), {"spindle": 0.010}, 1.5 * period)
+    wd = Watchdog(("spindle",), {"spindle": 0.010}, period)
     assert wd.update(_readback(0.0), 1, period) is None  # answers the command sent at t = 0
     assert wd.update(_readback(period, fresh=False), 2, 2 * period) is None  # 4 ms old: late
     assert wd.update(_readback(2 * period), 3, 3 * period) is None
@@ -152,22 +152,34 @@ def test_watchdog_trips_when_the_readback_gets_older_than_the_limit_and_names_a_
     assert [t is not None for t in trips] == [False, False, False, False, True, False, False, False]
     assert trips[4].kind == "stall" and trips[4].cause == "device" and trips[4].age_s == pytest.approx(0.012)
     assert wd.trip is trips[4]
-    wd2 = Watchdog(("arm",), {"arm": 0.1}, 0.003)
+    wd2 = Watchdog(("arm",), {"arm": 0.1}, 0.002)
     fault = _readback(0.0, device="arm") | {"arm/fault": 1.0}
     assert wd2.update(fault, 0, 0.002).kind == "fault"
 
 
 def test_a_late_loop_is_a_host_stall_even_when_the_readback_it_then_finds_is_fresh():
     period = 0.002
-    wd = Watchdog(("arm", "spindle"), {"arm": 0.010, "spindle": 0.010}, 1.5 * period)
+    wd = Watchdog(("arm", "spindle"), {"arm": 0.010, "spindle": 0.010}, period)
     for k in range(1, 5):
         assert wd.update(_readback((k - 1) * period) | _readback((k - 1) * period, device="arm"), k, k * period) is None
     # the loop is stopped for 20 ms after cycle 4; cycle 5 finds the answers to cycle 4's commands
     t5 = 4 * period + 0.020
-    trip = wd.update(_readback(4 * period) | _readback(4 * period, device="arm"), 5, t5, lateness_s=0.020 - period)
+    trip = wd.update(_readback(4 * period) | _readback(4 * period, device="arm"), 5, t5)
     assert trip is not None and (trip.kind, trip.cause, trip.device) == ("stall", "host", "arm")
     assert [e.cause for e in wd.events if e.kind == "stall"] == ["host", "host"]
-    assert "18.0 ms of it the loop itself was late" in trip.detail
+    assert "the loop itself 18.0 ms late, the device 0.0 ms behind" in trip.detail
+
+
+def test_a_device_that_stops_answering_on_a_busy_host_is_still_a_device_stall():
+    period = 0.002
+    wd = Watchdog(("arm",), {"arm": 0.020}, period)
+    wd.update(_readback(0.0, device="arm"), 0, period)
+    t, trips = period, []
+    for k in range(1, 12):  # the loop runs every 3 ms (1 ms late each time); the arm no longer answers
+        t += 0.003
+        trips.append(wd.update(_readback(0.0, fresh=False, device="arm"), k, t))
+    trip = next(e for e in trips if e is not None)
+    assert (trip.kind, trip.cause) == ("stall", "device")
 
 
 def test_safe_stop_zeroes_force_ramps_the_spindle_down_and_retracts_along_the_normal():

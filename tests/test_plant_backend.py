@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cell.hardware.specs import InterfaceSpec
 from cell.dry_run.emulators.mujoco_twin import MujocoJointTwin
 from cell.hardware.plant_backend import CONFIGURATION, PlantBackend
 from cell.hardware.slots import SlotTable, slots
+from cell.hardware.specs import InterfaceSpec
 from cell.loop import CellLoop, sweep_reference
 from cell.plant import CellPlant
 from cell.scene import SceneConfig, build_scene

@@ -60,10 +60,6 @@ class DryRunConfig:
         check_range("dry_run.rt_priority", self.rt_priority, 0, 99)
 
 
-LATE_PERIODS = 1.5
-"""A readback older than this many periods counts as late (one readback did not come)."""
-
-
 class Clock(Protocol):
     """The loop's time source: a monotonic clock and a sleep (a virtual one makes runs exact)."""
 
@@ -139,9 +135,9 @@ def run_dry_run(
     or the operator interrupts (SIGINT, SIGTERM), ``safe_stop``. The loop sleeps to each
     deadline (no busy wait), so it leaves the CPU to the I/O threads and the emulators; a cycle
     whose work ends after its deadline is a miss and the next deadlines are re-based (missed
-    ticks are skipped, never bunched). Every cycle it measures its wake-up latency (start minus
-    the deadline it slept to) and its lateness (start minus one period after the previous
-    start), which the watchdog uses to tell host stalls from device stalls.
+    ticks are skipped, never bunched). Every cycle it logs its wake-up latency (start minus
+    the deadline it slept to); the watchdog tells host stalls from device stalls by the loop's
+    own lateness against the devices' lag behind its commands.
 
     Args:
         hw: The boundary (backends connected, supervisor attached).
@@ -169,7 +165,7 @@ def run_dry_run(
     if unknown:
         raise ConfigError(f"no stall limit for device {unknown[0]!r}; the limits name {sorted(limits.stall_limit_ms)}")
     limits.check_against(period, {})
-    wd = Watchdog(devices, {d: limits.stall_limit_s(d) for d in devices}, LATE_PERIODS * period)
+    wd = Watchdog(devices, {d: limits.stall_limit_s(d) for d in devices}, period)
     stop = SafeStop(limits, lambda q, n, d: retract_target(arm, q, n, d), period)
     log = HilLog(hw.state_specs, hw.command_specs, capacity=len(traj) + 4096)
     phase, idx, path_q, seen = "handshake", 0, None, set()
@@ -197,7 +193,7 @@ def run_dry_run(
     now_of, sleep = clock.monotonic, clock.sleep
     operator = OperatorStop()
     t0 = now_of()
-    next_t, next_progress, cycle, prev_start = t0, t0 + 1.0, 0, None
+    next_t, next_progress, cycle = t0, t0 + 1.0, 0
     try:
         with operator:
             while True:
@@ -206,11 +202,9 @@ def run_dry_run(
                     sleep(next_t - now)
                 start = now_of()
                 wake = start - next_t
-                lateness = 0.0 if prev_start is None else max(0.0, start - prev_start - period)
-                prev_start = start
                 state = hw.read(start)
                 armed = phase != "handshake"
-                trip = wd.update(state, cycle, start, lateness, armed)
+                trip = wd.update(state, cycle, start, armed)
                 if operator.signal_name and phase != "safe_stop":
                     trip = wd.interrupt(cycle, start, operator.signal_name) or trip
                     if not armed:  # nothing moved yet: stop here, all disabled

@@ -25,8 +25,8 @@ class WatchdogEvent(NamedTuple):
         age_s: Age of the device's newest fresh readback at this cycle [s] (the worst age of
             the episode for ``recovered``).
         cause: For ``late``, ``recovered`` and ``stall``: ``host`` when the controller's own
-            loop was late for the part of the age that matters (without it the readback would
-            not have been late or over the limit), else ``device``; ``""`` for the others.
+            loop was late for the larger part of the age, ``device`` when the device's answers
+            lagged behind the loop's commands for it; ``""`` for the others.
         detail: Words.
     """
 
@@ -45,106 +45,94 @@ class Watchdog:
     Every cycle it reads each device's ``fresh``, ``answered_at``, ``fault`` and ``connected``
     state interfaces. The readback's age is ``t - answered_at`` of the newest fresh readback
     (the command it answers was sent then; the device sampled it later), so it grows alike
-    when the device stops answering and when the controller's own loop stops running.
-    To tell the two apart the loop hands in its own lateness every cycle (how much later than
-    one period after the previous cycle it started); the lateness summed since that command
-    was sent is the host's share of the age, the rest the device's.
+    when the device stops answering and when the controller's own loop stops running. The
+    age splits in two at the previous cycle, when the controller last sent a command: the
+    device's share is how far its answers lag behind that command (``t_prev - answered_at``),
+    the host's is how much later than one period after it this cycle started (the loop's own
+    lateness). A stall is a ``host`` stall when the host's share is the larger, else a
+    ``device`` stall: a loop stopped for 400 ms finds fresh answers to its last commands
+    (all host), a device that stops answering while the loop runs on time lags by the whole
+    age (all device).
 
     A readback older than ``late_s`` starts a ``late`` episode, closed by ``recovered`` with
-    its worst age; each is classed ``host`` or ``device`` by whether the device's share alone
-    exceeded ``late_s``. A readback older than the device's stall limit is a ``stall``
-    (``host`` when the device's share alone stays within the limit), a fault bit is
-    ``fault``, a dropped link ``comm_lost``; these trip the safe stop (``SafeStop``).
+    its worst age and that moment's cause. A readback older than the device's stall limit is
+    a ``stall``, a fault bit is ``fault``, a dropped link ``comm_lost``; these trip the safe
+    stop (``SafeStop``).
     """
 
-    def __init__(self, devices: tuple[str, ...], stall_limit_s: Mapping[str, float], late_s: float):
+    def __init__(self, devices: tuple[str, ...], stall_limit_s: Mapping[str, float], period_s: float):
         """Build the watchdog.
 
         Args:
             devices: Component names to watch.
             stall_limit_s: Readback age that trips the safe stop, per device [s].
-            late_s: Readback age from which a readback counts as late [s] (1.5 control periods:
-                one readback that did not come).
+            period_s: Control period [s]; a readback older than 1.5 periods is late (one
+                readback did not come).
         """
-        self.devices, self.late_s = devices, late_s
+        self.devices, self.period_s, self.late_s = devices, period_s, 1.5 * period_s
         self.limit_s = {d: float(stall_limit_s[d]) for d in devices}
         self.events: list[WatchdogEvent] = []
         self.trip: WatchdogEvent | None = None
-        self.host_late_s = 0.0
-        """The loop's lateness summed over the run so far [s]."""
-        self._host_at: dict[float, float] = {}  # cycle start -> host_late_s up to that cycle
-        self._ref = dict.fromkeys(devices)  # device -> (answered_at, host_late_s then) of its newest fresh readback
-        self._episode = dict.fromkeys(devices)  # device -> [worst age, device share at worst, first cycle]
+        self._prev_t: float | None = None
+        self._answered = dict.fromkeys(devices, float("nan"))  # device -> answered_at of its newest fresh readback
+        self._episode = dict.fromkeys(devices)  # device -> [worst age, cause at worst, first cycle]
         self._active = dict.fromkeys(devices, "")
         self._keys = [
             (d, f"{d}/fresh", f"{d}/answered_at", f"{d}/connected", f"{d}/fault", f"{d}/status") for d in devices
         ]
 
     def age_s(self, device: str, t_s: float) -> float:
-        """Age of ``device``'s newest fresh readback at ``t_s`` [s] (inf before the first)."""
-        ref = self._ref[device]
-        return float("inf") if ref is None else t_s - ref[0]
+        """Age of ``device``'s newest fresh readback at ``t_s`` [s] (NaN before the first)."""
+        return t_s - self._answered[device]
 
-    def update(
-        self, state: Mapping[str, float], cycle: int, t_s: float, lateness_s: float = 0.0, armed: bool = True
-    ) -> WatchdogEvent | None:
+    def update(self, state: Mapping[str, float], cycle: int, t_s: float, armed: bool = True) -> WatchdogEvent | None:
         """Check one cycle's readback; return the tripping event the first time it trips.
 
         Args:
             state: The state map just read.
             cycle: Control cycle index.
-            t_s: Cycle start time [s].
-            lateness_s: How much later this cycle started than one period after the previous
-                one [s] (>= 0): the loop's own delay.
+            t_s: Cycle start time [s]; the commands of this cycle are sent stamped with it.
             armed: False while the devices are still being waited for (the handshake): ages
                 are tracked, nothing is logged and nothing trips.
         """
-        host_before = self.host_late_s
-        self.host_late_s += max(0.0, lateness_s)
-        host_at = self._host_at
-        host_at[t_s] = self.host_late_s  # a command sent this cycle: later lateness counts against its answer
-        if len(host_at) > 32:
-            del host_at[next(iter(host_at))]
+        prev = t_s - self.period_s if self._prev_t is None else self._prev_t
+        self._prev_t = t_s
+        host_late = t_s - prev - self.period_s  # the loop's own lateness this cycle
         new_trip = None
-        get, ref, episode, active = state.get, self._ref, self._episode, self._active
-        for d, fresh, answered, connected, fault, status in self._keys:
+        get, answered, episode, active = state.get, self._answered, self._episode, self._active
+        for d, fresh, answered_at, connected, fault, status in self._keys:
             if get(fresh, 0.0) >= 0.5:
-                sent = get(answered, float("nan"))
+                sent = get(answered_at, float("nan"))
                 if sent == sent:  # not NaN: the readback answers a command
-                    ref[d] = (sent, host_at.get(sent, host_before))
-            if ref[d] is None or not armed:
+                    answered[d] = sent
+            age = t_s - answered[d]
+            if not armed or age != age:
                 continue
-            sent, host_then = ref[d]
-            age = t_s - sent
-            host_share = self.host_late_s - host_then
-            own = age - host_share  # what the device and the link alone account for
+            cause = HOST if host_late > prev - answered[d] else DEVICE
             ep = episode[d]
             if age > self.late_s:
                 if ep is None:
-                    episode[d] = ep = [age, own, cycle]
-                    self._log(
-                        cycle, t_s, d, "late", age, self._cause(own, self.late_s), "readback older than 1.5 periods"
-                    )
+                    episode[d] = ep = [age, cause, cycle]
+                    self._log(cycle, t_s, d, "late", age, cause, "readback older than 1.5 periods")
                 elif age > ep[0]:
-                    ep[0], ep[1] = age, own
+                    ep[0], ep[1] = age, cause
             elif ep is not None:
                 episode[d] = None
-                self._log(cycle, t_s, d, "recovered", ep[0], self._cause(ep[1], self.late_s), "readback fresh again")
-            kind, detail, cause = "", "", ""
+                self._log(cycle, t_s, d, "recovered", ep[0], ep[1], "readback fresh again")
+            kind, detail, why = "", "", ""
             if get(connected, 0.0) < 0.5:
                 kind, detail = "comm_lost", "link to the device is down"
             elif get(fault, 0.0) >= 0.5:
                 word = int(get(status, 0.0))
                 kind, detail = "fault", f"device reports a fault (status word {word:#06x})"
             elif age > self.limit_s[d]:
-                cause = self._cause(own, self.limit_s[d])
-                kind = "stall"
+                kind, why = "stall", cause
                 detail = (
-                    f"readback {1e3 * age:.1f} ms old, over the {1e3 * self.limit_s[d]:g} ms limit "
-                    f"({1e3 * host_share:.1f} ms of it the loop itself was late)"
+                    f"readback {1e3 * age:.1f} ms old, over the {1e3 * self.limit_s[d]:g} ms limit: the loop itself "
+                    f"{1e3 * max(host_late, 0.0):.1f} ms late, the device {1e3 * (prev - answered[d]):.1f} ms behind"
                 )
             if kind and active[d] != kind:
-                ev = self._log(cycle, t_s, d, kind, age, cause, detail)
+                ev = self._log(cycle, t_s, d, kind, age, why, detail)
                 if self.trip is None:
                     self.trip = new_trip = ev
             active[d] = kind
@@ -160,15 +148,7 @@ class Watchdog:
 
     def open_episodes(self) -> dict[str, tuple[float, str, int]]:
         """The late episodes not yet recovered: device -> (worst age [s], cause, first cycle)."""
-        out = {}
-        for d, ep in self._episode.items():
-            if ep is not None:
-                out[d] = (ep[0], self._cause(ep[1], self.late_s), ep[2])
-        return out
-
-    @staticmethod
-    def _cause(own_s: float, limit_s: float) -> str:
-        return DEVICE if own_s > limit_s else HOST
+        return {d: (ep[0], ep[1], ep[2]) for d, ep in self._episode.items() if ep is not None}
 
     def _log(self, cycle, t_s, device, kind, age_s, cause, detail) -> WatchdogEvent:
         ev = WatchdogEvent(cycle, t_s, device, kind, float(age_s), cause, detail)
