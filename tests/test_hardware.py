@@ -322,3 +322,16 @@ def test_the_arm_twin_is_pluggable_by_module_and_factory_name():
     assert twin.q == pytest.approx(np.array(HOME_Q) + 0.01, abs=1e-5)
     with pytest.raises(ConfigError, match=r"twin 'plant' must be 'first-order', 'mujoco' or 'package\.module:factory'"):
         make_twin("plant", HOME_Q)
+
+
+def test_a_dict_backend_serves_the_slot_interface_through_a_buffer_of_its_own():
+    twin = TwinBackend()
+    state, command = twin.slot_tables()
+    q = state.view(*Q_NAMES)  # every other slot: positions and velocities alternate
+    twin.read_slots()
+    assert q.tolist() == pytest.approx(list(HOME_Q))
+    command.set("spindle/enable", 1.0)
+    command.view("spindle/speed")[0] = 250.0
+    twin.write_slots()
+    assert (twin.spindle.enabled, twin.spindle.setpoint) == (True, 250.0)
+    assert twin.slot_tables() is twin.slot_tables()  # built once

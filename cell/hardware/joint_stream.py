@@ -42,12 +42,14 @@ Rules:
   dropped without an answer; a command whose ``seq`` is not newer than the last applied
   one (modulo 2**32) is dropped as out of order. A command from a new sender address
   starts a new session (its ``seq`` is accepted whatever it is).
-- Arm-side timeout: without a valid command for ``max(10 * period, 20 ms)`` the arm
-  holds its position (references frozen at the measured q, feed-forward zero) and sets
-  status bit2 until the next command arrives.
+- Arm-side timeout: without a valid command for the arm's ``comm_timeout_s`` (register
+  file ``[arm]``, 20 ms shipped; at least two of the controller's periods) the arm holds its
+  position from that instant (references frozen at the measured q, feed-forward zero) and
+  sets status bit2 until the next command arrives.
 - Controller side: a state is fresh when its ``echo_seq`` is newer than the last fresh
   one; the controller reads without blocking and keeps only the newest datagram; the
-  watchdog stops the cell when no fresh state arrived for more than 3 cycles.
+  watchdog stops the cell when the newest fresh state answers a command sent longer ago than
+  the arm's stall limit (``limits.toml``, 100 ms shipped).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Host stalls and device stalls on a virtual clock: each starts the safe stop within the limit and is named."""
+"""The dry-run loop on a virtual clock: host and device stalls, Ctrl-C, rejected commands, limits refused."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from cell.dry_run.kinematics import DHArm
 from cell.dry_run.log import PHASES, read_log
 from cell.dry_run.runner import DryRunConfig, run_dry_run
 from cell.dry_run.stack import default_trajectory, supervised
+from cell.dry_run.trajectory import StandoffTrajectory
 from cell.dry_run.twin_backend import TwinBackend
 from cell.hardware.interface import HardwareBackend
 from cell.hardware.limits import load_limits
@@ -66,9 +67,9 @@ class StallingDevice(HardwareBackend):
         self.inner.write(command, now_s)
 
 
-def _run(tmp_path, clock, backend=None, duration_s=1.0):
+def _run(tmp_path, clock, backend=None, duration_s=1.0, traj=None):
     limits = dataclasses.replace(load_limits(), safe_stop_timeout_s=1.0)
-    traj = default_trajectory(duration_s, PERIOD, arm=ARM)
+    traj = traj or default_trajectory(duration_s, PERIOD, arm=ARM)
     hw = supervised(backend or TwinBackend(now_s=clock.t), limits, PERIOD, ARM)
     report = run_dry_run(hw, traj, limits, tmp_path / "log.h5", DryRunConfig(finish_timeout_s=1.0), ARM, clock=clock)
     return limits, report
@@ -91,7 +92,7 @@ def test_a_device_stall_while_the_loop_runs_on_time_starts_the_safe_stop_within_
 
 def test_a_loop_that_wakes_later_than_the_limit_is_a_host_stall_and_starts_the_safe_stop(tmp_path):
     clock = VirtualClock(stop_at_s=0.9, stop_s=0.150)
-    limits, report = _run(tmp_path, clock)
+    _, report = _run(tmp_path, clock)
     assert report.status == "safe_stop", report.summary()
     trip = report.safe_stop["trigger"]
     assert (trip["kind"], trip["cause"]) == ("stall", "host")
@@ -139,3 +140,16 @@ def test_a_stall_limit_under_two_periods_is_refused_before_the_run(tmp_path):
         ConfigError, match=r"stall_limit_ms\.arm = 3 ms is below two control periods \(4 ms at 500 Hz\)"
     ):
         run_dry_run(hw, traj, limits, tmp_path / "log.h5", arm=ARM)
+
+
+def test_a_run_with_rejected_commands_does_not_call_itself_completed_and_counts_them(tmp_path):
+    base = default_trajectory(0.6, PERIOD, arm=ARM)
+    force = np.where(np.arange(len(base)) % 2 == 0, 5.0, 90.0)  # every other below the minimum, the rest above
+    traj = StandoffTrajectory(PERIOD, base.q, base.normal, force, base.spindle_rpm)
+    _, report = _run(tmp_path, VirtualClock(), traj=traj)
+    assert report.status == "completed_with_rejections", report.summary()
+    counts = report.supervisor_counts
+    n = len(traj)
+    assert counts["by_interface"]["actuator/force"] == {"clamp": n // 2, "reject": n - n // 2}
+    assert (counts["clamp"], counts["reject"]) == (n // 2, n - n // 2)
+    assert f"supervisor: {n // 2} commands clamped, {n - n // 2} rejected" in report.summary()
