@@ -26,9 +26,9 @@ ARM = DHArm()
 class VirtualClock:
     """Time that passes only when the loop sleeps, plus one injected stop of the whole process."""
 
-    def __init__(self, t0: float = 100.0, stop_at_s: float | None = None, stop_s: float = 0.0, signal_at_s=None):
+    def __init__(self, t0=100.0, stop_at_s=None, stop_s=0.0, signal_at_s=None, signum=signal.SIGINT):
         self.t, self.t0 = t0, t0
-        self.stop_at, self.stop_s, self.signal_at = stop_at_s, stop_s, signal_at_s
+        self.stop_at, self.stop_s, self.signal_at, self.signum = stop_at_s, stop_s, signal_at_s, signum
 
     def monotonic(self) -> float:
         return self.t
@@ -40,7 +40,7 @@ class VirtualClock:
             self.stop_at = None
         if self.signal_at is not None and self.t - self.t0 >= self.signal_at:
             self.signal_at = None
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), self.signum)
 
 
 class StallingDevice(HardwareBackend):
@@ -112,12 +112,15 @@ def test_a_host_stall_shorter_than_the_limit_is_counted_and_the_run_completes(tm
     assert report.deadline_misses == 1 and report.skipped_ticks == 20
 
 
-def test_sigint_runs_the_safe_stop_retracts_ramps_the_spindle_down_and_zeroes_the_force(tmp_path):
-    clock = VirtualClock(signal_at_s=1.0)
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_runs_the_safe_stop_retracts_ramps_the_spindle_down_and_zeroes_the_force(tmp_path, signum):
+    clock = VirtualClock(signal_at_s=1.0, signum=signum)
+    before = signal.getsignal(signum)
     limits, report = _run(tmp_path, clock, duration_s=2.0)
+    assert signal.getsignal(signum) is before  # the run's handler is gone again
     assert report.status == "interrupted", report.summary()
     assert report.safe_stop["trigger"]["kind"] == "interrupted"
-    assert report.safe_stop["trigger"]["detail"].startswith("SIGINT")
+    assert report.safe_stop["trigger"]["detail"].startswith(signal.Signals(signum).name)
     assert report.safe_stop["done_t_s"] is not None  # the whole stop ran
     log = read_log(tmp_path / "log.h5")
     stopping = log["cycles"]["phase"] == PHASES["safe_stop"]

@@ -57,10 +57,12 @@ class DryRunReport:
             and max; ``*_settled`` only ``SETTLE_S`` after the set-point last changed.
         supervisor_counts: Clamped and rejected commands: ``{"clamp": n, "reject": n,
             "by_interface": {interface: {"clamp": n, "reject": n}}}``.
-        stalls: Late readbacks split by cause (``stall_counts``): per device the episodes the
-            host caused (the loop itself was late) and those the device caused (the loop ran on
-            time), with the worst age of each [ms]; ``host_stalls`` counts the distinct host
-            stalls (one seen by every device counts once); ``limit_ms`` the stall limits.
+        stalls: Late readbacks (older than 1.5 periods) split by cause: ``by_device`` counts
+            per device the episodes the host caused (the loop itself was late) and those the
+            device caused (the loop ran on time), with the worst age [ms]; ``host_stalls``
+            counts distinct host stalls (one seen by every device counts once),
+            ``device_stalls`` the device episodes, ``worst_host_ms`` / ``worst_device_ms``
+            their worst ages; ``limit_ms`` the stall limits.
         supervisor_events: Every clamp or rejection.
         watchdog_events: Every watchdog observation.
         safe_stop: Trigger and duration of the safe stop, if any.

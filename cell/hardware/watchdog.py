@@ -81,10 +81,6 @@ class Watchdog:
             (d, f"{d}/fresh", f"{d}/answered_at", f"{d}/connected", f"{d}/fault", f"{d}/status") for d in devices
         ]
 
-    def age_s(self, device: str, t_s: float) -> float:
-        """Age of ``device``'s newest fresh readback at ``t_s`` [s] (NaN before the first)."""
-        return t_s - self._answered[device]
-
     def update(self, state: Mapping[str, float], cycle: int, t_s: float, armed: bool = True) -> WatchdogEvent | None:
         """Check one cycle's readback; return the tripping event the first time it trips.
 
