@@ -120,7 +120,7 @@ def test_planned_episode_zone_dry_runs_on_loopback_with_the_mujoco_twin(small_ep
     argv = ["dry-run", "--episode", str(small_episode), "--duration-s", "2.5", "--twin", "mujoco"]
     rc = cli_main([*argv, "--out", str(out)])
     report = json.loads((out / "report.json").read_text())
-    assert rc == 0, report["status"]
+    assert rc == 0, (report["status"], report["safe_stop"], report["stalls"])
     zone = report["trajectory"]["zones"][0]
     assert zone["source"] == "decision" and report["trajectory"]["cut_to_s"] == 2.5
     assert 0.0 < report["tracking"]["tool_position_m"]["rms"] < 1e-3  # the plant's joint loop lags a little
