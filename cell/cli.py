@@ -17,7 +17,7 @@ from models.errors import GrindcellError, Interrupted, UsageError
 from models.interrupts import sigterm_raises_interrupt
 from models.schema import Real
 
-SUBCOMMAND_MODULES = ("policy.cli", "policy.report_cli", "cell.episode_cli", "cell.viewer_cli", "cell.hardware.cli")
+SUBCOMMAND_MODULES = ("policy.cli", "policy.report_cli", "cell.episode_cli", "cell.viewer_cli", "cell.dry_run.cli")
 """Modules that each add their subcommands through ``register(subparsers)``."""
 MODULE_OF = {
     "train": "policy.cli",
