@@ -8,7 +8,8 @@ A schema is a frozen pydantic dataclass (``@schema``) whose fields read
 ``Real[low, high]`` is a finite number (an int is taken as a float; bool, text, NaN and inf
 are refused), ``Count[low, high]`` a whole number (1.5, 2.0 and true are refused),
 ``Range[low, high]`` a ``[low, high]`` pair in that range with low <= high,
-``Vector[n, low, high]`` n numbers, ``Name`` non-empty text, ``Flag`` true or false; a
+``Vector[n, low, high]`` n numbers, ``Name`` non-empty text, ``Text`` text that may be
+empty, ``Flag`` true or false; a
 ``Literal[...]`` is one of its values. A setting's unit is the suffix of its name
 (``target_mm``, ``paper_usage_limit_s``; ``UNIT_SUFFIXES``), as everywhere in grindcell.
 Unknown keys are refused. Cross-field checks raise ``Invalid`` in a
@@ -96,6 +97,8 @@ class Vector:
 
 Name = Annotated[str, Strict(), StringConstraints(min_length=1, max_length=500, pattern=r"^[^\x00]*$")]
 """Non-empty text without NUL characters, as a name or path."""
+Text = Annotated[str, Strict(), StringConstraints(max_length=500, pattern=r"^[^\x00]*$")]
+"""Text that may be empty, without NUL characters (a description)."""
 Flag = Annotated[bool, Strict()]
 """true or false (1 and "yes" are refused)."""
 
@@ -188,17 +191,16 @@ def read_toml(path: str | Path, kind: str, error: type[ConfigError] = ConfigErro
     p = Path(path)
     where = f"{kind} file {str(p)!r}"
     try:
-        if p.is_dir():
-            raise error(f"{where} is a folder; give a .toml file")
-        if p.exists() and not p.is_file():
-            raise error(f"{where} is not a regular file; give a .toml file")
-        raw = p.read_bytes()
+        problem = "is a folder" if p.is_dir() else "is not a regular file" if p.exists() and not p.is_file() else ""
+        raw = b"" if problem else p.read_bytes()
     except FileNotFoundError:
         raise error(f"{where} does not exist") from None
     except OSError as exc:
         raise error(f"{where} cannot be read: {exc.strerror or exc}") from None
     except ValueError as exc:  # e.g. a NUL in the path
         raise error(f"{where} is not a usable path: {exc}") from None
+    if problem:
+        raise error(f"{where} {problem}; give a .toml file")
     if not raw.strip():
         raise error(f"{where} is empty")
     try:
@@ -226,7 +228,7 @@ def check_tables(data: Mapping, tables: Mapping[str, str], source: str, error: t
     known = ", ".join(tables.values())
     for name, value in data.items():
         if name not in tables:
-            close = difflib.get_close_matches(name, list(tables), n=1, cutoff=0.6)
+            close = difflib.get_close_matches(name, list(tables), n=1, cutoff=0.0)
             hint = f"; did you mean {tables[close[0]]}?" if close else ""
             form = f"[{name}]" if isinstance(value, dict) else f"[[{name}]]" if isinstance(value, list) else name
             what = "key" if form == name else "table"
@@ -248,6 +250,7 @@ __all__ = [
     "Name",
     "Range",
     "Real",
+    "Text",
     "Vector",
     "check_config",
     "check_tables",

@@ -17,11 +17,15 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, ValidationError
 
 UNIT_SUFFIXES = {
+    "_rad_s": "rad/s",
+    "_rpm_s": "rpm/s",
     "_mm_s": "mm/s",
+    "_m_s": "m/s",
     "_mm3": "mm^3",
     "_g_cm3": "g/cm^3",
     "_mm": "mm",
     "_um": "um",
+    "_ms": "ms",
     "_m": "m",
     "_s": "s",
     "_hz": "Hz",
@@ -29,8 +33,10 @@ UNIT_SUFFIXES = {
     "_rpm": "rpm",
     "_kj": "kJ",
     "_deg": "deg",
+    "_rad": "rad",
 }
-"""Units of settings by the suffix of their name (``target_mm``: mm), for messages."""
+"""Units of settings by the suffix of their name (``target_mm``: mm), for messages; a key
+without one inside a table whose name has one takes the table's (``stall_limit_ms.arm``: ms)."""
 
 
 def unit_of(name: str) -> str:
@@ -70,7 +76,7 @@ def format_errors(
     """
     table = getattr(cls, "__schema_table__", "") if table is None else table
     data = data if isinstance(data, Mapping) else {}
-    lines = [_one(err, cls, data, table) for err in exc.errors(include_url=False)]
+    lines = list(dict.fromkeys(_one(err, cls, data, table) for err in exc.errors(include_url=False)))
     head = f"{source}: " if source else ""
     if len(lines) == 1:
         return head + lines[0]
@@ -112,9 +118,13 @@ def _one(err: dict, cls: type, data: Mapping, table: str) -> str:
     ann, unit, parent = _annotation_at(cls, loc)
     if kind in ("extra_forbidden", "unexpected_keyword_argument"):
         known = [f.name for f in dataclasses.fields(parent)] if dataclasses.is_dataclass(parent) else []
-        close = difflib.get_close_matches(str(loc[-1]), known, n=1, cutoff=0.6)
+        close = difflib.get_close_matches(str(loc[-1]), known, n=1, cutoff=0.0)
         hint = f"; did you mean {close[0]!r}?" if close else ""
-        return f"{key}: unknown key{hint} known: {', '.join(known)}"
+        given = err.get("input")
+        table = isinstance(given, Mapping) or (
+            isinstance(given, list) and bool(given) and isinstance(given[0], Mapping)
+        )
+        return f"{key}: unknown {'table' if table else 'key'}{hint or ';'} known: {', '.join(known)}"
     allowed = describe(ann, unit)
     if kind in ("missing", "missing_argument") and loc and isinstance(loc[-1], int):  # a list too short
         ann, unit, _ = _annotation_at(cls, loc[:-1])
@@ -151,25 +161,24 @@ def _value_at(data: object, loc: tuple) -> object:
 
 
 def _key(loc: tuple, cls: type, data: Mapping, table: str) -> str:
-    """``episode.max_passes``, ``region[1] (B).thickness_mm[0]``: the TOML name of a location."""
+    """``episode.max_passes``, ``region[1] (B).thickness_mm[0]``: the TOML name of a location.
+
+    A row of an array of tables is named by its ``name`` key where it has one
+    (``spindle.command[1] (speed_setpoint).address``).
+    """
     if not loc:
         return table or cls.__name__
     tables = getattr(cls, "__schema_tables__", {})
-    head, rest = loc[0], loc[1:]
-    if head in tables:
-        text = tables[head]
-        if rest and isinstance(rest[0], int):
-            text += f"[{rest[0]}]"
-            rows = data.get(head) if isinstance(data, Mapping) else None
-            row = rows[rest[0]] if isinstance(rows, Sequence) and rest[0] < len(rows) else None
-            name = row.get("name") if isinstance(row, Mapping) else getattr(row, "name", None)
-            if isinstance(name, str):
-                text += f" ({name})"
-            rest = rest[1:]
-    else:
-        text = f"{table}.{head}".lstrip(".")
-    for part in rest:
-        text += f"[{part}]" if isinstance(part, int) else f".{part}"
+    head = loc[0]
+    text = tables[head] if head in tables else f"{table}.{head}".lstrip(".")
+    node = data.get(head) if isinstance(data, Mapping) else None
+    for part in loc[1:]:
+        node = _value_at(node, (part,))
+        if isinstance(part, int):
+            name = node.get("name") if isinstance(node, Mapping) else getattr(node, "name", None)
+            text += f"[{part}]" + (f" ({name})" if isinstance(name, str) and name else "")
+        else:
+            text += f".{part}"
     return text
 
 
@@ -197,7 +206,7 @@ def _annotation_at(cls: type, loc: tuple) -> tuple[Any, str, Any]:
             parent = base
             if part not in hints:
                 return None, "", parent
-            ann, unit = hints[part], unit_of(part)
+            ann, unit = hints[part], unit_of(part) or unit
         elif isinstance(part, str) and typing.get_origin(base) is dict:
             ann = typing.get_args(base)[1]
         elif isinstance(part, int) and typing.get_origin(base) in (tuple, list):
@@ -239,7 +248,8 @@ def describe(ann, unit: str = "") -> str:
     if base is float:
         return f"a finite number{_bounds(meta)}{u}"
     if base is str:
-        return "non-empty text (no NUL)"
+        empty = not any(getattr(m, "min_length", None) for m in meta)
+        return "text (no NUL)" if empty else "non-empty text (no NUL)"
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in typing.get_args(base))
     if origin in (typing.Union, types.UnionType):
@@ -251,8 +261,10 @@ def describe(ann, unit: str = "") -> str:
             if dataclasses.is_dataclass(split_annotation(inner)[0]):
                 return "one or more tables"
             return f"a list, each {describe(inner, unit)}"
-        each = describe(args[0], unit) if args else ""
         order = " with low <= high" if any(isinstance(m, AfterValidator) for m in meta) else ""
+        if len(set(args)) > 1:  # items of their own ranges, e.g. a point's x, y, z
+            return f"a list of {len(args)}{order}: " + "; ".join(describe(a, unit) for a in args)
+        each = describe(args[0], unit) if args else ""
         return f"a list of {len(args)}{order}, each {each}"
     if origin is dict:
         return "tables of " + describe(typing.get_args(base)[1])
