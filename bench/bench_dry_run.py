@@ -16,7 +16,7 @@ from timer_peer import c_timer_loop, python_timer_loop  # beside this script, fi
 from cell.dry_run.episode_trajectory import episode_trajectory
 from cell.dry_run.runner import DryRunConfig
 from cell.dry_run.stack import default_trajectory, dry_run_on_emulators
-from cell.hardware.limits import load_limits
+from cell.hardware.limits import DEVICES, StallLimits, WatchdogLimits, load_limits
 
 
 def one_run(args, config, limits, traj) -> dict:
@@ -137,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     config = DryRunConfig(rate_hz=args.rate_hz, rt_priority=args.rt_priority)
     limits = load_limits()
     if args.stall_limit_ms is not None:
-        limits = dataclasses.replace(limits, stall_limit_ms=dict.fromkeys(limits.stall_limit_ms, args.stall_limit_ms))
+        stall = StallLimits(**dict.fromkeys(DEVICES, args.stall_limit_ms))
+        limits = dataclasses.replace(limits, watchdog=WatchdogLimits(stall))
     period = 1.0 / config.rate_hz
     if args.episode is None:
         traj = default_trajectory(args.duration_s, period)
@@ -156,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         "twin": args.twin,
         "rate_hz": config.rate_hz,
         "modbus_transport": args.modbus_transport,
-        "stall_limit_ms": limits.stall_limit_ms,
+        "stall_limit_ms": dataclasses.asdict(limits.watchdog.stall_limit_ms),
         "duration_s": args.duration_s,
         "runs": args.runs,
         "completed_runs": completed,

@@ -12,7 +12,7 @@ import functools
 import typing
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 from pydantic import TypeAdapter, ValidationError
 
@@ -105,4 +105,29 @@ port = arg(Count[1, 65535], "port")
 text = arg(Name, "text")
 """A non-empty string (paths, names)."""
 
-__all__ = ["SEED_MAX", "Parser", "arg", "choices", "existing_file", "port", "seed", "text"]
+
+class Endpoint(NamedTuple):
+    """A network address given as ``HOST:PORT``."""
+
+    host: str
+    """Host name or address (an IPv6 address without its brackets)."""
+    port: int
+    """TCP or UDP port, 1-65535."""
+
+
+def endpoint(text: str) -> Endpoint:
+    """argparse ``type=`` of ``HOST:PORT`` (``192.168.1.20:502``, ``[::1]:502``): host non-empty, port 1-65535."""
+    host, sep, number = text.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    if not sep or not host or "\x00" in host or any(c.isspace() for c in host):
+        raise argparse.ArgumentTypeError(f"{text!r} is not HOST:PORT; allowed: HOST:PORT, e.g. 192.168.1.20:502")
+    try:
+        return Endpoint(host, port(number))
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: port {exc}") from None
+
+
+endpoint.annotation = Endpoint  # what the value is checked against (tests read it)
+
+__all__ = ["SEED_MAX", "Endpoint", "Parser", "arg", "choices", "endpoint", "existing_file", "port", "seed", "text"]

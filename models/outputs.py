@@ -16,8 +16,9 @@ from pathlib import Path
 
 from models.errors import ConfigError
 
-TEMP_PATTERN = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[0-9a-f]{8}\.tmp(?:\.\w+)?$")
-"""Temporary files of an atomic write (``temp_path``); they carry the writer's pid."""
+TEMP_PATTERN = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)(?:\.[0-9a-f]{8})?\.tmp(?:\.\w+)?$")
+"""Temporary files of an atomic write (``temp_path``); they carry the writer's pid (the dry run's
+of earlier versions, ``.dry_run.h5.<pid>.tmp``, carry no token)."""
 LEGACY_TEMP = re.compile(r"^\.episode-seed\d+\.h5\.[a-z0-9_]{8}\.tmp$")
 """Recording temporary files of grindcell before the pid was in the name (always stale)."""
 

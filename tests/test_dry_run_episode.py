@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from cell.dry_run.cli import main as cli_main
+from cell.cli import main as cli_main
 from cell.dry_run.controller_kinematics import ControllerKinematics
 from cell.dry_run.emulators.mujoco_twin import MAX_CATCH_UP_S, MujocoJointTwin
 from cell.dry_run.episode_trajectory import STANDOFF_MM, episode_trajectory
@@ -78,7 +78,7 @@ def test_episode_trajectory_keeps_the_tool_at_the_standoff_with_the_decision_set
     cos = np.einsum("ij,ij->i", traj.normal[k], normals @ scene.rotation.T)
     assert cos.min() > np.cos(np.deg2rad(1.0))
     speed = np.abs(np.diff(traj.q, axis=0)).max(axis=0) / traj.dt_s
-    assert np.all(speed < np.asarray(load_limits().qd_max_rad_s))  # the supervisor need not clamp
+    assert np.all(speed < np.asarray(load_limits().joints.velocity_max_rad_s))  # the supervisor need not clamp
 
 
 def test_a_standoff_the_extended_carriage_would_close_is_refused(small_episode):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import os
 import threading
 import time
@@ -11,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from cell.dry_run.cli import main as cli_main
+from cell.cli import main as cli_main
 from cell.dry_run.emulators.launch import EmulatorSet, spawn_emulator, wait_ready
 from cell.dry_run.log import PHASES, read_log
 from cell.dry_run.runner import DryRunConfig, run_dry_run
@@ -29,7 +28,7 @@ DEVICES = ("arm", "spindle", "actuator")
 
 
 def _limits():
-    return dataclasses.replace(load_limits(), safe_stop_timeout_s=1.0)
+    return load_limits().with_values("safe_stop", timeout_s=1.0)
 
 
 @contextlib.contextmanager
@@ -152,7 +151,7 @@ def test_out_of_range_commands_are_never_sent_on_the_wire(tmp_path, shared_emula
     assert force["max"] <= 65.0 and force["out_of_rated"] == 0 and force["count"] > 100
     assert speed["max"] <= 600.0 and speed["out_of_rated"] == 0
     assert arm["rejected"] == 0
-    assert max(arm["max_step_rad"]) <= max(limits.qd_max_rad_s) * PERIOD + 1e-12
+    assert max(arm["max_step_rad"]) <= max(limits.joints.velocity_max_rad_s) * PERIOD + 1e-12
     reasons = {(e["interface"], e["reason"]) for e in report.supervisor_events}
     assert ("actuator/force", "above maximum 65") in reasons
     assert ("spindle/speed", "above maximum 600") in reasons

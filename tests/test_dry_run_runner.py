@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import signal
 
@@ -16,7 +15,7 @@ from cell.dry_run.stack import default_trajectory, supervised
 from cell.dry_run.trajectory import StandoffTrajectory
 from cell.dry_run.twin_backend import TwinBackend
 from cell.hardware.interface import HardwareBackend
-from cell.hardware.limits import load_limits
+from cell.hardware.limits import StallLimits, load_limits
 from models.errors import ConfigError
 
 PERIOD = 0.002
@@ -68,7 +67,7 @@ class StallingDevice(HardwareBackend):
 
 
 def _run(tmp_path, clock, backend=None, duration_s=1.0, traj=None):
-    limits = dataclasses.replace(load_limits(), safe_stop_timeout_s=1.0)
+    limits = load_limits().with_values("safe_stop", timeout_s=1.0)
     traj = traj or default_trajectory(duration_s, PERIOD, arm=ARM)
     hw = supervised(backend or TwinBackend(now_s=clock.t), limits, PERIOD, ARM)
     report = run_dry_run(hw, traj, limits, tmp_path / "log.h5", DryRunConfig(finish_timeout_s=1.0), ARM, clock=clock)
@@ -128,15 +127,15 @@ def test_a_signal_runs_the_safe_stop_retracts_ramps_the_spindle_down_and_zeroes_
     assert np.all(sent["actuator/force"] == 0.0) and np.all(sent["actuator/enable"] == 0.0)
     assert np.all(sent["spindle/speed"] == 0.0) and sent["spindle/enable"][0] == 1.0 and sent["spindle/enable"][-1] == 0
     state = dict(zip(log["state_names"], log["state"][stopping].T))
-    assert state["spindle/speed"][-1] <= limits.spindle_stopped_rpm  # ramped down before the end
+    assert state["spindle/speed"][-1] <= limits.safe_stop.spindle_stopped_rpm  # ramped down before the end
     q = np.column_stack([sent[f"arm/joint_{k}/position"] for k in range(1, 7)])
     moved = ARM.tool_position(q[-1]) - ARM.tool_position(q[0])
     normal = default_trajectory(2.0, PERIOD, arm=ARM).normal[0]
-    assert moved @ normal == pytest.approx(limits.retract_m, abs=2e-3)  # retracted along the normal
+    assert moved @ normal == pytest.approx(limits.safe_stop.retract_m, abs=2e-3)  # retracted along the normal
 
 
 def test_a_stall_limit_under_two_periods_is_refused_before_the_run(tmp_path):
-    limits = dataclasses.replace(load_limits(), stall_limit_ms={"arm": 3.0, "spindle": 100.0, "actuator": 100.0})
+    limits = load_limits().with_values("watchdog", stall_limit_ms=StallLimits(arm=3.0))
     traj = default_trajectory(0.2, PERIOD, arm=ARM)
     hw = supervised(TwinBackend(), limits, PERIOD, ARM)
     with pytest.raises(

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -42,8 +41,8 @@ def _state(q=HOME_Q) -> dict[str, float]:
     return {name: float(q[i]) for i, name in enumerate(Q_NAMES)}
 
 
-def _supervisor(**limits) -> SafetySupervisor:
-    sup = SafetySupervisor(dataclasses.replace(load_limits(), **limits), ARM.tool_position, 0.002)
+def _supervisor() -> SafetySupervisor:
+    sup = SafetySupervisor(load_limits(), ARM.tool_position, 0.002)
     sup.check(_command(), _state(), 0, 0.0)  # first cycle sets the previous reference
     return sup
 
@@ -62,12 +61,15 @@ def test_register_map_with_a_gap_is_refused_naming_the_register(tmp_path):
     text = load_device_map.__globals__["DEFAULT_REGISTERS"].read_text()
     bad = tmp_path / "registers.toml"
     bad.write_text(text.replace('name = "speed_setpoint"\naddress = 1', 'name = "speed_setpoint"\naddress = 5'))
-    with pytest.raises(ConfigError, match=rf"^{bad}: spindle: command\[1\].address = 5; the block must be contiguous"):
+    where = rf"^register file '{bad}': spindle.command\[1\] \(speed_setpoint\).address = 5: "
+    with pytest.raises(
+        ConfigError, match=where + r"the command block must be contiguous from write_address = 0; allowed: 1$"
+    ):
         load_device_map("spindle", bad)
     with pytest.raises(ConfigError, match="unknown Modbus device 'chiller'; known: actuator, spindle"):
         load_device_map("chiller")
     bad.write_text(text.replace("comm_timeout_s = 0.2", "comm_timout_s = 0.2", 1))
-    with pytest.raises(ConfigError, match=r"unknown key spindle.model.comm_timout_s; did you mean 'comm_timeout_s'\?"):
+    with pytest.raises(ConfigError, match=r"spindle.model.comm_timout_s: unknown key; did you mean 'comm_timeout_s'\?"):
         load_device_map("actuator", bad)  # the whole file is checked, whichever device is asked for
 
 
@@ -111,7 +113,7 @@ def test_supervisor_limits_joint_speed_and_holds_a_reference_outside_the_workspa
     sent = sup.check(_command(q + np.array([0.5, 0, 0, 0, 0, 0])), _state(), 1, 0.002)
     assert sent[Q_NAMES[0]] == pytest.approx(q[0] + 1.0 * 0.002)  # 1 rad/s limit on joint 1
     assert sup.events[-1].reason == "joint speed limit" and sup.events[-1].sent == pytest.approx(1.0)
-    low = dataclasses.replace(load_limits(), workspace_min_m=(-0.9, -0.9, 0.4))
+    low = load_limits().with_values("workspace", min_m=(-0.9, -0.9, 0.4))
     sup = SafetySupervisor(low, ARM.tool_position, 0.002)
     sent = sup.check(_command(), _state(), 0, 0.0)  # home tool height is 0.315 m < 0.4 m
     assert sup.events[-1].reason == "tool leaves the workspace box on axis z"
@@ -196,7 +198,7 @@ def test_safe_stop_zeroes_force_ramps_the_spindle_down_and_retracts_along_the_no
         cmd = stop.command(state | {"spindle/speed": 0.0}, 0.002 * k)
     assert stop.done
     moved = ARM.tool_position([cmd[n] for n in Q_NAMES]) - ARM.tool_position(q)
-    assert moved == pytest.approx(normal * limits.retract_m, abs=1e-6)
+    assert moved == pytest.approx(normal * limits.safe_stop.retract_m, abs=1e-6)
 
 
 def test_jacobian_maps_a_small_joint_step_to_the_pose_change():
@@ -212,40 +214,56 @@ def test_raster_keeps_the_tool_height_and_joint_speeds_below_the_limits():
     z = [ARM.tool_position(q)[2] for q in traj.q[::50]]
     assert np.ptp(z) < 1e-5  # 2 mm IK knots, linear in joint space between them
     speed = np.abs(np.diff(traj.q, axis=0)).max(axis=0) / traj.dt_s
-    assert np.all(speed < np.asarray(HardwareLimits().qd_max_rad_s))
+    assert np.all(speed < np.asarray(HardwareLimits().joints.velocity_max_rad_s))
     assert traj.force_n[0] == 0.0 and traj.force_n[-1] == 40.0
 
 
 def test_limits_out_of_range_are_refused_naming_the_file_the_field_and_the_range(tmp_path):
     bad = tmp_path / "limits.toml"
+    where = f"^limits file '{bad}': "
     bad.write_text("format_version = 1\n[force]\nmin_n = 15.0\nmax_n = 5.0\n")
-    with pytest.raises(ConfigError, match=rf"^{bad}: force.max_n = 5.0 N is out of range; allowed \[15, 65\] N$"):
-        load_limits(bad)
-    bad.write_text("format_version = 1\n[force]\nmin_n = 40.0\nmax_n = 30.0\n")
-    with pytest.raises(ConfigError, match=rf"^{bad}: force.max_n = 30.0 N is out of range; allowed \[40, 65\] N$"):
-        load_limits(bad)
-    bad.write_text('format_version = 1\n[watchdog]\nstall_limit_ms = { arm = "fast" }\n')
     with pytest.raises(
-        ConfigError, match=rf"^{bad}: watchdog.stall_limit_ms.arm = 'fast' must be a number in \[1, 10000\] ms$"
+        ConfigError, match=where + r"force.max_n = 5.0 N is out of range; allowed: a finite number in \[15, 65\] N$"
     ):
         load_limits(bad)
+    bad.write_text("format_version = 1\n[force]\nmin_n = 40.0\nmax_n = 30.0\n")
+    below = r"force.max_n = 30.0 N: below force.min_n = 40 N; allowed: a finite number in \[40, 65\] N$"
+    with pytest.raises(ConfigError, match=where + below):
+        load_limits(bad)
+    bad.write_text('format_version = 1\n[watchdog]\nstall_limit_ms = { arm = "fast" }\n')
+    fast = r"watchdog.stall_limit_ms.arm = 'fast' is not a number; allowed: a finite number in \[1, 10000\] ms$"
+    with pytest.raises(ConfigError, match=where + fast):
+        load_limits(bad)
     bad.write_text("format_version = 1\n[watchdog]\nstall_limit_ms = { arm = 0.5 }\n")
-    with pytest.raises(ConfigError, match=r"stall_limit_ms.arm = 0.5 ms is out of range; allowed \[1, 10000\] ms$"):
+    with pytest.raises(
+        ConfigError, match=r"stall_limit_ms.arm = 0.5 ms is out of range; allowed: a finite number in \[1, "
+    ):
+        load_limits(bad)
+    bad.write_text("format_version = 1\n[joints]\nposition_min_rad = [0.0, 0, 0, 0, 0, 1.0]\n")
+    bad.write_text(bad.read_text() + "position_max_rad = [1.0, 1.0, 1.0, 1.0, 1.0, -6.2832]\n")
+    with pytest.raises(
+        ConfigError, match=r"joints.position_max_rad\[5\] = -6.2832 rad: not above position_min_rad\[5\]"
+    ):
         load_limits(bad)
 
 
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[force]\nmax_force = 50.0\n", "unknown key force.max_force; did you mean 'max_n'? known: max_n, min_n"),
-        ("[watchdg]\n", "unknown table watchdg; did you mean 'watchdog'? known: "),
-        ("[safe_stop]\nstall_cycles = 3\n", "unknown key safe_stop.stall_cycles; did you mean "),
-        ("[spindle]\nmax_rpm = true\n", "spindle.max_rpm = True must be a number in [100, 600] rpm"),
+        ("[force]\nmax_force = 50.0\n", "force.max_force: unknown key; did you mean 'max_n'? known: min_n, max_n"),
+        ("[watchdg]\n", "watchdg: unknown table; did you mean 'watchdog'? known: "),
+        ("[safe_stop]\nstall_cycles = 3\n", "safe_stop.stall_cycles: unknown key; did you mean "),
+        (
+            "[spindle]\nmax_rpm = true\n",
+            "spindle.max_rpm = True is not a number; allowed: a finite number in [100, 600] rpm",
+        ),
         (
             "[joints]\nvelocity_max_rad_s = [1.0, 1.0]\n",
-            "joints.velocity_max_rad_s = [1.0, 1.0] must be a list of 6 values",
+            "joints.velocity_max_rad_s = [1.0, 1.0] has too few items; allowed: a list of 6, each a finite number",
         ),
-        ("[workspace]\nmin_m = [0.0, 0.0, nan]\n", "workspace.min_m.2 = nan must be a finite number"),
+        ("[workspace]\nmin_m = [0.0, 0.0, nan]\n", "workspace.min_m[2] = nan m is not a finite number"),
+        ("[workspace]\nmin_m = [0.0, 0.0, -0.5]\n", "allowed: a finite number in [-0.2, 0.9] m"),
+        ("force = 5\n", "force = 5 is not a table; allowed: a table with keys min_n, max_n"),
     ],
 )
 def test_limits_file_is_strict_about_tables_keys_types_and_shapes(tmp_path, text, message):
@@ -253,29 +271,35 @@ def test_limits_file_is_strict_about_tables_keys_types_and_shapes(tmp_path, text
     bad.write_text("format_version = 1\n" + text)
     with pytest.raises(ConfigError) as err:
         load_limits(bad)
-    assert str(err.value).startswith(f"{bad}: ") and message in str(err.value), str(err.value)
+    assert str(err.value).startswith(f"limits file '{bad}': ") and message in str(err.value), str(err.value)
 
 
 def test_unreadable_hardware_files_name_the_file_and_what_is_wrong(tmp_path):
-    with pytest.raises(ConfigError, match=rf"^{tmp_path}: is a folder; expected a TOML file of safety limits$"):
+    with pytest.raises(ConfigError, match=rf"^limits file '{tmp_path}' is a folder; give a .toml file$"):
         load_limits(tmp_path)
     binary = tmp_path / "bin.toml"
     binary.write_bytes(b"\xff\xfe\x00")
-    with pytest.raises(ConfigError, match=rf"^{binary}: not UTF-8 text \(byte 0\)"):
+    with pytest.raises(ConfigError, match=rf"^limits file '{binary}' is not UTF-8 text \(byte 0\)"):
         load_limits(binary)
     binary.write_text("format_version = 2\n")
-    with pytest.raises(ConfigError, match=rf"^{binary}: format_version = 2 must be 1$"):
+    with pytest.raises(ConfigError, match=rf"^limits file '{binary}': format_version = 2 is out of range; allowed: "):
+        load_limits(binary)
+    binary.write_text("[force]\n")
+    with pytest.raises(ConfigError, match=rf"^limits file '{binary}': format_version: missing; allowed: 1$"):
         load_limits(binary)
 
 
 def test_hardware_limits_derive_from_the_cells_and_may_only_narrow_them(tmp_path):
     cell, hw = SetpointLimits(), load_limits()
-    assert (hw.force_min_n, hw.force_max_n) == cell.force_n and hw.spindle_max_rpm == cell.spindle_rpm[1]
-    assert hw.reach_m == cell.reach_m and hw.shoulder_m == cell.shoulder_m
-    assert HardwareLimits().workspace_min_m == (cell.workspace_x_m[0], cell.workspace_y_m[0], cell.workspace_z_m[0])
+    assert (hw.force.min_n, hw.force.max_n) == cell.force_n and hw.spindle.max_rpm == cell.spindle_rpm[1]
+    assert hw.workspace.reach_m == cell.reach_m and hw.workspace.shoulder_m == cell.shoulder_m
+    box_min = (cell.workspace_x_m[0], cell.workspace_y_m[0], cell.workspace_z_m[0])
+    assert HardwareLimits().workspace.min_m == box_min
     wide = tmp_path / "wide.toml"
     wide.write_text("format_version = 1\n[spindle]\nmax_rpm = 900.0\n")
-    with pytest.raises(ConfigError, match=r"spindle.max_rpm = 900.0 rpm is out of range; allowed \[100, 600\] rpm"):
+    with pytest.raises(
+        ConfigError, match=r"spindle.max_rpm = 900.0 rpm is out of range; allowed: a finite number in \[100, 600\]"
+    ):
         load_limits(wide)
 
 

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
-from cell.dry_run.args import DryRunArgs
 from cell.dry_run.controller_kinematics import ControllerKinematics, make_kinematics
 from cell.dry_run.episode_trajectory import STANDOFF_MM, episode_trajectory
 from cell.dry_run.report import DryRunReport
@@ -19,12 +19,12 @@ from cell.dry_run.stack import (
     supervised,
 )
 from cell.dry_run.trajectory import load_trajectory
-from cell.hardware.limits import HardwareLimits, load_limits
-from cell.hardware.registers import load_registers
+from cell.hardware.limits import DEFAULT_LIMITS, HardwareLimits, load_limits
+from cell.hardware.register_file import load_registers
 from models.errors import ConfigError
 
 
-def trajectory_from_args(a: DryRunArgs, period_s: float, arm, limits: HardwareLimits):
+def trajectory_from_args(a: argparse.Namespace, period_s: float, arm, limits: HardwareLimits):
     """The trajectory the arguments ask for: a saved one, the planned episode, or the raster."""
     if a.trajectory is not None:
         return load_trajectory(a.trajectory)
@@ -33,8 +33,8 @@ def trajectory_from_args(a: DryRunArgs, period_s: float, arm, limits: HardwareLi
             raise ConfigError("--episode needs --kinematics controller (the planner's robot model)")
         print("planning the episode ...", file=sys.stderr)
         traj = episode_trajectory(
-            a.episode or None,
-            a.zones,
+            a.episode,
+            1 if a.zones is None else a.zones,
             STANDOFF_MM if a.standoff_mm is None else a.standoff_mm,
             period_s,
             a.force_n,
@@ -48,11 +48,11 @@ def trajectory_from_args(a: DryRunArgs, period_s: float, arm, limits: HardwareLi
     return default_trajectory(10.0 if a.duration_s is None else a.duration_s, period_s, force, rpm, arm)
 
 
-def dry_run_from_args(a: DryRunArgs, log_path: Path, progress=None, on_start=None) -> DryRunReport:
+def dry_run_from_args(a: argparse.Namespace, log_path: Path, progress=None, on_start=None) -> DryRunReport:
     """Load and cross-check the hardware files, build the trajectory, and run against devices or emulators.
 
     Args:
-        a: The checked arguments.
+        a: The checked arguments (``cell.dry_run.args``).
         log_path: HDF5 log to write.
         progress: Progress callback, see ``run_dry_run``.
         on_start: Called with the running emulators (when no device addresses were given).
@@ -61,7 +61,7 @@ def dry_run_from_args(a: DryRunArgs, log_path: Path, progress=None, on_start=Non
     period = 1.0 / config.rate_hz
     limits = load_limits(a.limits)
     load_registers(a.registers)  # every table and key of the file, before any work
-    check_stall_limits(limits, period, a.registers)
+    check_stall_limits(limits, period, a.registers, f"limits file {str(a.limits or DEFAULT_LIMITS)!r}")
     arm = make_kinematics(a.kinematics)
     traj = trajectory_from_args(a, period, arm, limits)
     if a.arm is not None:

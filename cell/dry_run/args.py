@@ -1,138 +1,131 @@
-"""The dry-run CLI's arguments, checked strictly before any work starts (types, ranges, files, output folder)."""
+"""The dry-run CLI's arguments: each a checked type (models.args), and the rules between them.
 
-from __future__ import annotations
+Every value is checked by the parser, with the argument's name, the value and what is
+allowed, before anything else runs; ``check_args`` then refuses combinations that make no
+sense, also before any work.
+"""
 
 import argparse
-import os
-import uuid
-from pathlib import Path
-from typing import Annotated, Literal
+import re
 
-from pydantic import Field, field_validator
-
-from cell.hardware.validation import StrictModel, validate
-from models.errors import ConfigError
+from cell.episode_config import DEFAULT_EPISODE
+from models import args as cli
+from models.errors import UsageError
 from models.process import FEED_RANGE_MM_S, FORCE_RANGE_N, SPINDLE_RANGE_RPM
+from models.schema import Count, Name, Real
 
-SOURCE = "dry-run arguments"
-"""How messages about an argument name where it came from."""
-
-
-def _num(lo: float, hi: float, *, alias: str, default=None, int_: bool = False):
-    kind = int if int_ else float
-    bounds = {"ge": lo, "le": hi} if int_ else {"ge": lo, "le": hi, "allow_inf_nan": False}
-    return Annotated[kind | None if default is None else kind, Field(alias=alias, default=default, **bounds)]
+TWIN_FACTORY = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*$")
+"""A twin factory named ``package.module:function``."""
+EPISODE_ONLY = ("--zones", "--standoff-mm", "--feed-mm-s")
+"""Arguments that apply to ``--episode`` only."""
 
 
-class Endpoint(StrictModel):
-    """A device address."""
-
-    host: Annotated[str, Field(min_length=1)]
-    port: Annotated[int, Field(ge=1, le=65535)]
-
-
-class DryRunArgs(StrictModel):
-    """Every argument of ``grindcell dry-run`` with its type and range (names as on the command line)."""
-
-    episode: Annotated[str | None, Field(alias="--episode", default=None)]
-    zones: _num(1, 10_000, alias="--zones", default=1, int_=True)
-    standoff_mm: _num(0.0, 200.0, alias="--standoff-mm")
-    duration_s: _num(0.01, 86_400.0, alias="--duration-s")
-    rate_hz: _num(1.0, 5000.0, alias="--rate-hz", default=500.0)
-    rt_priority: _num(0, 99, alias="--rt-priority", default=0, int_=True)
-    emulator_rt_priority: _num(0, 99, alias="--emulator-rt-priority", default=0, int_=True)
-    out: Annotated[Path | None, Field(alias="--out", default=None)]
-    trajectory: Annotated[Path | None, Field(alias="--trajectory", default=None)]
-    force_n: _num(*FORCE_RANGE_N, alias="--force-n")
-    spindle_rpm: _num(*SPINDLE_RANGE_RPM, alias="--spindle-rpm")
-    feed_mm_s: _num(*FEED_RANGE_MM_S, alias="--feed-mm-s")
-    limits: Annotated[Path | None, Field(alias="--limits", default=None)]
-    registers: Annotated[Path | None, Field(alias="--registers", default=None)]
-    arm: Annotated[Endpoint | None, Field(alias="--arm", default=None)]
-    spindle: Annotated[Endpoint | None, Field(alias="--spindle", default=None)]
-    actuator: Annotated[Endpoint | None, Field(alias="--actuator", default=None)]
-    twin: Annotated[str, Field(alias="--twin", default="first-order", min_length=1)]
-    modbus_transport: Annotated[Literal["inline", "thread"], Field(alias="--modbus-transport", default="inline")]
-    kinematics: Annotated[Literal["stand-in", "controller"], Field(alias="--kinematics", default="controller")]
-    json_out: Annotated[bool, Field(alias="--json", default=False)]
-
-    @field_validator("trajectory", "limits", "registers")
-    @classmethod
-    def _is_file(cls, v: Path | None) -> Path | None:
-        if v is not None and not v.is_file():
-            raise ValueError(f"{str(v)!r} is not a file")
-        return v
-
-    @field_validator("episode")
-    @classmethod
-    def _episode_file(cls, v: str | None) -> str | None:
-        if v and not Path(v).is_file():
-            raise ValueError(f"{v!r} is not a file (give an episode TOML, or --episode alone for the default)")
-        return v
+def twin(text: str) -> str:
+    """argparse type of ``--twin``: ``first-order``, ``mujoco`` or ``package.module:factory``."""
+    if text in ("first-order", "mujoco") or TWIN_FACTORY.match(text):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is not a twin; allowed: 'first-order', 'mujoco' or 'package.module:factory'"
+    )
 
 
-def endpoint(text: str) -> dict:
-    """argparse type of ``HOST:PORT``: split it (the range is checked with the other arguments)."""
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit():
-        raise argparse.ArgumentTypeError(f"{text!r} must be HOST:PORT, e.g. 192.168.1.20:502")
-    return {"host": host, "port": int(port)}
+twin.annotation = Name
 
 
-def check_args(ns: argparse.Namespace) -> DryRunArgs:
-    """Validate the parsed arguments as a whole; raise ConfigError naming each bad one.
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Declare the ``dry-run`` arguments on its parser, each with its checked type."""
+    p.add_argument(
+        "--episode",
+        nargs="?",
+        const=str(DEFAULT_EPISODE),
+        default=None,
+        type=cli.existing_file("an episode TOML file"),
+        metavar="CONFIG",
+        help="dry-run the planned episode (episode TOML; the shipped default without a value)",
+    )
+    zones = cli.arg(Count[1, 10_000], "zones")
+    p.add_argument("--zones", type=zones, default=None, help="with --episode: zones to dry-run, from the first (1)")
+    standoff = cli.arg(Real[0.0, 200.0], "standoff_mm")
+    p.add_argument("--standoff-mm", type=standoff, default=None, help="with --episode: tool standoff [mm] (20)")
+    p.add_argument(
+        "--duration-s",
+        type=cli.arg(Real[0.01, 86_400.0], "duration_s"),
+        default=None,
+        help="raster duration [s] (default 10); with --episode: cut the trajectory to this long",
+    )
+    p.add_argument("--rate-hz", type=cli.arg(Real[1.0, 5000.0], "rate_hz"), default=500.0, help="control rate [Hz]")
+    priority = cli.arg(Count[0, 99], "rt_priority")
+    p.add_argument(
+        "--rt-priority",
+        type=priority,
+        default=0,
+        help="run the loop under SCHED_FIFO at this priority (1-99); 0: normal",
+    )
+    p.add_argument(
+        "--emulator-rt-priority",
+        type=priority,
+        default=0,
+        help="run the emulators under SCHED_FIFO at this priority (1-99; they stand for devices on their own CPUs)",
+    )
+    p.add_argument("--out", type=cli.text, default=None, help="output folder (runs/dry-run-<time>)")
+    p.add_argument(
+        "--trajectory",
+        type=cli.existing_file("a trajectory .npz"),
+        default=None,
+        help=".npz with q (N, 6) [rad] and dt_s; default: synthetic raster",
+    )
+    p.add_argument(
+        "--force-n",
+        type=cli.arg(Real[FORCE_RANGE_N[0], FORCE_RANGE_N[1]], "force_n"),
+        default=None,
+        help="force set-point [N] (raster: 40; episode: the decision maker's)",
+    )
+    p.add_argument(
+        "--spindle-rpm",
+        type=cli.arg(Real[SPINDLE_RANGE_RPM[0], SPINDLE_RANGE_RPM[1]], "spindle_rpm"),
+        default=None,
+        help="spindle speed [rpm] (raster: 400; episode: the decision's)",
+    )
+    feed = cli.arg(Real[FEED_RANGE_MM_S[0], FEED_RANGE_MM_S[1]], "feed_mm_s")
+    p.add_argument("--feed-mm-s", type=feed, default=None, help="with --episode: feed [mm/s] (the decision's)")
+    limits, registers = cli.existing_file("a limits TOML file"), cli.existing_file("a register TOML file")
+    p.add_argument("--limits", type=limits, default=None, help="hardware limits TOML (assets/hil/limits.toml)")
+    p.add_argument("--registers", type=registers, default=None, help="register file TOML (assets/hil/registers.toml)")
+    p.add_argument("--arm", type=cli.endpoint, default=None, help="arm GJS1 HOST:PORT")
+    p.add_argument("--spindle", type=cli.endpoint, default=None, help="spindle Modbus HOST:PORT")
+    p.add_argument("--actuator", type=cli.endpoint, default=None, help="actuator Modbus HOST:PORT")
+    p.add_argument(
+        "--twin",
+        type=twin,
+        default="first-order",
+        help="arm emulator twin: 'first-order', 'mujoco' (the plant) or 'module:factory'",
+    )
+    p.add_argument("--modbus-transport", choices=("inline", "thread"), default="inline")
+    p.add_argument(
+        "--kinematics",
+        choices=("stand-in", "controller"),
+        default="controller",
+        help="robot model of the supervisor and the retract: the controller's Pinocchio model or the DH stand-in",
+    )
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
 
-    Besides each argument's type and range: a saved trajectory and ``--episode`` exclude each
-    other, device addresses come all three or none, and the episode-only arguments need
-    ``--episode``.
+
+def check_args(ns: argparse.Namespace) -> argparse.Namespace:
+    """Refuse argument combinations that make no sense (each value was checked by the parser).
+
+    A saved trajectory and ``--episode`` exclude each other, device addresses come all three
+    or none, and the episode-only arguments need ``--episode``.
+
+    Returns:
+        ``ns``.
     """
-    values = {f"--{k.replace('_', '-')}": v for k, v in vars(ns).items() if k not in ("func", "command")}
-    args = validate(DryRunArgs, values, SOURCE)
-    if args.trajectory is not None and args.episode is not None:
-        raise ConfigError(f"{SOURCE}: give --trajectory or --episode, not both")
-    given = [e for e in (args.arm, args.spindle, args.actuator) if e is not None]
+    if ns.trajectory is not None and ns.episode is not None:
+        raise UsageError("argument --trajectory: not allowed with argument --episode")
+    given = [e for e in (ns.arm, ns.spindle, ns.actuator) if e is not None]
     if given and len(given) != 3:
-        raise ConfigError(f"{SOURCE}: give all of --arm, --spindle and --actuator, or none (emulators)")
-    if args.episode is None:
-        for name in ("feed_mm_s", "standoff_mm"):
-            if getattr(args, name) is not None:
-                flag = DryRunArgs.model_fields[name].alias
-                raise ConfigError(f"{SOURCE}: {flag} applies to --episode only")
-        if args.zones != 1:
-            raise ConfigError(f"{SOURCE}: --zones applies to --episode only")
-    if args.episode is not None and args.kinematics != "controller":
-        raise ConfigError(f"{SOURCE}: --episode needs --kinematics controller (the planner's robot model)")
-    return args
-
-
-def prepare_out(out: Path) -> Path:
-    """Create the output folder, prove it writable and clear a killed run's temporary files.
-
-    Raises ConfigError naming the folder before any work starts when it cannot be used.
-    """
-    out = Path(out)
-    probe = out / f".write-test-{uuid.uuid4().hex}"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise ConfigError(f"{SOURCE}: --out {str(out)!r} is not a folder it can write: {exc.strerror or exc}") from None
-    for stale in (*out.glob(".dry_run.h5.*.tmp"), *out.glob(".report.json.*.tmp")):
-        try:
-            pid = int(stale.name.split(".")[-2])
-        except ValueError:
-            continue
-        if pid != os.getpid() and not _alive(pid):
-            stale.unlink(missing_ok=True)
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+        raise UsageError("arguments --arm, --spindle, --actuator: give all three, or none (emulators on 127.0.0.1)")
+    if ns.episode is None:
+        for flag in EPISODE_ONLY:
+            if getattr(ns, flag[2:].replace("-", "_")) is not None:
+                raise UsageError(f"argument {flag}: applies with --episode only")
+    return ns

@@ -164,7 +164,7 @@ def episode_trajectory(
         q_path = ik.solve_path(path, scene.to_world_m, scene.rotation, z.q[0], robot)
         tp = time_path(path, q_path, sp.feed_mm_s, robot.velocity_limit, q_start=q_prev, cfg=timing)
         force = sp.force_n * tp.force_scale
-        f_parts.append(np.where(force >= limits.force_min_n, force, 0.0))
+        f_parts.append(np.where(force >= limits.force.min_n, force, 0.0))
         q_parts.append(tp.q)
         rs_parts.append(np.full(len(tp.q), sp.spindle_rpm))
         duration = len(tp.q) * period_s

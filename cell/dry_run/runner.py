@@ -161,9 +161,6 @@ def run_dry_run(
     if abs(traj.dt_s - period) > 1e-9:
         raise ConfigError(f"trajectory dt_s = {traj.dt_s:g} s must equal the period {period:g} s")
     devices = tuple(s.name[: -len("/fresh")] for s in hw.state_specs if s.name.endswith("/fresh"))
-    unknown = [d for d in devices if d not in limits.stall_limit_ms]
-    if unknown:
-        raise ConfigError(f"no stall limit for device {unknown[0]!r}; the limits name {sorted(limits.stall_limit_ms)}")
     limits.check_against(period, {})
     wd = Watchdog(devices, {d: limits.stall_limit_s(d) for d in devices}, period)
     stop = SafeStop(limits, lambda q, n, d: retract_target(arm, q, n, d), period)
@@ -213,7 +210,7 @@ def run_dry_run(
                     seen.update(d for d, f in zip(devices, fresh_names) if state[f] >= 0.5)
                     if len(seen) == len(devices):
                         phase, idx = "approach", 0
-                        path_q = _rows(approach(_qvec(state), traj.q[0], period, limits.qd_max_rad_s))
+                        path_q = _rows(approach(_qvec(state), traj.q[0], period, limits.joints.velocity_max_rad_s))
                     elif start - t0 > config.handshake_timeout_s:
                         missing = ", ".join(d for d in devices if d not in seen)
                         raise HardwareError(
@@ -241,7 +238,7 @@ def run_dry_run(
                     if idx == len(path_q):
                         phase, idx = "run", 0
                 elif phase == "finish":
-                    spinning = abs(state["spindle/speed"]) > limits.spindle_stopped_rpm
+                    spinning = abs(state["spindle/speed"]) > limits.safe_stop.spindle_stopped_rpm
                     cmd = _arm_cmd(q_rows[-1], zeros, 1.0) | PROCESS_OFF
                     cmd["spindle/enable"] = 1.0 if spinning else 0.0  # the drive ramps down while enabled
                     if not spinning or start - finish_t > config.finish_timeout_s:

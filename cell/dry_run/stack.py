@@ -56,7 +56,9 @@ def network_backend(
     )
 
 
-def check_stall_limits(limits: HardwareLimits, period_s: float, registers: str | Path | None = None) -> None:
+def check_stall_limits(
+    limits: HardwareLimits, period_s: float, registers: str | Path | None = None, source: str = "limits"
+) -> None:
     """Refuse stall limits under two periods or not below the Modbus drives' own comm timeouts.
 
     Args:
@@ -64,10 +66,11 @@ def check_stall_limits(limits: HardwareLimits, period_s: float, registers: str |
         period_s: Control period [s].
         registers: Register file whose ``comm_timeout_s`` the limits are checked against; the
             shipped one when None.
+        source: Where the limits came from, for the message (``limits file 'a.toml'``).
     """
     own = comm_timeouts_s(registers)
     own.pop("arm")  # the arm's own timeout holds it still: its safe state, whichever fires first
-    limits.check_against(period_s, own)
+    limits.check_against(period_s, own, source)
 
 
 def supervised(

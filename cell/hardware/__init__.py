@@ -26,10 +26,10 @@ _EXPORTS = {
     "SupervisorEvent": "cell.hardware.supervisor",
     "Watchdog": "cell.hardware.watchdog",
     "WatchdogEvent": "cell.hardware.watchdog",
-    "comm_timeouts_s": "cell.hardware.registers",
+    "comm_timeouts_s": "cell.hardware.register_file",
     "load_device_map": "cell.hardware.registers",
     "load_limits": "cell.hardware.limits",
-    "load_registers": "cell.hardware.registers",
+    "load_registers": "cell.hardware.register_file",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -1,28 +1,26 @@
-"""Limits of the hardware boundary: what the supervisor sends, how stale a readback may get, the safe stop."""
+"""Limits of the hardware boundary: what the supervisor sends, how stale a readback may get, the safe stop.
 
-from __future__ import annotations
+``HardwareLimits`` is the schema of ``assets/hil/limits.toml`` (models.schema): one table per
+dataclass below, each setting declared once with its type, range and unit, unknown tables and
+keys refused with the closest valid name. The code reads the same names as the file
+(``limits.force.max_n``, ``limits.watchdog.stall_limit_ms.arm``).
+"""
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+import dataclasses
 from pathlib import Path
-from typing import Annotated, Literal
 
-import numpy as np
-from pydantic import Field
+from pydantic import model_validator
 
-from cell.hardware.validation import StrictModel, read_toml, validate
 from controllers.safety import SetpointLimits
-from models.errors import ConfigError, check_range
+from models.errors import ConfigError, unknown_name
 from models.process import FEED_RANGE_MM_S
+from models.schema import Count, Invalid, Range, Real, Vector, read_toml, schema, validate
 
 #: The shipped limits.
 DEFAULT_LIMITS = Path(__file__).resolve().parents[2] / "assets" / "hil" / "limits.toml"
 
 CELL = SetpointLimits()
 """The cell's own set-point limits (``controllers.safety``): the one source of force, spindle and workspace."""
-
-_BOX_MIN = (CELL.workspace_x_m[0], CELL.workspace_y_m[0], CELL.workspace_z_m[0])
-_BOX_MAX = (CELL.workspace_x_m[1], CELL.workspace_y_m[1], CELL.workspace_z_m[1])
 
 DEVICES = ("arm", "spindle", "actuator")
 """The devices behind the boundary, each with its own stall limit."""
@@ -35,91 +33,169 @@ STALL_LIMIT_MS = 1e3 * BLIND_TRAVEL_MM / FEED_RANGE_MM_S[1]
 actuator's own communication timeouts (``registers.toml``, 200 ms), so the cell's coordinated
 stop begins before a drive stops on its own, and twice the longest stops this kind of shared VM
 imposes on a process (up to about 50 ms, measured by ``bench/timer_peer.py``)."""
+JOINT_RANGE_RAD = 6.2832
+"""Largest joint angle magnitude a limit may name [rad]: the MJCF's +-2 pi, rounded up."""
+JOINT_SPEED_MAX_RAD_S = 3.1416
+"""Largest joint speed limit [rad/s]: the MJCF's ``joint_velocity_limit`` (180 deg/s), rounded up."""
+
+_X, _Y, _Z = CELL.workspace_x_m, CELL.workspace_y_m, CELL.workspace_z_m
+BoxPoint = tuple[Real[_X[0], _X[1]], Real[_Y[0], _Y[1]], Real[_Z[0], _Z[1]]]
+"""A point inside the cell's workspace box, arm base frame [m]."""
+JointAngles = Vector[6, -JOINT_RANGE_RAD, JOINT_RANGE_RAD]
+"""One angle per joint [rad]."""
 
 
-@dataclass(frozen=True)
+@schema("force")
+class ForceLimits:
+    """``[force]``: the actuator's force set-points (the cell's 15-65 N, or narrower)."""
+
+    min_n: Real[CELL.force_n[0], CELL.force_n[1]] = CELL.force_n[0]
+    """Smallest non-zero set-point while enabled [N]; a smaller one is rejected (0 is sent)."""
+    max_n: Real[CELL.force_n[0], CELL.force_n[1]] = CELL.force_n[1]
+    """Largest set-point [N]; a larger one is clamped to it."""
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.max_n < self.min_n:
+            allowed = f"a finite number in [{self.min_n:g}, {CELL.force_n[1]:g}] N"
+            raise Invalid(("max_n",), self.max_n, f"below force.min_n = {self.min_n:g} N", allowed)
+        return self
+
+
+@schema("spindle")
+class SpindleLimits:
+    """``[spindle]``: the spindle drive's speed set-points."""
+
+    max_rpm: Real[CELL.spindle_rpm[0], CELL.spindle_rpm[1]] = CELL.spindle_rpm[1]
+    """Largest speed set-point [rpm]; a larger one is clamped, a negative or NaN one rejected.
+    The cell's 100 rpm floor is for grinding set-points (checked when a dry-run trajectory is
+    built): the drive must be allowed to ramp down, so 0-100 rpm pass while it is enabled."""
+
+
+@schema("joints")
+class JointLimits:
+    """``[joints]``: the arm's joint position limits and the dry run's joint speed limit."""
+
+    position_min_rad: JointAngles = (-JOINT_RANGE_RAD,) * 6
+    """Lowest angle of each joint [rad]."""
+    position_max_rad: JointAngles = (JOINT_RANGE_RAD,) * 6
+    """Highest angle of each joint [rad]; above its ``position_min_rad``."""
+    velocity_max_rad_s: Vector[6, 1e-3, JOINT_SPEED_MAX_RAD_S] = (1.0,) * 6
+    """Joint speed limit of each joint [rad/s]; a faster reference is clamped."""
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        for i, (lo, hi) in enumerate(zip(self.position_min_rad, self.position_max_rad)):
+            if hi <= lo:
+                allowed = f"a finite number in ({lo:g}, {JOINT_RANGE_RAD:g}] rad"
+                raise Invalid(("position_max_rad", i), hi, f"not above position_min_rad[{i}] = {lo!r} rad", allowed)
+        return self
+
+
+@schema("workspace")
+class WorkspaceLimits:
+    """``[workspace]``: where the tool-centre point may go (the cell's box and reach shell, or narrower)."""
+
+    min_m: BoxPoint = (_X[0], _Y[0], _Z[0])
+    """Low corner of the box the tool must stay in, arm base frame [m]."""
+    max_m: BoxPoint = (_X[1], _Y[1], _Z[1])
+    """High corner of the box [m]; not below ``min_m`` on any axis."""
+    reach_m: Range[CELL.reach_m[0], CELL.reach_m[1]] = CELL.reach_m
+    """(low, high) distance of the tool from the shoulder [m]."""
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        for i, axis in enumerate("xyz"):
+            lo, hi = self.min_m[i], self.max_m[i]
+            if hi < lo:
+                top = (_X, _Y, _Z)[i][1]
+                allowed = f"a finite number in [{lo:g}, {top:g}] m"
+                raise Invalid(("max_m", i), hi, f"below min_m[{i}] ({axis}) = {lo!r} m", allowed)
+        return self
+
+    @property
+    def shoulder_m(self) -> tuple[float, float, float]:
+        """Centre of the reach shell, the shoulder joint in the base frame [m] (the arm's, not a setting)."""
+        return CELL.shoulder_m
+
+
+@schema("safe_stop")
+class SafeStopSettings:
+    """``[safe_stop]``: the coordinated stop (retract, spindle ramp-down, zero force)."""
+
+    retract_m: Real[0.0, 0.5] = 0.03
+    """Retract distance along the surface normal [m]."""
+    retract_speed_m_s: Real[1e-3, 1.0] = 0.05
+    """Tool speed while retracting [m/s]."""
+    spindle_stopped_rpm: Real[0.0, 100.0] = 5.0
+    """The spindle counts as stopped below this [rpm]."""
+    timeout_s: Real[0.1, 60.0] = 3.0
+    """The safe stop ends after this even if a device never confirms [s]."""
+
+
+@schema("watchdog.stall_limit_ms")
+class StallLimits:
+    """Age each device's readback may reach before the safe stop starts [ms] (see ``STALL_LIMIT_MS``)."""
+
+    arm: Real[1.0, 10_000.0] = STALL_LIMIT_MS
+    """The arm's joint stream [ms]."""
+    spindle: Real[1.0, 10_000.0] = STALL_LIMIT_MS
+    """The spindle drive [ms]."""
+    actuator: Real[1.0, 10_000.0] = STALL_LIMIT_MS
+    """The force actuator [ms]."""
+
+
+@schema("watchdog")
+class WatchdogLimits:
+    """``[watchdog]``: the stall limits.
+
+    The age counts from the sending of the command the readback answers, so it grows alike when
+    the device, the link or the controller's own loop stalls.
+    """
+
+    stall_limit_ms: StallLimits = StallLimits()
+    """Stall limit per device [ms]."""
+
+
+@schema("")
 class HardwareLimits:
-    """Every limit the supervisor and the watchdog enforce (units in the field names).
+    """Every limit the supervisor and the watchdog enforce: the tables of ``limits.toml``.
 
     Force, spindle and workspace come from the cell's set-point limits (``controllers.safety``,
     the values the episode's loops enforce): by default they are equal to them, and a limits
-    file may only narrow them (a wider value is refused, naming the field and the cell's range).
-    One deliberate difference: the cell refuses spindle set-points below 100 rpm while
-    grinding, but the drive must be allowed to ramp down, so the supervisor passes 0 to
-    ``spindle_max_rpm`` while the spindle is enabled (the dry run's grinding set-points are
-    checked against the cell's 100-600 rpm when the trajectory is built). Joint limits,
-    retract, stall limits and safe-stop settings are the boundary's own.
-
-    ``stall_limit_ms`` maps each device to the age its readback may reach before the safe stop
-    starts [ms] (see ``STALL_LIMIT_MS`` for the default's reason); the age is measured from the
-    sending of the command the readback answers, so it grows alike whether the device, the link
-    or the controller's own loop stalled.
+    file may only narrow them (a wider value is refused, naming the key and the cell's range).
+    Joint limits, retract, stall limits and safe-stop settings are the boundary's own.
     """
 
-    force_min_n: float = CELL.force_n[0]
-    force_max_n: float = CELL.force_n[1]
-    spindle_max_rpm: float = CELL.spindle_rpm[1]
-    q_min_rad: tuple[float, ...] = (-6.2832,) * 6
-    q_max_rad: tuple[float, ...] = (6.2832,) * 6
-    qd_max_rad_s: tuple[float, ...] = (1.0,) * 6
-    workspace_min_m: tuple[float, ...] = _BOX_MIN
-    workspace_max_m: tuple[float, ...] = _BOX_MAX
-    reach_m: tuple[float, float] = CELL.reach_m
-    shoulder_m: tuple[float, float, float] = CELL.shoulder_m
-    retract_m: float = 0.03
-    retract_speed_m_s: float = 0.05
-    spindle_stopped_rpm: float = 5.0
-    safe_stop_timeout_s: float = 3.0
-    stall_limit_ms: Mapping[str, float] = field(default_factory=lambda: dict.fromkeys(DEVICES, STALL_LIMIT_MS))
+    format_version: Count[1, 1] = 1
+    """Version of the file format (a file must give it)."""
+    force: ForceLimits = ForceLimits()
+    """Force set-points."""
+    spindle: SpindleLimits = SpindleLimits()
+    """Spindle set-points."""
+    joints: JointLimits = JointLimits()
+    """Joint positions and speeds."""
+    workspace: WorkspaceLimits = WorkspaceLimits()
+    """Tool position."""
+    safe_stop: SafeStopSettings = SafeStopSettings()
+    """The coordinated stop."""
+    watchdog: WatchdogLimits = WatchdogLimits()
+    """Stall limits."""
 
-    def __post_init__(self) -> None:
-        check_range("force.min_n", self.force_min_n, CELL.force_n[0], CELL.force_n[1], "N")
-        check_range("force.max_n", self.force_max_n, self.force_min_n, CELL.force_n[1], "N")
-        check_range("spindle.max_rpm", self.spindle_max_rpm, CELL.spindle_rpm[0], CELL.spindle_rpm[1], "rpm")
-        for name, v, n in (
-            ("joints.position_min_rad", self.q_min_rad, 6),
-            ("joints.position_max_rad", self.q_max_rad, 6),
-            ("joints.velocity_max_rad_s", self.qd_max_rad_s, 6),
-            ("workspace.min_m", self.workspace_min_m, 3),
-            ("workspace.max_m", self.workspace_max_m, 3),
-            ("workspace.reach_m", self.reach_m, 2),
-            ("workspace.shoulder_m", self.shoulder_m, 3),
-        ):
-            a = np.asarray(v, dtype=float)
-            if a.shape != (n,) or not np.all(np.isfinite(a)):
-                raise ConfigError(f"{name} = {list(v)!r} must be {n} finite numbers")
-        bad = [i for i in range(6) if self.q_min_rad[i] >= self.q_max_rad[i]]
-        if bad:
-            i = bad[0]
-            raise ConfigError(
-                f"joints.position_min_rad[{i}] = {self.q_min_rad[i]!r} rad must lie below "
-                f"position_max_rad[{i}] = {self.q_max_rad[i]!r} rad"
-            )
-        if np.any(np.asarray(self.qd_max_rad_s) <= 0):
-            raise ConfigError(f"joints.velocity_max_rad_s = {list(self.qd_max_rad_s)} must be > 0")
-        for i, axis in enumerate("xyz"):
-            lo, hi = _BOX_MIN[i], _BOX_MAX[i]
-            check_range(f"workspace.min_m[{i}] ({axis})", self.workspace_min_m[i], lo, hi, "m")
-            check_range(f"workspace.max_m[{i}] ({axis})", self.workspace_max_m[i], self.workspace_min_m[i], hi, "m")
-        check_range("workspace.reach_m[0]", self.reach_m[0], CELL.reach_m[0], CELL.reach_m[1], "m")
-        check_range("workspace.reach_m[1]", self.reach_m[1], self.reach_m[0], CELL.reach_m[1], "m")
-        check_range("safe_stop.retract_m", self.retract_m, 0.0, 0.5, "m")
-        check_range("safe_stop.retract_speed_m_s", self.retract_speed_m_s, 1e-3, 1.0, "m/s")
-        check_range("safe_stop.spindle_stopped_rpm", self.spindle_stopped_rpm, 0.0, 100.0, "rpm")
-        check_range("safe_stop.timeout_s", self.safe_stop_timeout_s, 0.1, 60.0, "s")
-        if sorted(self.stall_limit_ms) != sorted(DEVICES):
-            raise ConfigError(
-                f"watchdog.stall_limit_ms names {sorted(self.stall_limit_ms)}; expected {sorted(DEVICES)}"
-            )
-        for d, ms in self.stall_limit_ms.items():
-            check_range(f"watchdog.stall_limit_ms.{d}", ms, 1.0, 10_000.0, "ms")
-        object.__setattr__(self, "stall_limit_ms", {d: float(self.stall_limit_ms[d]) for d in DEVICES})
+    def with_values(self, table: str, **values) -> "HardwareLimits":
+        """A copy with keys of one table changed, checked as a file's are.
+
+        Example: ``limits.with_values("safe_stop", timeout_s=1.0)``.
+        """
+        return dataclasses.replace(self, **{table: dataclasses.replace(getattr(self, table), **values)})
 
     def stall_limit_s(self, device: str) -> float:
         """The stall limit of ``device`` [s]."""
-        return 1e-3 * self.stall_limit_ms[device]
+        if device not in DEVICES:
+            raise unknown_name("device with a stall limit", device, DEVICES)
+        return 1e-3 * getattr(self.watchdog.stall_limit_ms, device)
 
-    def check_against(self, period_s: float, comm_timeouts_s: Mapping[str, float], source: str = "limits") -> None:
+    def check_against(self, period_s: float, comm_timeouts_s: dict[str, float], source: str = "limits") -> None:
         """Refuse stall limits the run cannot keep or that would fire after the devices' own.
 
         Args:
@@ -129,93 +205,20 @@ class HardwareLimits:
                 map): the stall limit must be shorter, so the coordinated stop begins first.
             source: Where the limits came from, for the message.
         """
-        for d, ms in self.stall_limit_ms.items():
+        for d in DEVICES:
+            ms = getattr(self.watchdog.stall_limit_ms, d)
+            key = f"{source}: watchdog.stall_limit_ms.{d} = {ms:g} ms"
             if ms < 2e3 * period_s:
                 raise ConfigError(
-                    f"{source}: watchdog.stall_limit_ms.{d} = {ms:g} ms is below two control periods "
-                    f"({2e3 * period_s:g} ms at {1 / period_s:g} Hz); allowed >= {2e3 * period_s:g} ms"
+                    f"{key} is below two control periods ({2e3 * period_s:g} ms at {1 / period_s:g} Hz); "
+                    f"allowed: at least {2e3 * period_s:g} ms"
                 )
             t = comm_timeouts_s.get(d)
             if t is not None and ms >= 1e3 * t:
                 raise ConfigError(
-                    f"{source}: watchdog.stall_limit_ms.{d} = {ms:g} ms must be below the {d}'s own "
-                    f"communication timeout ({1e3 * t:g} ms, register map), so that the cell's stop begins first"
+                    f"{key} must be below the {d}'s own communication timeout ({1e3 * t:g} ms in the register "
+                    f"file), so that the cell's stop begins first; allowed: below {1e3 * t:g} ms"
                 )
-
-
-# The file's schema: one strict model per table (unknown tables and keys are refused).
-_Ms = Annotated[float, Field(ge=1.0, le=10_000.0, allow_inf_nan=False)]
-
-
-def _vec(n: int):
-    return Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=n, max_length=n)]
-
-
-class _Force(StrictModel):
-    min_n: Annotated[float, Field(ge=CELL.force_n[0], le=CELL.force_n[1])] | None = None
-    max_n: Annotated[float, Field(ge=CELL.force_n[0], le=CELL.force_n[1])] | None = None
-
-
-class _Spindle(StrictModel):
-    max_rpm: Annotated[float, Field(ge=CELL.spindle_rpm[0], le=CELL.spindle_rpm[1])] | None = None
-
-
-class _Joints(StrictModel):
-    position_min_rad: _vec(6) | None = None
-    position_max_rad: _vec(6) | None = None
-    velocity_max_rad_s: _vec(6) | None = None
-
-
-class _Workspace(StrictModel):
-    min_m: _vec(3) | None = None
-    max_m: _vec(3) | None = None
-    reach_m: _vec(2) | None = None
-
-
-class _SafeStop(StrictModel):
-    retract_m: Annotated[float, Field(ge=0.0, le=0.5)] | None = None
-    retract_speed_m_s: Annotated[float, Field(ge=1e-3, le=1.0)] | None = None
-    spindle_stopped_rpm: Annotated[float, Field(ge=0.0, le=100.0)] | None = None
-    timeout_s: Annotated[float, Field(ge=0.1, le=60.0)] | None = None
-
-
-class _StallLimits(StrictModel):
-    arm: _Ms = STALL_LIMIT_MS
-    spindle: _Ms = STALL_LIMIT_MS
-    actuator: _Ms = STALL_LIMIT_MS
-
-
-class _Watchdog(StrictModel):
-    stall_limit_ms: _StallLimits = _StallLimits()
-
-
-class LimitsFile(StrictModel):
-    """The schema of ``assets/hil/limits.toml``."""
-
-    format_version: Literal[1]
-    force: _Force = _Force()
-    spindle: _Spindle = _Spindle()
-    joints: _Joints = _Joints()
-    workspace: _Workspace = _Workspace()
-    safe_stop: _SafeStop = _SafeStop()
-    watchdog: _Watchdog = _Watchdog()
-
-
-_FIELDS = {
-    ("force", "min_n"): "force_min_n",
-    ("force", "max_n"): "force_max_n",
-    ("spindle", "max_rpm"): "spindle_max_rpm",
-    ("joints", "position_min_rad"): "q_min_rad",
-    ("joints", "position_max_rad"): "q_max_rad",
-    ("joints", "velocity_max_rad_s"): "qd_max_rad_s",
-    ("workspace", "min_m"): "workspace_min_m",
-    ("workspace", "max_m"): "workspace_max_m",
-    ("workspace", "reach_m"): "reach_m",
-    ("safe_stop", "retract_m"): "retract_m",
-    ("safe_stop", "retract_speed_m_s"): "retract_speed_m_s",
-    ("safe_stop", "spindle_stopped_rpm"): "spindle_stopped_rpm",
-    ("safe_stop", "timeout_s"): "safe_stop_timeout_s",
-}
 
 
 def load_limits(path: str | Path | None = None) -> HardwareLimits:
@@ -228,15 +231,26 @@ def load_limits(path: str | Path | None = None) -> HardwareLimits:
         The validated limits; errors name the file, the table and key, the value and what is
         allowed (an unknown table or key names the closest valid one).
     """
-    path = Path(path) if path is not None else DEFAULT_LIMITS
-    doc = validate(LimitsFile, read_toml(path, "safety limits"), str(path))
-    kwargs: dict = {}
-    for (table, key), name in _FIELDS.items():
-        value = getattr(getattr(doc, table), key)
-        if value is not None:
-            kwargs[name] = tuple(value) if isinstance(value, list) else value
-    kwargs["stall_limit_ms"] = doc.watchdog.stall_limit_ms.model_dump()
-    try:
-        return HardwareLimits(**kwargs)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+    p = Path(path) if path is not None else DEFAULT_LIMITS
+    source = f"limits file {str(p)!r}"
+    data = read_toml(p, "limits")
+    if "format_version" not in data:
+        raise ConfigError(f"{source}: format_version: missing; allowed: 1")
+    return validate(HardwareLimits, data, source)
+
+
+__all__ = [
+    "CELL",
+    "DEFAULT_LIMITS",
+    "DEVICES",
+    "STALL_LIMIT_MS",
+    "ForceLimits",
+    "HardwareLimits",
+    "JointLimits",
+    "SafeStopSettings",
+    "SpindleLimits",
+    "StallLimits",
+    "WatchdogLimits",
+    "WorkspaceLimits",
+    "load_limits",
+]

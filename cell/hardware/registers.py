@@ -1,18 +1,13 @@
-"""Modbus register maps of the fieldbus devices, loaded and validated from a TOML file."""
+"""Modbus register maps of the fieldbus devices: 16-bit registers, encoded and decoded, built from the register file."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
-
-from cell.hardware.validation import StrictModel, read_toml, validate
+from cell.hardware.register_file import DEFAULT_REGISTERS, comm_timeouts_s, load_registers
 from models.errors import ConfigError, SafetyLimitError, unknown_name
-
-#: The shipped register maps.
-DEFAULT_REGISTERS = Path(__file__).resolve().parents[2] / "assets" / "hil" / "registers.toml"
 
 _TYPES = {"u16": (0, 0xFFFF), "i16": (-0x8000, 0x7FFF)}
 _MODBUS_DEVICES = ("spindle", "actuator")
@@ -112,143 +107,6 @@ class DeviceMap:
         return 1 << self.status_bits[name]
 
 
-# The file's schema: one strict model per table (unknown tables and keys are refused).
-_Bit = Annotated[int, Field(ge=0, le=15)]
-_Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-_Timeout = Annotated[float, Field(ge=0.005, le=10.0)]
-
-
-class _Register(StrictModel):
-    name: Annotated[str, Field(min_length=1)]
-    address: Annotated[int, Field(ge=0, le=0xFFFF)]
-    type: Literal["u16", "i16"]
-    scale: _Positive
-    unit: str
-    interface: str = ""
-    doc: str = ""
-
-
-class _Bits(StrictModel):
-    ready: _Bit
-    enabled: _Bit
-    at_setpoint: _Bit
-    fault: _Bit
-    command_rejected: _Bit
-    comm_timeout: _Bit
-
-
-class _SpindleBits(_Bits):
-    ramping: _Bit
-
-
-class _ActuatorBits(_Bits):
-    end_of_stroke: _Bit
-
-
-class _SpindleModel(StrictModel):
-    accel_rpm_s: _Positive
-    decel_rpm_s: _Positive
-    comm_timeout_s: _Timeout
-
-
-class _ActuatorModel(StrictModel):
-    tau_s: _Positive
-    stroke_m: _Positive
-    speed_m_s: _Positive
-    comm_timeout_s: _Timeout
-
-
-_Range = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2, max_length=2)]
-
-
-class _SpindleRated(StrictModel):
-    speed_setpoint: _Range
-
-
-class _ActuatorRated(StrictModel):
-    force_setpoint: _Range
-
-
-class _Device(StrictModel):
-    description: str = ""
-    device_id: Annotated[int, Field(ge=0, le=247)] = 1
-    write_address: Annotated[int, Field(ge=0, le=0xFFFF)]
-    read_address: Annotated[int, Field(ge=0, le=0xFFFF)]
-    command: Annotated[list[_Register], Field(min_length=1)]
-    state: Annotated[list[_Register], Field(min_length=1)]
-
-    @model_validator(mode="after")
-    def _blocks(self):
-        for kind, rows, start in (
-            ("command", self.command, self.write_address),
-            ("state", self.state, self.read_address),
-        ):
-            for i, r in enumerate(rows):
-                if r.address != start + i:
-                    raise ValueError(
-                        f"{kind}[{i}].address = {r.address}; the block must be contiguous from "
-                        f"{'write' if kind == 'command' else 'read'}_address, expected {start + i}"
-                    )
-            names = [r.name for r in rows]
-            dup = sorted({n for n in names if names.count(n) > 1})
-            if dup:
-                raise ValueError(f"{kind} names register {dup[0]!r} twice")
-        for kind, rows, required in (
-            ("command", self.command, ("control_word", "sequence")),
-            ("state", self.state, ("status_word", "sequence_echo")),
-        ):
-            for name in required:
-                if name not in [r.name for r in rows]:
-                    raise ValueError(f"{kind} lacks the {name!r} register")
-        return self
-
-
-class _SpindleDevice(_Device):
-    status_bits: _SpindleBits
-    rated: _SpindleRated
-    model: _SpindleModel
-
-
-class _ActuatorDevice(_Device):
-    status_bits: _ActuatorBits
-    rated: _ActuatorRated
-    model: _ActuatorModel
-
-
-class _ArmLink(StrictModel):
-    description: str = ""
-    comm_timeout_s: _Timeout
-
-
-class RegistersFile(StrictModel):
-    """The schema of ``assets/hil/registers.toml``: the two Modbus devices and the arm's link."""
-
-    format_version: Literal[1]
-    spindle: _SpindleDevice
-    actuator: _ActuatorDevice
-    arm: _ArmLink
-
-
-def load_registers(path: str | Path | None = None) -> RegistersFile:
-    """Read and validate the whole register file (``assets/hil/registers.toml`` when None).
-
-    Errors name the file, the table and key, the value and what is allowed; an unknown table
-    or key names the closest valid one.
-    """
-    path = Path(path) if path is not None else DEFAULT_REGISTERS
-    return validate(RegistersFile, read_toml(path, "register maps"), str(path))
-
-
-def comm_timeouts_s(path: str | Path | None = None) -> dict[str, float]:
-    """Each device's own communication timeout [s]: without commands for this long it goes to its safe state."""
-    doc = load_registers(path)
-    return {
-        "arm": doc.arm.comm_timeout_s,
-        "spindle": doc.spindle.model.comm_timeout_s,
-        "actuator": doc.actuator.model.comm_timeout_s,
-    }
-
-
 def load_device_map(name: str, path: str | Path | None = None) -> DeviceMap:
     """Load the register map of device ``name`` (``spindle`` or ``actuator``).
 
@@ -266,7 +124,7 @@ def load_device_map(name: str, path: str | Path | None = None) -> DeviceMap:
     def regs(rows) -> tuple[Register, ...]:
         return tuple(Register(r.name, r.address, r.type, r.scale, r.unit, r.interface) for r in rows)
 
-    rated = {k: (float(v[0]), float(v[1])) for k, v in d.rated.model_dump().items()}
+    rated = {k: (float(v[0]), float(v[1])) for k, v in dataclasses.asdict(d.rated).items()}
     return DeviceMap(
         name,
         d.device_id,
@@ -274,7 +132,10 @@ def load_device_map(name: str, path: str | Path | None = None) -> DeviceMap:
         d.read_address,
         regs(d.command),
         regs(d.state),
-        d.status_bits.model_dump(),
+        dataclasses.asdict(d.status_bits),
         rated,
-        d.model.model_dump(),
+        dataclasses.asdict(d.model),
     )
+
+
+__all__ = ["DEFAULT_REGISTERS", "DeviceMap", "Register", "comm_timeouts_s", "load_device_map", "load_registers"]

@@ -70,13 +70,14 @@ class SafetySupervisor:
             period_s: Control period [s] (joint speed limit per cycle).
         """
         self.limits, self.tool_position, self.period_s = limits, tool_position, period_s
-        self.q_min = np.asarray(limits.q_min_rad, dtype=float)
-        self.q_max = np.asarray(limits.q_max_rad, dtype=float)
-        self.qd_max = np.asarray(limits.qd_max_rad_s, dtype=float)
-        self.box_min = np.asarray(limits.workspace_min_m, dtype=float)
-        self.box_max = np.asarray(limits.workspace_max_m, dtype=float)
-        self.shoulder = np.asarray(limits.shoulder_m, dtype=float)
-        self.reach = (float(limits.reach_m[0]), float(limits.reach_m[1]))
+        joints, box = limits.joints, limits.workspace
+        self.q_min = np.asarray(joints.position_min_rad, dtype=float)
+        self.q_max = np.asarray(joints.position_max_rad, dtype=float)
+        self.qd_max = np.asarray(joints.velocity_max_rad_s, dtype=float)
+        self.box_min = np.asarray(box.min_m, dtype=float)
+        self.box_max = np.asarray(box.max_m, dtype=float)
+        self.shoulder = np.asarray(box.shoulder_m, dtype=float)
+        self.reach = (float(box.reach_m[0]), float(box.reach_m[1]))
         self.events: list[SupervisorEvent] = []
         self._q_names = [f"arm/{j}/position" for j in joint_names()]
         self._qd_names = [f"arm/{j}/velocity" for j in joint_names()]
@@ -131,8 +132,8 @@ class SafetySupervisor:
         for flag in ("arm/enable", "spindle/enable", "actuator/enable"):
             v = out.get(flag, 0.0)
             out[flag] = 1.0 if (isfinite(v) and v >= 0.5) else 0.0
-        self._process(out, "actuator/force", out["actuator/enable"] > 0, lim.force_min_n, lim.force_max_n, cycle, t_s)
-        self._process(out, "spindle/speed", out["spindle/enable"] > 0, 0.0, lim.spindle_max_rpm, cycle, t_s)
+        self._process(out, "actuator/force", out["actuator/enable"] > 0, lim.force.min_n, lim.force.max_n, cycle, t_s)
+        self._process(out, "spindle/speed", out["spindle/enable"] > 0, 0.0, lim.spindle.max_rpm, cycle, t_s)
         get = state.get
         measured = [float(get(n, 0.0)) for n in self._q_names]
         if self._q_prev is None or not self._arm_was_enabled:

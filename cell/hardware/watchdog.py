@@ -168,7 +168,7 @@ class SafeStop:
             retract: ``retract(q [rad], normal (3,), distance [m]) -> q_target [rad]``.
             period_s: Control period [s].
         """
-        self.limits, self.retract, self.period_s = limits, retract, period_s
+        self.settings, self.retract, self.period_s = limits.safe_stop, retract, period_s
         self._q_names = [f"arm/{j}/position" for j in joint_names()]
         self._qd_names = [f"arm/{j}/velocity" for j in joint_names()]
         self.started_t: float | None = None
@@ -182,12 +182,12 @@ class SafeStop:
         self.started_t = t_s
         self.q_ref = np.array(q_ref, dtype=float)
         try:
-            self.q_target = self.retract(np.asarray(q_meas, float), normal, self.limits.retract_m)
+            self.q_target = self.retract(np.asarray(q_meas, float), normal, self.settings.retract_m)
         except Exception as exc:  # an unreachable retract must not stop the stop: hold instead
             self.retract_error = f"retract not solvable, holding: {exc}"
             self.q_target = self.q_ref.copy()
         dist = float(np.max(np.abs(self.q_target - self.q_ref)))
-        duration = max(self.limits.retract_m / self.limits.retract_speed_m_s, self.period_s)
+        duration = max(self.settings.retract_m / self.settings.retract_speed_m_s, self.period_s)
         self._step = max(dist / (duration / self.period_s), 1e-9)
 
     def command(self, state: Mapping[str, float], t_s: float) -> dict[str, float]:
@@ -201,7 +201,7 @@ class SafeStop:
         self.q_ref = self.q_ref + np.clip(delta, -self._step, self._step)
         spindle_moving = (
             state.get("spindle/connected", 0.0) >= 0.5
-            and abs(state.get("spindle/speed", 0.0)) > self.limits.spindle_stopped_rpm
+            and abs(state.get("spindle/speed", 0.0)) > self.settings.spindle_stopped_rpm
         )
         cmd = {
             "arm/enable": 1.0,
@@ -214,7 +214,7 @@ class SafeStop:
             cmd[self._q_names[i]] = float(self.q_ref[i])
             cmd[self._qd_names[i]] = 0.0
         retracted = bool(np.all(np.abs(self.q_target - self.q_ref) < 1e-9))
-        timeout = t_s - self.started_t >= self.limits.safe_stop_timeout_s
+        timeout = t_s - self.started_t >= self.settings.timeout_s
         if self.done_t is None and ((retracted and not spindle_moving) or timeout):
             self.done_t = t_s
         return cmd
