@@ -36,6 +36,9 @@ def sigterm_raises_interrupt() -> None:
 class InterruptRequest:
     """While entered, SIGINT/SIGTERM set ``requested`` (the signal's name); a second one raises.
 
+    The dry run's control loop enters one with ``second_raises=False``: it checks
+    ``requested`` every cycle and, once set, runs the whole safe stop, whatever else arrives.
+
     Args:
         second_raises: Raise KeyboardInterrupt at the second signal (False: keep deferring).
     """

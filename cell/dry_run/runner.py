@@ -14,7 +14,6 @@ from typing import Protocol
 import numpy as np
 
 from cell.dry_run.controller_kinematics import make_kinematics
-from cell.dry_run.interrupt import OperatorStop
 from cell.dry_run.kinematics import ToolKinematics, retract_target
 from cell.dry_run.log import PHASES, HilLog
 from cell.dry_run.report import DryRunReport, build_report
@@ -24,6 +23,7 @@ from cell.hardware.limits import HardwareLimits
 from cell.hardware.specs import joint_names
 from cell.hardware.watchdog import SafeStop, Watchdog
 from models.errors import ConfigError, HardwareError, check_range
+from models.interrupts import InterruptRequest
 
 Q_NAMES = [f"arm/{j}/position" for j in joint_names()]
 QD_NAMES = [f"arm/{j}/velocity" for j in joint_names()]
@@ -188,7 +188,7 @@ def run_dry_run(
     gc.disable()
     scheduling, previous_policy = _enter_realtime(config.rt_priority)
     now_of, sleep = clock.monotonic, clock.sleep
-    operator = OperatorStop()
+    operator = InterruptRequest(second_raises=False)  # the loop runs the safe stop at a signal
     t0 = now_of()
     next_t, next_progress, cycle = t0, t0 + 1.0, 0
     try:
@@ -202,8 +202,8 @@ def run_dry_run(
                 state = hw.read(start)
                 armed = phase != "handshake"
                 trip = wd.update(state, cycle, start, armed)
-                if operator.signal_name and phase != "safe_stop":
-                    trip = wd.interrupt(cycle, start, operator.signal_name) or trip
+                if operator.requested and phase != "safe_stop":
+                    trip = wd.interrupt(cycle, start, operator.requested) or trip
                     if not armed:  # nothing moved yet: stop here, all disabled
                         status = "interrupted"
                 if phase == "handshake" and status == "running":
