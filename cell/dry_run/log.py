@@ -13,6 +13,7 @@ import numpy as np
 
 from cell.hardware.specs import InterfaceSpec
 from models.errors import RecordingError
+from models.outputs import atomic_write
 
 FORMAT = "grindcell-hil-log"
 FORMAT_VERSION = 2
@@ -114,10 +115,9 @@ class HilLog:
             attrs: Run metadata (JSON-able values).
         """
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         n, c = self.n, self.cols
-        try:
+
+        def write(tmp: Path) -> None:
             with h5py.File(tmp, "w") as f:
                 f.attrs["format"] = FORMAT
                 f.attrs["format_version"] = FORMAT_VERSION
@@ -142,9 +142,11 @@ class HilLog:
                     ev[kind] = np.array([json.dumps(r) for r in rows], dtype=h5py.string_dtype())
                 f.flush()
                 os.fsync(f.id.get_vfd_handle())
-            os.replace(tmp, path)
+
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(path, write)
         except OSError as exc:
-            tmp.unlink(missing_ok=True)
             raise RecordingError(f"cannot write HIL log {path}: {exc}") from exc
         return path
 
