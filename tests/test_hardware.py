@@ -73,6 +73,37 @@ def test_register_map_with_a_gap_is_refused_naming_the_register(tmp_path):
         load_device_map("actuator", bad)  # the whole file is checked, whichever device is asked for
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        (
+            'name = "fault_code"',
+            'name = "fault_codes"',
+            "spindle.state = ['status_word', 'speed_actual', 'sequence_echo', ",
+        ),
+        (
+            'name = "sequence"\naddress = 2',
+            'name = "seq"\naddress = 2',
+            "spindle.command[2] (seq).name = 'seq': the backend",
+        ),
+        ('interface = "spindle/speed"', 'interface = "spindle/sped"', "(speed_setpoint).interface = 'spindle/sped': "),
+        (
+            "speed_setpoint = [0.0, 600.0]",
+            "speed_setpoint = [0.0, 7000.0]",
+            "spindle.rated.speed_setpoint[1] = 7000.0: ",
+        ),
+        ("ready = 0", "ready = 3", "spindle.status_bits.fault = 3: ready has this bit too; allowed: a bit of its own"),
+        ('type = "u16"', 'type = "u32"', "spindle.command[0] (control_word).type = 'u32' is not one of the choices"),
+    ],
+)
+def test_register_file_holds_the_registers_the_backend_and_emulators_use(tmp_path, old, new, message):
+    bad = tmp_path / "registers.toml"
+    bad.write_text(load_device_map.__globals__["DEFAULT_REGISTERS"].read_text().replace(old, new, 1))
+    with pytest.raises(ConfigError) as err:
+        load_device_map("spindle", bad)
+    assert str(err.value).startswith(f"register file '{bad}': ") and message in str(err.value), str(err.value)
+
+
 def test_gjs1_datagrams_round_trip_and_malformed_ones_are_refused():
     q = np.linspace(-1, 1, 6)
     data = gjs.pack_command(gjs.FLAG_ENABLE, 41, 123456789, 2000, q, -q)

@@ -9,7 +9,7 @@ and what is allowed. ``cell.hardware.registers`` builds the run-time register ma
 import dataclasses
 from dataclasses import KW_ONLY
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 from pydantic import model_validator
 
@@ -124,12 +124,22 @@ class ActuatorRated:
     """(low, high) force set-point [N]."""
 
 
-_REQUIRED = {"command": ("control_word", "sequence"), "state": ("status_word", "sequence_echo")}
+ENCODABLE = {"u16": (0, 0xFFFF), "i16": (-0x8000, 0x7FFF)}
+"""Raw range of each register type."""
 
 
 @schema("device")
 class DeviceSpec:
-    """A Modbus device's table: its address, the command and state blocks."""
+    """A Modbus device's table: its address, the command and state blocks.
+
+    The blocks hold the registers the backend and the emulator use (``REGISTERS``, with the
+    boundary interface each carries): the command block exactly those (the backend writes the
+    whole block), the state block at least those; a further state register may carry an
+    interface of the device's own (``spindle/...``) or none.
+    """
+
+    REGISTERS: ClassVar[dict[str, dict[str, str]]] = {}
+    """Register names each block must hold, with the interface each carries (``""``: none)."""
 
     write_address: Address
     """First address of the command block."""
@@ -147,11 +157,9 @@ class DeviceSpec:
 
     @model_validator(mode="after")
     def _blocks(self):
-        for kind, rows, start in (
-            ("command", self.command, self.write_address),
-            ("state", self.state, self.read_address),
-        ):
-            base = "write_address" if kind == "command" else "read_address"
+        device = type(self).__schema_table__
+        for kind, base in (("command", "write_address"), ("state", "read_address")):
+            rows, start, need = getattr(self, kind), getattr(self, base), self.REGISTERS[kind]
             names = [r.name for r in rows]
             for i, r in enumerate(rows):
                 if r.address != start + i:
@@ -159,16 +167,45 @@ class DeviceSpec:
                     raise Invalid((kind, i, "address"), r.address, problem, str(start + i))
                 if r.name in names[:i]:
                     raise Invalid((kind, i, "name"), r.name, "another register of the block has this name", "unique")
-            for name in _REQUIRED[kind]:
+                if kind == "command" and r.name not in need:
+                    allowed = ", ".join(map(repr, need))
+                    raise Invalid((kind, i, "name"), r.name, "the backend writes no such register", allowed)
+                want = need.get(r.name)
+                if want is not None and r.interface != want:
+                    raise Invalid((kind, i, "interface"), r.interface, f"{r.name} carries {want!r}", repr(want))
+                if want is None and r.interface and not r.interface.startswith(f"{device}/"):
+                    allowed = f"empty or {device}/<quantity>"
+                    raise Invalid((kind, i, "interface"), r.interface, f"not an interface of the {device}", allowed)
+            for name in need:
                 if name not in names:
-                    need = ", ".join(repr(n) for n in _REQUIRED[kind])
-                    raise Invalid((kind,), names, f"the block lacks the {name!r} register", f"a block with {need}")
+                    allowed = "a block with " + ", ".join(map(repr, need))
+                    raise Invalid((kind,), names, f"no register of the block has name {name!r}", allowed)
         return self
+
+    def _rated_fits(self, rated: object) -> None:
+        """Refuse a rated range that the set-point's register cannot encode."""
+        for key, (lo, hi) in dataclasses.asdict(rated).items():
+            reg = next(r for r in self.command if r.name == key)
+            low, high = (v * reg.scale for v in ENCODABLE[reg.type])
+            for i, v in enumerate((lo, hi)):
+                if not low <= v <= high:
+                    problem = f"the {key} register ({reg.type}, scale {reg.scale:g}) cannot encode it"
+                    raise Invalid(("rated", key, i), v, problem, f"a finite number in [{low:g}, {high:g}]")
 
 
 @schema("spindle")
 class SpindleDevice(DeviceSpec):
     """``[spindle]``: the spindle drive."""
+
+    REGISTERS: ClassVar[dict[str, dict[str, str]]] = {
+        "command": {"control_word": "spindle/enable", "speed_setpoint": "spindle/speed", "sequence": ""},
+        "state": {
+            "status_word": "spindle/status",
+            "speed_actual": "spindle/speed",
+            "sequence_echo": "",
+            "fault_code": "",
+        },
+    }
 
     status_bits: SpindleBits
     """Bits of its status word."""
@@ -177,10 +214,26 @@ class SpindleDevice(DeviceSpec):
     model: SpindleModel
     """Its emulator's dynamics and its own communication timeout."""
 
+    @model_validator(mode="after")
+    def _rated(self):
+        self._rated_fits(self.rated)
+        return self
+
 
 @schema("actuator")
 class ActuatorDevice(DeviceSpec):
     """``[actuator]``: the force actuator."""
+
+    REGISTERS: ClassVar[dict[str, dict[str, str]]] = {
+        "command": {"control_word": "actuator/enable", "force_setpoint": "actuator/force", "sequence": ""},
+        "state": {
+            "status_word": "actuator/status",
+            "force_actual": "actuator/force",
+            "position_actual": "actuator/position",
+            "sequence_echo": "",
+            "fault_code": "",
+        },
+    }
 
     status_bits: ActuatorBits
     """Bits of its status word."""
@@ -188,6 +241,11 @@ class ActuatorDevice(DeviceSpec):
     """Set-point ranges it accepts."""
     model: ActuatorModel
     """Its emulator's dynamics and its own communication timeout."""
+
+    @model_validator(mode="after")
+    def _rated(self):
+        self._rated_fits(self.rated)
+        return self
 
 
 @schema("arm")

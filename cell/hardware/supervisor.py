@@ -40,10 +40,10 @@ class SafetySupervisor:
     Rules (limits from ``cell.hardware.limits``: the cell's, narrowed by ``assets/hil/limits.toml``):
 
     - Force set-point: 0 while the actuator is disabled; while enabled 0 (no force) or within
-      [force_min_n, force_max_n]. Above the maximum it is clamped to it; a NaN, negative
+      [force.min_n, force.max_n]. Above the maximum it is clamped to it; a NaN, negative
       value or one between 0 and the minimum is rejected and 0 is sent (never raise force to
       satisfy a limit).
-    - Spindle speed: 0 while disabled; within [0, spindle_max_rpm] while enabled; above is
+    - Spindle speed: 0 while disabled; within [0, spindle.max_rpm] while enabled; above is
       clamped, NaN or negative is rejected (0 sent).
     - Joint references, only while the arm is enabled (a disabled arm is sent its measured
       position): a non-finite reference is rejected (previous reference held); positions are
