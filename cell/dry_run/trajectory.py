@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -144,22 +145,38 @@ def load_trajectory(path: str | Path) -> StandoffTrajectory:
     Optional arrays: ``normal`` (N, 3) (default +z), ``force_n`` (N,) [N] (default 0),
     ``spindle_rpm`` (N,) [rpm] (default 0).
     """
+    where = f"trajectory {str(path)!r}"
     try:
-        with np.load(Path(path)) as z:
+        if not zipfile.is_zipfile(path):
+            raise ConfigError(f"{where} is not an .npz file (arrays q and dt_s, as numpy.savez writes them)")
+        with np.load(Path(path), allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"cannot read trajectory {path}: {exc}") from exc
+    except ConfigError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigError(f"cannot read {where} as .npz: {exc}") from None
     for key in ("q", "dt_s"):
         if key not in data:
-            raise ConfigError(f"trajectory {path} lacks array {key!r}; has {sorted(data)}")
-    n = len(data["q"])
-    return StandoffTrajectory(
-        float(data["dt_s"]),
-        data["q"],
-        data.get("normal", np.tile([0.0, 0.0, 1.0], (n, 1))),
-        data.get("force_n", np.zeros(n)),
-        data.get("spindle_rpm", np.zeros(n)),
-    )
+            raise ConfigError(f"{where} lacks array {key!r}; has {sorted(data)}")
+    try:
+        q, dt = np.asarray(data["q"], dtype=float), np.asarray(data["dt_s"], dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: q and dt_s must be numbers: {exc}") from None
+    if dt.size != 1 or q.ndim != 2:
+        raise ConfigError(f"{where}: q must be (N, 6) and dt_s one number; got {q.shape} and {dt.shape}")
+    n = len(q)
+    try:
+        return StandoffTrajectory(
+            float(dt.reshape(())),
+            q,
+            data.get("normal", np.tile([0.0, 0.0, 1.0], (n, 1))),
+            data.get("force_n", np.zeros(n)),
+            data.get("spindle_rpm", np.zeros(n)),
+        )
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:  # normal, force_n or spindle_rpm not numbers
+        raise ConfigError(f"{where}: normal, force_n and spindle_rpm must be numbers: {exc}") from None
 
 
 def approach(q_from, q_to, dt_s: float, qd_max_rad_s) -> np.ndarray:
