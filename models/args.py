@@ -109,10 +109,10 @@ text = arg(Name, "text")
 class Endpoint(NamedTuple):
     """A network address given as ``HOST:PORT``."""
 
-    host: str
+    host: Name
     """Host name or address (an IPv6 address without its brackets)."""
-    port: int
-    """TCP or UDP port, 1-65535."""
+    port: Count[1, 65535]
+    """TCP or UDP port."""
 
 
 def endpoint(text: str) -> Endpoint:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import typing
@@ -66,18 +67,18 @@ def _is_array(v) -> bool:
     return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
 
 
-def leaves(doc: dict) -> Iterator[tuple]:
-    """Paths to every key of a document's tables: ``("episode", "seed")``, ``("region", 1, "grit")``."""
+def leaves(doc: dict, prefix: tuple = ()) -> Iterator[tuple]:
+    """Paths to every value of a document: ``("episode", "seed")``, ``("region", 1, "grit")``,
+    ``("spindle", "command", 0, "address")``, ``("format_version",)``; lists of numbers are values."""
     for k, v in doc.items():
-        if _is_array(v):
+        path = (*prefix, k)
+        if _is_table(v):
+            yield from leaves(v, path)
+        elif _is_array(v):
             for i, row in enumerate(v):
-                yield from ((k, i, a) for a in row)
-        elif _is_table(v):
-            for a, b in v.items():
-                if _is_table(b):
-                    yield from ((k, a, c) for c in b)
-                else:
-                    yield (k, a)
+                yield from leaves(row, (*path, i))
+        else:
+            yield path
 
 
 def get(doc, path: tuple):
@@ -127,8 +128,50 @@ def within_contract(value, ann) -> bool:
         ok = isinstance(value, float) and math.isfinite(value)
         return ok and (lo is None or value >= lo) and (hi is None or value <= hi)
     if base is str:
-        return isinstance(value, str) and len(value) > 0 and "\x00" not in value
+        least = max([getattr(m, "min_length", None) or 0 for m in _meta(ann)], default=0)
+        return isinstance(value, str) and len(value) >= least and "\x00" not in value
+    if _is_record(base):  # a NamedTuple or dataclass: each field within its own type
+        hints = typing.get_type_hints(base, include_extras=True)
+        return all(within_contract(getattr(value, k), hints[k]) for k in hints if not k.startswith("_"))
     return True
+
+
+def _meta(ann) -> list:
+    meta = []
+    while typing.get_origin(ann) is typing.Annotated:
+        ann, *more = typing.get_args(ann)
+        meta += more
+    return meta
+
+
+def _is_record(tp) -> bool:
+    return isinstance(tp, type) and (dataclasses.is_dataclass(tp) or hasattr(tp, "_fields"))
+
+
+def located(obj, path: tuple):
+    """The loaded value at a document path, walking fields by name and rows by index."""
+    for part in path:
+        obj = obj[part] if isinstance(part, int) else getattr(obj, part)
+    return obj
+
+
+def annotation_at(cls, path: tuple):
+    """The schema type of the value at a document path below the ``@schema`` class ``cls``."""
+    ann = cls
+    for part in path:
+        base = base_type(ann)
+        if isinstance(part, int):
+            args = typing.get_args(base)
+            ann = args[0] if len(args) == 2 and args[1] is Ellipsis else args[part]
+        else:
+            ann = typing.get_type_hints(base, include_extras=True)[part]
+    return ann
+
+
+def keys_at(cls, path: tuple) -> set[str]:
+    """The keys the table at a document path below ``cls`` may hold (empty if it holds no table)."""
+    base = base_type(annotation_at(cls, path))
+    return {f.name for f in dataclasses.fields(base)} if dataclasses.is_dataclass(base) else set()
 
 
 def misspell(name: str, choice: int, pos: int) -> str:

@@ -1,32 +1,50 @@
 """Fuzzed input files and arguments: each case is accepted within the contract or refused naming its key.
 
-Hypothesis mutates the shipped episode, task and catalogue files (values of every type,
-NaN and inf, negative and zero, wrong shapes, misspelled and unknown keys and tables,
-deleted keys, empty, binary, non-UTF-8 and cut files) and every checked option of the
-subcommands in ``COMMANDS``. "Runs" means parsed and validated, never ground or trained.
+Hypothesis mutates the shipped episode, task and catalogue files and the hardware limits and
+register files (values of every type, NaN and inf, negative and zero, wrong shapes, misspelled
+and unknown keys and tables, deleted keys, empty, binary, non-UTF-8 and cut files) and every
+checked option of the subcommands in ``COMMANDS``. "Runs" means parsed and validated, never ground or trained.
 A case passes when it either loads, and every value it changed honours its declared type
 and range exactly (nothing coerced or clipped), or raises a GrindcellError whose message
 names the key (or the file, for a file that is not TOML text); anything else is a failure.
-The default suite runs 800 random cases and a grid of about 1700 (every key of every shipped
-file with each of its bad variants); ``-m slow`` adds 6000 random cases.
+The default suite runs 1000 random cases (100 per file, 300 of arguments) and a grid of about
+3000 (every key of every shipped file with each of its bad variants); ``-m slow`` adds 8000
+random cases.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import functools
+import json
 import math
 import tomllib
 import typing
 from pathlib import Path
 
 import pytest
-from fuzz_support import dump_toml, get, leaves, misspell, put, variants, within_contract
+from fuzz_support import (
+    annotation_at,
+    dump_toml,
+    get,
+    keys_at,
+    leaves,
+    located,
+    misspell,
+    put,
+    variants,
+    within_contract,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from cell.dry_run.trajectory import load_trajectory
 from cell.episode_config import ASSETS, DEFAULT_EPISODE, EpisodeConfig, RegionSpec, load_episode_config
+from cell.hardware.limits import DEFAULT_LIMITS, HardwareLimits, load_limits
+from cell.hardware.register_file import DEFAULT_REGISTERS, RegistersFile, load_registers
+from models.args import Endpoint
 from models.catalogue import CATALOGUE_DIR, Catalogue, Coating, Sandpaper
 from models.errors import GrindcellError, UsageError
 from policy.tasks import Task, load_tasks
@@ -37,8 +55,12 @@ FILES = {
     "tasks": (ASSETS / "tasks" / "example.toml", load_tasks),
     "coatings": (CATALOGUE_DIR / "coatings.toml", lambda p: Catalogue.load(coatings_path=p)),
     "sandpapers": (CATALOGUE_DIR / "sandpapers.toml", lambda p: Catalogue.load(sandpapers_path=p)),
+    "limits": (DEFAULT_LIMITS, load_limits),
+    "registers": (DEFAULT_REGISTERS, load_registers),
 }
 """Shipped files and the loader that validates one (nothing else runs)."""
+ROOT_SCHEMA = {"limits": HardwareLimits, "registers": RegistersFile}
+"""Files whose document is one ``@schema`` tree: every table name is fixed, values are found by path."""
 TABLE_SCHEMA = {
     "episode": EpisodeConfig,
     "region": RegionSpec,
@@ -57,13 +79,22 @@ COMMANDS = {
     "train ppo": [],
     "train ppo-be": [],
     "train maml-ppo-be": [],
+    "dry-run": [],
 }
 """Subcommands whose checked options are fuzzed, with the arguments each needs besides.
 
 Every option of these subcommands that takes a value must have a checked type (models.args);
 an unchecked one fails ``test_every_option_of_the_fuzzed_commands_is_checked``. A subcommand
-joins the fuzzing by a row here (e.g. ``"dry-run": []`` once its options are checked types).
+joins the fuzzing by a row here.
 """
+FILE_OPTIONS = {
+    ("episode", "config"): load_episode_config,
+    ("dry-run", "episode"): load_episode_config,
+    ("dry-run", "limits"): load_limits,
+    ("dry-run", "registers"): load_registers,
+    ("dry-run", "trajectory"): load_trajectory,
+}
+"""Options naming a file, and the loader that reads it as the command would (before any work)."""
 
 NASTY = [
     math.nan,
@@ -131,9 +162,33 @@ def _names_key(message: str, names: list[str]) -> bool:
     return any(n and n in message for n in names)
 
 
+@functools.cache
+def _shipped(kind_of_file: str) -> dict:
+    """The shipped file's document; a schema tree's defaults are written out where the file leaves
+    them (the limits file's commented-out keys), so that every key is mutated."""
+    doc = tomllib.loads(FILES[kind_of_file][0].read_text())
+    root = ROOT_SCHEMA.get(kind_of_file)
+    try:
+        defaults = json.loads(json.dumps(dataclasses.asdict(root()))) if root else {}
+    except GrindcellError:  # a schema without defaults for every key
+        defaults = {}
+    return _merged(defaults, doc)
+
+
+def _merged(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
+    return out
+
+
+def _document(kind_of_file: str) -> dict:
+    return copy.deepcopy(_shipped(kind_of_file))
+
+
 def _check_file_case(kind_of_file: str, data: st.DataObject, folder) -> None:
     text = FILES[kind_of_file][0].read_text()
-    doc = tomllib.loads(text)
+    doc = _document(kind_of_file)
     kind = data.draw(st.sampled_from(KINDS), label="kind")
     path = tuple(data.draw(st.sampled_from(list(leaves(doc))), label="path"))
     target = folder / f"{kind_of_file}.toml"
@@ -156,28 +211,36 @@ def _check_file_case(kind_of_file: str, data: st.DataObject, folder) -> None:
     elif kind == "rename-key":
         new = misspell(path[-1], data.draw(st.integers(0, 3)), data.draw(st.integers(0, 40)))
         parent = get(mutated, path[:-1])
-        if new in parent or new in _keys_of(path[0]):
+        if new in parent or new in _keys_of(kind_of_file, path):
             return
         parent[new] = parent.pop(path[-1])
         names, must_fail = [new], True
     elif kind == "add-key":
         new = data.draw(st.text(st.characters(codec="utf-8", exclude_categories=["Cs"]), min_size=1, max_size=10))
         parent = get(mutated, path[:-1])
-        if new in parent or new in _keys_of(path[0]):
+        if new in parent or new in _keys_of(kind_of_file, path):
             return
         parent[new] = data.draw(VALUES)
         names, must_fail = [new, repr(new)[1:-1]], True
     elif kind == "delete-key":
         del get(mutated, path[:-1])[path[-1]]
     elif kind == "rename-table":
-        level = data.draw(st.sampled_from([0, 1]) if len(path) == 3 and isinstance(path[1], str) else st.just(0))
+        root = ROOT_SCHEMA.get(kind_of_file)
+        if root is not None:  # every table of a schema tree has a fixed name
+            levels = [i for i in range(len(path) - 1) if isinstance(path[i], str)]
+        else:
+            levels = [0, 1] if len(path) == 3 and isinstance(path[1], str) else [0]
+        if not levels:
+            return
+        level = data.draw(st.sampled_from(levels), label="level")
         old = path[level]
         new = misspell(old, data.draw(st.integers(0, 3)), data.draw(st.integers(0, 40)))
-        parent = mutated if level == 0 else mutated[path[0]]
-        if new in parent:
+        parent = get(mutated, path[:level])
+        if new in parent or (root is not None and new in keys_at(root, path[:level])):
             return
         parent[new] = parent.pop(old)
-        names, must_fail = [new], level == 0  # a renamed coating is a new coating; a top-level table is a typo
+        # a renamed coating is a new coating; a top-level table, or any table of a schema tree, is a typo
+        names, must_fail = [new], level == 0 or root is not None
     if kind == "whole-file":
         raw = data.draw(
             st.one_of(
@@ -205,17 +268,28 @@ def _outcome(kind_of_file: str, target, kind: str, path: tuple, names: list, mus
         return
     assert not must_fail, f"{kind} at {path} was accepted"
     if changed is not None:
-        got = _located(loaded, changed[0])
+        root = ROOT_SCHEMA.get(kind_of_file)
+        got = located(loaded, changed[0]) if root else _located(loaded, changed[0])
         want = tuple(changed[1]) if isinstance(changed[1], list) else changed[1]
         assert (got == want and type(got) is type(want)) or _float_of_int(got, want), (path, want, got)
-        ann = typing.get_type_hints(TABLE_SCHEMA[path[0]], include_extras=True)[path[-1]]
+        if root is not None:
+            ann = annotation_at(root, path)
+        else:
+            ann = typing.get_type_hints(TABLE_SCHEMA[path[0]], include_extras=True)[path[-1]]
         assert within_contract(got, ann), (path, got)
+
+
+GRID_ROWS = 2
+"""Rows of an array of tables the grid covers (the episode's two regions; the register blocks'
+first two registers): later rows are declared by the same schema and left to the random cases."""
 
 
 def _grid(kind_of_file: str):
     """Every key of a shipped file with each of its variants (and each list element's)."""
-    doc = tomllib.loads(FILES[kind_of_file][0].read_text())
+    doc = _shipped(kind_of_file)
     for path in leaves(doc):
+        if any(isinstance(p, int) and p >= GRID_ROWS for p in path):
+            continue
         old = get(doc, path)
         for value in variants(old):
             yield path, value
@@ -227,7 +301,7 @@ def _grid(kind_of_file: str):
 @pytest.mark.parametrize("kind_of_file", list(FILES))
 def test_every_key_of_every_shipped_file_with_each_bad_variant(kind_of_file, folder):
     """The deterministic grid below the random fuzzing: each key, its type swapped, sign, zero, NaN, shape."""
-    doc = tomllib.loads(FILES[kind_of_file][0].read_text())
+    doc = _shipped(kind_of_file)
     target = folder / f"grid-{kind_of_file}.toml"
     cases = 0
     for path, value in _grid(kind_of_file):
@@ -246,8 +320,12 @@ def _float_of_int(got, want) -> bool:
     return isinstance(got, float) and type(want) is int and got == want
 
 
-def _keys_of(table: str) -> set[str]:
-    return set(typing.get_type_hints(TABLE_SCHEMA.get(table, EpisodeConfig))) | set(TABLE_SCHEMA)
+def _keys_of(kind_of_file: str, path: tuple) -> set[str]:
+    """Valid names beside the key at ``path`` (a key renamed or added as one of them may be accepted)."""
+    root = ROOT_SCHEMA.get(kind_of_file)
+    if root is not None:
+        return keys_at(root, path[:-1])
+    return set(typing.get_type_hints(TABLE_SCHEMA.get(path[0], EpisodeConfig))) | set(TABLE_SCHEMA)
 
 
 @pytest.fixture(scope="module")
@@ -316,14 +394,15 @@ def _check_argument_case(data: st.DataObject, folder) -> None:
     texts = st.one_of(st.sampled_from(_paths(folder)), ARG_TEXTS) if ann is Path else ARG_TEXTS
     value = data.draw(texts, label="value")
     words = command.split()
-    if action.option_strings:
-        name, argv = action.option_strings[0], [*words, *COMMANDS[command], action.option_strings[0], value]
+    if action.option_strings:  # OPTION=VALUE: the value is the option's even where it starts with "-"
+        name, argv = action.option_strings[0], [*words, *COMMANDS[command], f"{action.option_strings[0]}={value}"]
     else:
         name, argv = action.dest, [*words, "--", value]
     try:
         parsed = getattr(_parser(command).parse_args(argv), action.dest)
-        if command == "episode" and action.dest == "config":
-            load_episode_config(parsed)
+        loader = FILE_OPTIONS.get((words[0], action.dest))
+        if loader is not None:
+            loader(parsed)
         if action.dest == "tasks" and parsed.endswith(".toml"):
             load_tasks(parsed)
     except UsageError as exc:
@@ -334,6 +413,10 @@ def _check_argument_case(data: st.DataObject, folder) -> None:
         return
     if action.choices is not None:
         assert parsed in action.choices, (argv, parsed)
+    elif ann is Endpoint:  # HOST:PORT, an IPv6 host in brackets
+        host, _, port = value.rpartition(":")
+        host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+        assert within_contract(parsed, ann) and parsed == (host, int(port)), (argv, parsed)
     elif ann is not Path:
         assert within_contract(parsed, ann), (argv, parsed)
         expect = int(value) if type(parsed) is int else float(value) if type(parsed) is float else value
@@ -368,6 +451,8 @@ def test_many_fuzzed_arguments(data, folder):
         ["episode", "--seed", "-1"],
         ["episode", "--view", "--port", "70000"],
         ["view", "--port", "70000"],
+        ["dry-run", "--rate-hz", "0"],
+        ["dry-run", "--episode", "--zones", "0"],
     ],
     ids=" ".join,
 )

@@ -234,9 +234,10 @@ def load_limits(path: str | Path | None = None) -> HardwareLimits:
     p = Path(path) if path is not None else DEFAULT_LIMITS
     source = f"limits file {str(p)!r}"
     data = read_toml(p, "limits")
-    if "format_version" not in data:
+    limits = validate(HardwareLimits, data, source)
+    if "format_version" not in data:  # the one key a file must give
         raise ConfigError(f"{source}: format_version: missing; allowed: 1")
-    return validate(HardwareLimits, data, source)
+    return limits
 
 
 __all__ = [
