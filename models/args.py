@@ -40,7 +40,8 @@ def arg(ann, name: str = "") -> Callable[[str], Any]:
     """An argparse ``type=`` that parses text as the schema type ``ann`` and checks it.
 
     Args:
-        ann: A schema type (``Count[1, 10]``, ``Real[0.0, 1.0]``, ``Name``, a ``Literal``).
+        ann: A schema type (``Count[1, 10]``, ``Real[0.0, 1.0]``, ``Name``, a ``Literal``,
+            ``Vector[6, -1.0, 1.0]``: comma-separated numbers).
         name: The setting's name, for the unit in messages (``band_mm`` -> mm).
 
     Returns:
@@ -51,16 +52,22 @@ def arg(ann, name: str = "") -> Callable[[str], Any]:
     allowed = describe(ann, unit)
     adapter = _adapter(ann)
 
+    vector = typing.get_origin(base) is tuple
+
     def parse(text: str):
         try:
-            value = int(text) if base is int else float(text) if base is float else text
+            if vector:
+                value = tuple(float(v) for v in text.split(","))
+            else:
+                value = int(text) if base is int else float(text) if base is float else text
         except ValueError:
-            kind = "a whole number" if base is int else "a number"
+            kind = "a whole number" if base is int else "comma-separated numbers" if vector else "a number"
             raise argparse.ArgumentTypeError(f"{text!r} is not {kind}; allowed: {allowed}") from None
         try:
             return adapter.validate_python(value)
         except ValidationError as exc:
-            problem = PROBLEMS.get(exc.errors()[0]["type"], "is refused")
+            kind = exc.errors()[0]["type"]
+            problem = "has too few items" if kind == "missing" else PROBLEMS.get(kind, "is refused")
             raise argparse.ArgumentTypeError(f"{text} {problem}; allowed: {allowed}") from None
 
     parse.__name__ = name or getattr(base, "__name__", "value")

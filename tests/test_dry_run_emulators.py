@@ -10,11 +10,13 @@ import pytest
 from pymodbus.client import ModbusTcpClient
 
 from cell.dry_run.emulators.devices import ForceActuatorModel, SpindleModel
+from cell.dry_run.emulators.faults import Faults
 from cell.dry_run.emulators.launch import EmulatorSet
 from cell.dry_run.kinematics import HOME_Q
 from cell.hardware.arm_backend import JointStreamBackend
 from cell.hardware.modbus_backend import ModbusDeviceBackend
 from cell.hardware.registers import DEFAULT_REGISTERS, comm_timeouts_s, load_device_map
+from models.errors import ConfigError
 
 
 def test_the_spindle_model_starts_ramping_down_at_the_timeout_instant():
@@ -108,3 +110,22 @@ def test_the_arm_emulator_whose_commands_stop_holds_its_position_after_its_timeo
     assert not early["holding"] and late["holding"] and later["holding"]
     assert late["q"] == later["q"]  # it holds: no motion after the timeout
     assert late["q"][0] - q0[0] == pytest.approx(0.5 * (t_last - t0), abs=0.02)  # it held near the last reference
+
+
+@pytest.mark.parametrize(
+    ("request_", "message"),
+    [
+        ({"fault": "false"}, "faults request: faults.fault = 'false' is not true or false; allowed: true or false"),
+        ({"drop_prob": 2}, "faults.drop_prob = 2 is out of range; allowed: a finite number in [0, 1]"),
+        ({"delay_s": "x"}, "faults.delay_s = 'x' is not a number; allowed: a finite number in [0, 10] s"),
+        ({"dorp_prob": 1.0}, "faults.dorp_prob: unknown key; did you mean 'drop_prob'?"),
+    ],
+)
+def test_a_fault_request_is_checked_like_a_config_table(request_, message):
+    faults = Faults()
+    with pytest.raises(ConfigError) as err:
+        faults.update({"op": "faults", **request_})
+    assert message in str(err.value), str(err.value)
+    assert faults.as_dict() == {"delay_s": 0.0, "drop_prob": 0.0, "fault": False, "stall": False}  # nothing applied
+    faults.update({"op": "faults", "drop_prob": 1, "stall": True})
+    assert (faults.drop_prob, faults.stall, faults.fault) == (1.0, True, False)

@@ -6,30 +6,16 @@ sense, also before any work.
 """
 
 import argparse
-import re
 
+from cell.dry_run.emulators.twin import twin_spec
 from cell.episode_config import DEFAULT_EPISODE
 from models import args as cli
 from models.errors import UsageError
 from models.process import FEED_RANGE_MM_S, FORCE_RANGE_N, SPINDLE_RANGE_RPM
-from models.schema import Count, Name, Real
+from models.schema import Count, Real
 
-TWIN_FACTORY = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*$")
-"""A twin factory named ``package.module:function``."""
 EPISODE_ONLY = ("--zones", "--standoff-mm", "--feed-mm-s")
 """Arguments that apply to ``--episode`` only."""
-
-
-def twin(text: str) -> str:
-    """argparse type of ``--twin``: ``first-order``, ``mujoco`` or ``package.module:factory``."""
-    if text in ("first-order", "mujoco") or TWIN_FACTORY.match(text):
-        return text
-    raise argparse.ArgumentTypeError(
-        f"{text!r} is not a twin; allowed: 'first-order', 'mujoco' or 'package.module:factory'"
-    )
-
-
-twin.annotation = Name
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -96,7 +82,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--actuator", type=cli.endpoint, default=None, help="actuator Modbus HOST:PORT")
     p.add_argument(
         "--twin",
-        type=twin,
+        type=twin_spec,
         default="first-order",
         help="arm emulator twin: 'first-order', 'mujoco' (the plant) or 'module:factory'",
     )

@@ -9,12 +9,21 @@ import time
 
 import numpy as np
 
-from cell.dry_run.emulators.faults import Faults, announce_ready, check_bind_host, run_emulator, start_control_port
-from cell.dry_run.emulators.twin import JointTwin, make_twin
+from cell.dry_run.emulators.faults import (
+    Faults,
+    announce_ready,
+    check_bind_host,
+    emulator_parser,
+    run_emulator,
+    start_control_port,
+)
+from cell.dry_run.emulators.twin import JointTwin, make_twin, twin_spec
 from cell.dry_run.kinematics import HOME_Q
 from cell.hardware import joint_stream as gjs
 from cell.hardware.registers import load_registers
-from models.errors import ConfigError, HardwareError
+from models import args as cli
+from models.errors import HardwareError
+from models.schema import Vector
 
 JOINT_LIMIT_RAD = 2 * np.pi
 
@@ -170,22 +179,12 @@ class ArmEmulator(asyncio.DatagramProtocol):
             self.transport.sendto(reply, addr)
 
 
-def _parse_q0(text: str) -> tuple[float, ...]:
-    try:
-        q0 = tuple(float(v) for v in text.split(","))
-    except ValueError as exc:
-        raise ConfigError(f"--q0 {text!r} must be 6 comma-separated angles [rad]") from exc
-    if len(q0) != 6:
-        raise ConfigError(f"--q0 {text!r} must be 6 comma-separated angles [rad]; got {len(q0)}")
-    return q0
-
-
 async def serve(args: argparse.Namespace) -> None:
     """Bind the GJS1 port and the control port, print READY, serve until killed."""
     host = check_bind_host(args.host, args.allow_non_loopback)
     faults = Faults()
     faults.update({"delay_s": args.delay_s, "drop_prob": args.drop_prob})  # validated
-    twin = make_twin(args.twin, _parse_q0(args.q0))
+    twin = make_twin(args.twin, args.q0)
     emu = ArmEmulator(twin, faults, load_registers(args.registers).arm.comm_timeout_s)
     loop = asyncio.get_running_loop()
     transport, _ = await loop.create_datagram_endpoint(lambda: emu, local_addr=(host, args.port))
@@ -197,16 +196,10 @@ async def serve(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point of the arm emulator."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--host", default="127.0.0.1", help="bind address (loopback by default)")
-    ap.add_argument("--allow-non-loopback", action="store_true", help="allow binding an address other than loopback")
-    ap.add_argument("--port", type=int, default=0, help="GJS1 UDP port; 0 picks a free one")
-    ap.add_argument("--control-port", type=int, default=0, help="fault-injection UDP port")
-    ap.add_argument("--twin", default="first-order", help="'first-order' or 'module:factory'")
-    ap.add_argument("--q0", default=",".join(str(v) for v in HOME_Q), help="start pose [rad]")
-    ap.add_argument("--delay-s", type=float, default=0.0, help="reply delay [s]")
-    ap.add_argument("--drop-prob", type=float, default=0.0, help="reply drop probability")
-    ap.add_argument("--registers", default=None, help="register file TOML (its [arm] comm_timeout_s)")
+    ap = emulator_parser(__doc__.splitlines()[0], "GJS1 UDP port")
+    ap.add_argument("--twin", type=twin_spec, default="first-order", help="'first-order' or 'module:factory'")
+    q0 = cli.arg(Vector[6, -JOINT_LIMIT_RAD, JOINT_LIMIT_RAD], "q0_rad")
+    ap.add_argument("--q0", type=q0, default=tuple(HOME_Q), help="start pose, 6 comma-separated angles [rad]")
     args = ap.parse_args(argv)
     return run_emulator(serve, args)
 

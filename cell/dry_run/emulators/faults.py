@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import gc
 import ipaddress
 import json
 import os
 import socket
+import typing
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from models import args as cli
 from models.errors import ConfigError, HardwareError
+from models.schema import Count, Flag, Real, schema, validate
+
+PORT_OR_FREE = Count[0, 65535]
+"""A port to bind; 0 picks a free one."""
 
 
 def check_bind_host(host: str, allow_non_loopback: bool) -> str:
@@ -35,16 +42,27 @@ def check_bind_host(host: str, allow_non_loopback: bool) -> str:
     return host
 
 
+@schema("faults")
+class FaultRequest:
+    """What a ``faults`` request (control port, ``inject``, an emulator's arguments) may set."""
+
+    delay_s: Real[0.0, 10.0] = 0.0
+    """Extra latency before every reply [s]."""
+    drop_prob: Real[0.0, 1.0] = 0.0
+    """Probability of dropping a reply [-], 1 drops all."""
+    fault: Flag = False
+    """Raise the device's fault bit."""
+    stall: Flag = False
+    """Freeze the readback (the device answers but stops updating and applying)."""
+
+
+FAULT_TYPES = typing.get_type_hints(FaultRequest, include_extras=True)
+"""The type of each fault setting (``delay_s``: ``Real[0, 10]``), for arguments and requests."""
+
+
 @dataclass
 class Faults:
-    """Injected faults of one emulator.
-
-    Attributes:
-        delay_s: Extra latency before every reply [s].
-        drop_prob: Probability of dropping a reply [-], 1 drops all.
-        fault: Raise the device's fault bit.
-        stall: Freeze the readback (the device answers but stops updating and applying).
-    """
+    """Injected faults of one emulator, as ``FaultRequest`` describes them, and its drop draws."""
 
     delay_s: float = 0.0
     drop_prob: float = 0.0
@@ -53,21 +71,11 @@ class Faults:
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0), repr=False)
 
     def update(self, msg: dict) -> None:
-        """Apply a ``faults`` request; raises ConfigError naming a bad key or value."""
-        known = ("delay_s", "drop_prob", "fault", "stall")
-        for key, value in msg.items():
-            if key == "op":
-                continue
-            if key not in known:
-                raise ConfigError(f"unknown fault {key!r}; known: {', '.join(known)}")
-            if key in ("fault", "stall"):
-                setattr(self, key, bool(value))
-            else:
-                v = float(value)
-                hi = 1.0 if key == "drop_prob" else 10.0
-                if not (0.0 <= v <= hi):
-                    raise ConfigError(f"{key} = {value!r} is out of range; allowed [0, {hi:g}]")
-                setattr(self, key, v)
+        """Apply a ``faults`` request (any subset of ``FaultRequest``'s keys); raises ConfigError naming a bad one."""
+        given = {k: v for k, v in msg.items() if k != "op"}
+        checked = validate(FaultRequest, given, "faults request")
+        for key in given:
+            setattr(self, key, getattr(checked, key))
 
     def drop(self) -> bool:
         """Draw whether the next reply is dropped."""
@@ -192,6 +200,26 @@ async def _serve_until_orphaned(serve, args) -> None:
         pass
     finally:
         watch.cancel()
+
+
+def emulator_parser(description: str, port_help: str) -> argparse.ArgumentParser:
+    """The arguments every device emulator takes, each a checked type (models.args).
+
+    Args:
+        description: What the emulator is.
+        port_help: What its ``--port`` serves.
+    """
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--host", type=cli.text, default="127.0.0.1", help="bind address (loopback by default)")
+    ap.add_argument("--allow-non-loopback", action="store_true", help="allow binding an address other than loopback")
+    port = cli.arg(PORT_OR_FREE, "port")
+    ap.add_argument("--port", type=port, default=0, help=f"{port_help}; 0 picks a free one")
+    ap.add_argument("--control-port", type=port, default=0, help="fault-injection UDP port; 0 picks a free one")
+    ap.add_argument("--registers", type=cli.existing_file("a register TOML file"), default=None, help="register file")
+    for name, text in (("delay_s", "reply delay [s]"), ("drop_prob", "reply drop probability")):
+        flag = "--" + name.replace("_", "-")
+        ap.add_argument(flag, type=cli.arg(FAULT_TYPES[name], name), default=0.0, help=text)
+    return ap
 
 
 def run_emulator(serve, args) -> int:

@@ -22,6 +22,7 @@ from cell.dry_run.emulators.faults import (
     WireStats,
     announce_ready,
     check_bind_host,
+    emulator_parser,
     run_emulator,
     start_control_port,
 )
@@ -155,15 +156,8 @@ async def serve(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point of the Modbus device emulator."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = emulator_parser(__doc__.splitlines()[0], "Modbus TCP port")
     ap.add_argument("--device", choices=sorted(_SETPOINT), required=True)
-    ap.add_argument("--host", default="127.0.0.1", help="bind address (loopback by default)")
-    ap.add_argument("--allow-non-loopback", action="store_true", help="allow binding an address other than loopback")
-    ap.add_argument("--port", type=int, default=0, help="Modbus TCP port; 0 picks a free one")
-    ap.add_argument("--control-port", type=int, default=0, help="fault-injection UDP port")
-    ap.add_argument("--registers", default=None, help="register map TOML")
-    ap.add_argument("--delay-s", type=float, default=0.0, help="reply delay [s]")
-    ap.add_argument("--drop-prob", type=float, default=0.0, help="reply drop probability")
     args = ap.parse_args(argv)
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     return run_emulator(serve, args)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
 import importlib
+import re
 from typing import Protocol
 
 import numpy as np
 
 from models.errors import ConfigError
+from models.schema import Name
 
 
 class JointTwin(Protocol):
@@ -58,6 +61,26 @@ class FirstOrderJointTwin:
         for _ in range(n):
             self.qd = np.clip((q_ref - self.q) / self.tau + qd_ff, -self.qd_max, self.qd_max)
             self.q = self.q + self.qd * h
+
+
+TWIN_FACTORY = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*$")
+"""A twin factory named ``package.module:function``."""
+
+
+def twin_spec(text: str) -> str:
+    """argparse type of ``--twin``: ``first-order``, ``mujoco`` or ``package.module:factory``.
+
+    The form is checked when the arguments are read; whether the factory imports, when the twin
+    is made (``make_twin``).
+    """
+    if text in ("first-order", "mujoco") or TWIN_FACTORY.match(text):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is not a twin; allowed: 'first-order', 'mujoco' or 'package.module:factory'"
+    )
+
+
+twin_spec.annotation = Name  # what the value is checked against (tests read it)
 
 
 def make_twin(spec: str, q0) -> JointTwin:
