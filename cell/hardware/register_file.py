@@ -135,7 +135,8 @@ class DeviceSpec:
     The blocks hold the registers the backend and the emulator use (``REGISTERS``, with the
     boundary interface each carries): the command block exactly those (the backend writes the
     whole block), the state block at least those; a further state register may carry an
-    interface of the device's own (``spindle/...``) or none.
+    interface of the device's own (``spindle/...``) or none. Each device adds its
+    ``status_bits``, ``rated`` (set-point ranges its registers must encode) and ``model``.
     """
 
     REGISTERS: ClassVar[dict[str, dict[str, str]]] = {}
@@ -180,11 +181,12 @@ class DeviceSpec:
                 if name not in names:
                     allowed = "a block with " + ", ".join(map(repr, need))
                     raise Invalid((kind,), names, f"no register of the block has name {name!r}", allowed)
+        self._rated_fits()
         return self
 
-    def _rated_fits(self, rated: object) -> None:
-        """Refuse a rated range that the set-point's register cannot encode."""
-        for key, (lo, hi) in dataclasses.asdict(rated).items():
+    def _rated_fits(self) -> None:
+        """Refuse a rated range (``[<device>.rated]``) that the set-point's register cannot encode."""
+        for key, (lo, hi) in dataclasses.asdict(self.rated).items():
             reg = next(r for r in self.command if r.name == key)
             low, high = (v * reg.scale for v in ENCODABLE[reg.type])
             for i, v in enumerate((lo, hi)):
@@ -214,11 +216,6 @@ class SpindleDevice(DeviceSpec):
     model: SpindleModel
     """Its emulator's dynamics and its own communication timeout."""
 
-    @model_validator(mode="after")
-    def _rated(self):
-        self._rated_fits(self.rated)
-        return self
-
 
 @schema("actuator")
 class ActuatorDevice(DeviceSpec):
@@ -241,11 +238,6 @@ class ActuatorDevice(DeviceSpec):
     """Set-point ranges it accepts."""
     model: ActuatorModel
     """Its emulator's dynamics and its own communication timeout."""
-
-    @model_validator(mode="after")
-    def _rated(self):
-        self._rated_fits(self.rated)
-        return self
 
 
 @schema("arm")
