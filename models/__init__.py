@@ -6,7 +6,7 @@ pay for trimesh and scipy.
 
 from __future__ import annotations
 
-import importlib
+from models.lazy import lazy_exports
 
 _WHERE = {
     "BAND_MM": "process",
@@ -44,10 +44,4 @@ _WHERE = {
     "ZonePassModel": "zone_pass",
 }
 
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"models.{_WHERE[name]}"), name)
-    raise AttributeError(f"module 'models' has no attribute {name!r}")
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {name: f"models.{module}" for name, module in _WHERE.items()})

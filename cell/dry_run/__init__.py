@@ -7,7 +7,7 @@ episode's zone passes at a standoff).
 
 from __future__ import annotations
 
-from importlib import import_module
+from models.lazy import lazy_exports
 
 # Public name -> defining module. Imported on first use (PEP 562), so that the emulator
 # processes, which import a few submodules only, start without h5py and the whole stack.
@@ -36,16 +36,4 @@ _EXPORTS = {
     "supervised": "cell.dry_run.stack",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'cell.dry_run' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

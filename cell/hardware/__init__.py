@@ -5,7 +5,7 @@ It imports nothing above it in ``cell/`` (the loop, the episode and the dry run 
 
 from __future__ import annotations
 
-from importlib import import_module
+from models.lazy import lazy_exports
 
 # Public name -> defining module. Imported on first use (PEP 562), so that the emulator
 # processes, which import a few submodules only, start without the whole boundary.
@@ -32,16 +32,4 @@ _EXPORTS = {
     "load_registers": "cell.hardware.register_file",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'cell.hardware' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from importlib import import_module
+from models.lazy import lazy_exports
 
 # Public name -> defining module, imported on first use (PEP 562): an emulator process imports
 # only its own modules (the MuJoCo twin's plant only with ``--twin mujoco``).
@@ -17,16 +17,4 @@ _EXPORTS = {
     "wait_ready": "cell.dry_run.emulators.launch",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'cell.dry_run.emulators' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
