@@ -76,11 +76,11 @@ def run_cli(args: argparse.Namespace) -> int:
     a = check_args(args)
     out = prepare_out_dir(a.out or Path("runs") / time.strftime("dry-run-%Y%m%d-%H%M%S"), "--out")
     log_path = out / "dry_run.h5"
-    # The application is imported here, not at the top, so that `grindcell --help` and the other
-    # subcommands start without MuJoCo, Pinocchio and the planner.
-    from cell.dry_run.app import dry_run_from_args
-
     try:
+        # The application is imported here, not at the top, so that `grindcell --help` and the
+        # other subcommands start without MuJoCo, Pinocchio and the planner.
+        from cell.dry_run.app import dry_run_from_args
+
         report = dry_run_from_args(a, log_path, _progress, _print_emulators)
     except KeyboardInterrupt as exc:  # inside the loop the signal runs the safe stop instead
         raise Interrupted(
