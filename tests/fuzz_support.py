@@ -25,7 +25,7 @@ def _string(text: str) -> str:
 
 
 def _key(k: str) -> str:
-    return k if BARE_KEY.match(k) else _string(k)
+    return k if BARE_KEY.fullmatch(k) else _string(k)  # fullmatch: "$" would let a trailing newline through
 
 
 def _value(v) -> str:
