@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from models.lazy import lazy_exports
 
 _EXPORTS = {
     "SceneConfig": "cell.scene",
@@ -15,7 +14,6 @@ _EXPORTS = {
     "TangentPlaneContact": "cell.contact",
     "CellLoop": "cell.loop",
     "LoopLog": "cell.loop",
-    "controller_model": "cell.loop",
     "joint_reference": "cell.loop",
     "sweep_reference": "cell.loop",
     "tool_pose_on_surface": "cell.loop",
@@ -37,11 +35,4 @@ _EXPORTS = {
     "write_summary_json": "cell.surface_summary",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    """Import a public name on first use, so that ``import cell`` does not load MuJoCo."""
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'cell' has no attribute {name!r}")
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

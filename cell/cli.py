@@ -17,7 +17,7 @@ from models.errors import GrindcellError, Interrupted, UsageError
 from models.interrupts import sigterm_raises_interrupt
 from models.schema import Real
 
-SUBCOMMAND_MODULES = ("policy.cli", "policy.report_cli", "cell.episode_cli", "cell.viewer_cli", "cell.hardware.cli")
+SUBCOMMAND_MODULES = ("policy.cli", "policy.report_cli", "cell.episode_cli", "cell.viewer_cli", "cell.dry_run.cli")
 """Modules that each add their subcommands through ``register(subparsers)``."""
 MODULE_OF = {
     "train": "policy.cli",
@@ -25,7 +25,7 @@ MODULE_OF = {
     "report": "policy.report_cli",
     "episode": "cell.episode_cli",
     "view": "cell.viewer_cli",
-    "dry-run": "cell.hardware.cli",
+    "dry-run": "cell.dry_run.cli",
 }
 """Where each subcommand lives, so a command imports only its own module (a fast start, and
 errors in its arguments reported at once); a name not listed here loads every module."""

@@ -43,7 +43,7 @@ from cell.decision_bridge import DecisionBridge
 from cell.dwell_round import sample_chords
 from cell.episode_config import EpisodeConfig
 from cell.episode_plan import PlannedZone, plan_episode
-from cell.loop import CellLoop, controller_model
+from cell.loop import CellLoop
 from cell.plant import CellPlant
 from cell.recording import Recording, load_recording
 from cell.region_run import RegionRun
@@ -52,6 +52,7 @@ from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
 from cell.surface_summary import finish_recording, write_summary_json
 from cell.wear_trim import spindle_trim
+from controllers.robot_model import controller_model
 from controllers.timing import TimingConfig, time_path
 from models.errors import Interrupted
 from models.field import ThicknessField

@@ -12,7 +12,7 @@ import functools
 import typing
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 from pydantic import TypeAdapter, ValidationError
 
@@ -40,7 +40,8 @@ def arg(ann, name: str = "") -> Callable[[str], Any]:
     """An argparse ``type=`` that parses text as the schema type ``ann`` and checks it.
 
     Args:
-        ann: A schema type (``Count[1, 10]``, ``Real[0.0, 1.0]``, ``Name``, a ``Literal``).
+        ann: A schema type (``Count[1, 10]``, ``Real[0.0, 1.0]``, ``Name``, a ``Literal``,
+            ``Vector[6, -1.0, 1.0]``: comma-separated numbers).
         name: The setting's name, for the unit in messages (``band_mm`` -> mm).
 
     Returns:
@@ -51,16 +52,22 @@ def arg(ann, name: str = "") -> Callable[[str], Any]:
     allowed = describe(ann, unit)
     adapter = _adapter(ann)
 
+    vector = typing.get_origin(base) is tuple
+
     def parse(text: str):
         try:
-            value = int(text) if base is int else float(text) if base is float else text
+            if vector:
+                value = tuple(float(v) for v in text.split(","))
+            else:
+                value = int(text) if base is int else float(text) if base is float else text
         except ValueError:
-            kind = "a whole number" if base is int else "a number"
+            kind = "a whole number" if base is int else "comma-separated numbers" if vector else "a number"
             raise argparse.ArgumentTypeError(f"{text!r} is not {kind}; allowed: {allowed}") from None
         try:
             return adapter.validate_python(value)
         except ValidationError as exc:
-            problem = PROBLEMS.get(exc.errors()[0]["type"], "is refused")
+            kind = exc.errors()[0]["type"]
+            problem = "has too few items" if kind == "missing" else PROBLEMS.get(kind, "is refused")
             raise argparse.ArgumentTypeError(f"{text} {problem}; allowed: {allowed}") from None
 
     parse.__name__ = name or getattr(base, "__name__", "value")
@@ -105,4 +112,29 @@ port = arg(Count[1, 65535], "port")
 text = arg(Name, "text")
 """A non-empty string (paths, names)."""
 
-__all__ = ["SEED_MAX", "Parser", "arg", "choices", "existing_file", "port", "seed", "text"]
+
+class Endpoint(NamedTuple):
+    """A network address given as ``HOST:PORT``."""
+
+    host: Name
+    """Host name or address (an IPv6 address without its brackets)."""
+    port: Count[1, 65535]
+    """TCP or UDP port."""
+
+
+def endpoint(text: str) -> Endpoint:
+    """argparse ``type=`` of ``HOST:PORT`` (``192.168.1.20:502``, ``[::1]:502``): host non-empty, port 1-65535."""
+    host, sep, number = text.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    if not sep or not host or "\x00" in host or any(c.isspace() for c in host):
+        raise argparse.ArgumentTypeError(f"{text!r} is not HOST:PORT; allowed: HOST:PORT, e.g. 192.168.1.20:502")
+    try:
+        return Endpoint(host, port(number))
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: port {exc}") from None
+
+
+endpoint.annotation = Endpoint  # what the value is checked against (tests read it)
+
+__all__ = ["SEED_MAX", "Endpoint", "Parser", "arg", "choices", "endpoint", "existing_file", "port", "seed", "text"]

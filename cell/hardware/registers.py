@@ -1,17 +1,16 @@
-"""Modbus register maps of the fieldbus devices, loaded and validated from a TOML file."""
+"""Modbus register maps of the fieldbus devices: 16-bit registers, encoded and decoded, built from the register file."""
 
 from __future__ import annotations
 
-import tomllib
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from cell.hardware.register_file import DEFAULT_REGISTERS, comm_timeouts_s, load_registers
 from models.errors import ConfigError, SafetyLimitError, unknown_name
 
-#: The shipped register maps.
-DEFAULT_REGISTERS = Path(__file__).resolve().parents[2] / "assets" / "hil" / "registers.toml"
-
 _TYPES = {"u16": (0, 0xFFFF), "i16": (-0x8000, 0x7FFF)}
+_MODBUS_DEVICES = ("spindle", "actuator")
 
 
 @dataclass(frozen=True)
@@ -108,33 +107,6 @@ class DeviceMap:
         return 1 << self.status_bits[name]
 
 
-def _registers(dev: str, kind: str, rows: object, start: int) -> tuple[Register, ...]:
-    if not isinstance(rows, list) or not rows:
-        raise ConfigError(f"{dev}.{kind} must be a non-empty list of registers")
-    regs = []
-    for i, row in enumerate(rows):
-        where = f"{dev}.{kind}[{i}]"
-        try:
-            reg = Register(
-                name=str(row["name"]),
-                address=int(row["address"]),
-                type=str(row["type"]),
-                scale=float(row["scale"]),
-                unit=str(row["unit"]),
-                interface=str(row.get("interface", "")),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"{where} needs name, address, type, scale, unit: {exc}") from exc
-        if reg.type not in _TYPES:
-            raise unknown_name(f"{where}.type", reg.type, _TYPES)
-        if reg.address != start + i:
-            raise ConfigError(f"{where}.address = {reg.address}; the block must be contiguous, expected {start + i}")
-        if not reg.scale > 0:
-            raise ConfigError(f"{where}.scale = {reg.scale!r} must be > 0")
-        regs.append(reg)
-    return tuple(regs)
-
-
 def load_device_map(name: str, path: str | Path | None = None) -> DeviceMap:
     """Load the register map of device ``name`` (``spindle`` or ``actuator``).
 
@@ -145,35 +117,25 @@ def load_device_map(name: str, path: str | Path | None = None) -> DeviceMap:
     Returns:
         The validated map.
     """
-    path = Path(path) if path is not None else DEFAULT_REGISTERS
-    try:
-        doc = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"cannot read register map {path}: {exc}") from exc
-    if doc.get("format_version") != 1:
-        raise ConfigError(f"{path}: format_version = {doc.get('format_version')!r}; expected 1")
-    devices = {k: v for k, v in doc.items() if isinstance(v, dict)}
-    if name not in devices:
-        raise unknown_name("device", name, devices)
-    d = devices[name]
-    try:
-        write_address = int(d["write_address"])
-        read_address = int(d["read_address"])
-        device_id = int(d.get("device_id", 1))
-        rated = {k: (float(v[0]), float(v[1])) for k, v in d.get("rated", {}).items()}
-        bits = {k: int(v) for k, v in d.get("status_bits", {}).items()}
-        model = {k: float(v) for k, v in d.get("model", {}).items()}
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise ConfigError(f"{path}: device {name!r} is malformed: {exc}") from exc
-    command = _registers(name, "command", d.get("command"), write_address)
-    state = _registers(name, "state", d.get("state"), read_address)
-    names = [r.name for r in command]
-    for required in ("control_word", "sequence"):
-        if required not in names:
-            raise ConfigError(f"{name}.command lacks the {required!r} register")
-    for required in ("status_word", "sequence_echo"):
-        if required not in [r.name for r in state]:
-            raise ConfigError(f"{name}.state lacks the {required!r} register")
-    if "fault" not in bits:
-        raise ConfigError(f"{name}.status_bits lacks 'fault'")
-    return DeviceMap(name, device_id, write_address, read_address, command, state, bits, rated, model)
+    if name not in _MODBUS_DEVICES:
+        raise unknown_name("Modbus device", name, _MODBUS_DEVICES)
+    d = getattr(load_registers(path), name)
+
+    def regs(rows) -> tuple[Register, ...]:
+        return tuple(Register(r.name, r.address, r.type, r.scale, r.unit, r.interface) for r in rows)
+
+    rated = {k: (float(v[0]), float(v[1])) for k, v in dataclasses.asdict(d.rated).items()}
+    return DeviceMap(
+        name,
+        d.device_id,
+        d.write_address,
+        d.read_address,
+        regs(d.command),
+        regs(d.state),
+        dataclasses.asdict(d.status_bits),
+        rated,
+        dataclasses.asdict(d.model),
+    )
+
+
+__all__ = ["DEFAULT_REGISTERS", "DeviceMap", "Register", "comm_timeouts_s", "load_device_map", "load_registers"]

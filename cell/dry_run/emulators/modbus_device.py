@@ -11,17 +11,18 @@ import time
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from cell.hardware.emulators.devices import (
+from cell.dry_run.emulators.devices import (
     FAULT_INJECTED,
     FAULT_REQUEST,
     ForceActuatorModel,
     SpindleModel,
 )
-from cell.hardware.emulators.faults import (
+from cell.dry_run.emulators.faults import (
     Faults,
     WireStats,
     announce_ready,
     check_bind_host,
+    emulator_parser,
     run_emulator,
     start_control_port,
 )
@@ -34,7 +35,7 @@ _ACTUAL = {"spindle": "speed_actual", "actuator": "force_actual"}
 class ModbusDeviceEmulator:
     """Device model + register map + faults behind one pymodbus ``SimDevice``.
 
-    Run ``python -m cell.hardware.emulators.modbus_device --device spindle --port 0``; it
+    Run ``python -m cell.dry_run.emulators.modbus_device --device spindle --port 0``; it
     prints one line ``READY {"device": ..., "port": ..., "control_port": ...}`` on stdout once
     it listens. It serves the register map of ``assets/hil/registers.toml``, applies every
     command block to the device model, and rejects (does not apply, sets status bit
@@ -155,15 +156,8 @@ async def serve(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point of the Modbus device emulator."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = emulator_parser(__doc__.splitlines()[0], "Modbus TCP port")
     ap.add_argument("--device", choices=sorted(_SETPOINT), required=True)
-    ap.add_argument("--host", default="127.0.0.1", help="bind address (loopback by default)")
-    ap.add_argument("--allow-non-loopback", action="store_true", help="allow binding an address other than loopback")
-    ap.add_argument("--port", type=int, default=0, help="Modbus TCP port; 0 picks a free one")
-    ap.add_argument("--control-port", type=int, default=0, help="fault-injection UDP port")
-    ap.add_argument("--registers", default=None, help="register map TOML")
-    ap.add_argument("--delay-s", type=float, default=0.0, help="reply delay [s]")
-    ap.add_argument("--drop-prob", type=float, default=0.0, help="reply drop probability")
     args = ap.parse_args(argv)
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     return run_emulator(serve, args)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import os
 import threading
 import time
@@ -11,27 +10,25 @@ import time
 import numpy as np
 import pytest
 
-from cell.hardware.cli import main as cli_main
-from cell.hardware.dry_run import DryRunConfig, run_dry_run
-from cell.hardware.emulators.launch import EmulatorSet, spawn_emulator, wait_ready
-from cell.hardware.hil_log import PHASES, read_log
+from cell.cli import main as cli_main
+from cell.dry_run.emulators.launch import EmulatorSet, spawn_emulator, wait_ready
+from cell.dry_run.log import PHASES, read_log
+from cell.dry_run.runner import DryRunConfig, run_dry_run
+from cell.dry_run.stack import Endpoints, default_trajectory, network_backend, supervised
+from cell.dry_run.trajectory import StandoffTrajectory
 from cell.hardware.limits import load_limits
-from cell.hardware.stack import Endpoints, default_trajectory, network_backend, supervised
-from cell.hardware.trajectory import StandoffTrajectory
 from models.errors import HardwareError
 
 PERIOD = 0.002
 DEVICES = ("arm", "spindle", "actuator")
-STALL_CYCLES = 50  # 100 ms
 # The emulators are real child processes; each test stops them (EmulatorSet is a context
-# manager). The machine running the tests may be shared and busy: a starved emulator can miss
-# a few 2 ms cycles, which would trip the shipped 3-cycle stall limit at random. So these
-# tests raise the limit to STALL_CYCLES and inject faults that exceed it by far; the exact
-# 3-cycle rule is tested in test_hil_units.py.
+# manager). The tests run under the shipped stall limits (100 ms per device), which a shared,
+# busy machine's stops of a few tens of milliseconds stay under; the injected faults exceed
+# them by far. The exact age rule is tested in test_hardware.py.
 
 
 def _limits():
-    return dataclasses.replace(load_limits(), stall_cycles=STALL_CYCLES, safe_stop_timeout_s=1.0)
+    return load_limits().with_values("safe_stop", timeout_s=1.0)
 
 
 @contextlib.contextmanager
@@ -121,8 +118,8 @@ def test_injected_faults_raise_watchdog_events_and_stop_the_cell(tmp_path, devic
         t_fault = {}
 
         def inject():
+            t_fault["t"] = time.monotonic()  # the fault may act before the control port's reply returns
             emus[device].faults(**fault)
-            t_fault["t"] = time.monotonic()
 
         timer = _at(0.7, inject)
         report = run_dry_run(hw, traj, limits, tmp_path / "log.h5")
@@ -132,7 +129,12 @@ def test_injected_faults_raise_watchdog_events_and_stop_the_cell(tmp_path, devic
     if kind == "stall":
         assert "late" in [e["kind"] for e in events]
     assert report.status == "safe_stop"
-    assert report.safe_stop["trigger"]["device"] == device
+    trip = report.safe_stop["trigger"]
+    assert trip["device"] == device
+    if kind == "stall":  # the loop ran on time: a device stall, caught within the limit (+ a busy machine's slack)
+        assert trip["cause"] == "device"
+        assert trip["t_s"] - t_fault["t"] < limits.stall_limit_s(device) + 0.05
+        assert report.stalls["device_stalls"] >= 1
 
 
 def test_out_of_range_commands_are_never_sent_on_the_wire(tmp_path, shared_emulators):
@@ -149,7 +151,7 @@ def test_out_of_range_commands_are_never_sent_on_the_wire(tmp_path, shared_emula
     assert force["max"] <= 65.0 and force["out_of_rated"] == 0 and force["count"] > 100
     assert speed["max"] <= 600.0 and speed["out_of_rated"] == 0
     assert arm["rejected"] == 0
-    assert max(arm["max_step_rad"]) <= max(limits.qd_max_rad_s) * PERIOD + 1e-12
+    assert max(arm["max_step_rad"]) <= max(limits.joints.velocity_max_rad_s) * PERIOD + 1e-12
     reasons = {(e["interface"], e["reason"]) for e in report.supervisor_events}
     assert ("actuator/force", "above maximum 65") in reasons
     assert ("spindle/speed", "above maximum 600") in reasons

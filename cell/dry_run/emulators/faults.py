@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
+import argparse
 import asyncio
+import gc
 import ipaddress
 import json
+import os
 import socket
+import typing
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from models import args as cli
 from models.errors import ConfigError, HardwareError
+from models.schema import Count, Flag, Real, schema, validate
+
+PORT_OR_FREE = Count[0, 65535]
+"""A port to bind; 0 picks a free one."""
 
 
 def check_bind_host(host: str, allow_non_loopback: bool) -> str:
@@ -33,16 +42,27 @@ def check_bind_host(host: str, allow_non_loopback: bool) -> str:
     return host
 
 
+@schema("faults")
+class FaultRequest:
+    """What a ``faults`` request (control port, ``inject``, an emulator's arguments) may set."""
+
+    delay_s: Real[0.0, 10.0] = 0.0
+    """Extra latency before every reply [s]."""
+    drop_prob: Real[0.0, 1.0] = 0.0
+    """Probability of dropping a reply [-], 1 drops all."""
+    fault: Flag = False
+    """Raise the device's fault bit."""
+    stall: Flag = False
+    """Freeze the readback (the device answers but stops updating and applying)."""
+
+
+FAULT_TYPES = typing.get_type_hints(FaultRequest, include_extras=True)
+"""The type of each fault setting (``delay_s``: ``Real[0, 10]``), for arguments and requests."""
+
+
 @dataclass
 class Faults:
-    """Injected faults of one emulator.
-
-    Attributes:
-        delay_s: Extra latency before every reply [s].
-        drop_prob: Probability of dropping a reply [-], 1 drops all.
-        fault: Raise the device's fault bit.
-        stall: Freeze the readback (the device answers but stops updating and applying).
-    """
+    """Injected faults of one emulator, as ``FaultRequest`` describes them, and its drop draws."""
 
     delay_s: float = 0.0
     drop_prob: float = 0.0
@@ -51,21 +71,11 @@ class Faults:
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0), repr=False)
 
     def update(self, msg: dict) -> None:
-        """Apply a ``faults`` request; raises ConfigError naming a bad key or value."""
-        known = ("delay_s", "drop_prob", "fault", "stall")
-        for key, value in msg.items():
-            if key == "op":
-                continue
-            if key not in known:
-                raise ConfigError(f"unknown fault {key!r}; known: {', '.join(known)}")
-            if key in ("fault", "stall"):
-                setattr(self, key, bool(value))
-            else:
-                v = float(value)
-                hi = 1.0 if key == "drop_prob" else 10.0
-                if not (0.0 <= v <= hi):
-                    raise ConfigError(f"{key} = {value!r} is out of range; allowed [0, {hi:g}]")
-                setattr(self, key, v)
+        """Apply a ``faults`` request (any subset of ``FaultRequest``'s keys); raises ConfigError naming a bad one."""
+        given = {k: v for k, v in msg.items() if k != "op"}
+        checked = validate(FaultRequest, given, "faults request")
+        for key in given:
+            setattr(self, key, getattr(checked, key))
 
     def drop(self) -> bool:
         """Draw whether the next reply is dropped."""
@@ -131,7 +141,7 @@ async def start_control_port(faults: Faults, stats: Callable[[], dict], port: in
     Requests: ``{"op": "faults", "delay_s": 0.01, "drop_prob": 1.0, "fault": true,
     "stall": false}`` (any subset; sets and returns the faults), ``{"op": "stats"}``
     (returns the emulator's wire statistics: every set-point it received, min and max).
-    From a shell: ``python -m cell.hardware.emulators.inject CONTROL_PORT --drop-prob 1``.
+    From a shell: ``python -m cell.dry_run.emulators.inject CONTROL_PORT --drop-prob 1``.
     """
     loop = asyncio.get_running_loop()
     transport, _ = await loop.create_datagram_endpoint(
@@ -168,24 +178,62 @@ def announce_ready(info: dict) -> None:
     the garbage collector's later passes, so that a full pass, which would otherwise walk that
     whole heap and hold a reply back for milliseconds, stays short while serving.
     """
-    import gc
-    import json
-
     gc.collect()
     gc.freeze()
     print("READY " + json.dumps(info), flush=True)
 
 
+async def _exit_with_parent(serving, poll_s: float = 0.5) -> None:
+    """Stop serving once the process that started this one is gone (it was re-parented)."""
+    parent = os.getppid()
+    while os.getppid() == parent:
+        await asyncio.sleep(poll_s)
+    serving.cancel()
+
+
+async def _serve_until_orphaned(serve, args) -> None:
+    serving = asyncio.ensure_future(serve(args))
+    watch = asyncio.ensure_future(_exit_with_parent(serving))
+    try:
+        await serving
+    except asyncio.CancelledError:
+        pass
+    finally:
+        watch.cancel()
+
+
+def emulator_parser(description: str, port_help: str) -> argparse.ArgumentParser:
+    """The arguments every device emulator takes, each a checked type (models.args).
+
+    Args:
+        description: What the emulator is.
+        port_help: What its ``--port`` serves.
+    """
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--host", type=cli.text, default="127.0.0.1", help="bind address (loopback by default)")
+    ap.add_argument("--allow-non-loopback", action="store_true", help="allow binding an address other than loopback")
+    port = cli.arg(PORT_OR_FREE, "port")
+    ap.add_argument("--port", type=port, default=0, help=f"{port_help}; 0 picks a free one")
+    ap.add_argument("--control-port", type=port, default=0, help="fault-injection UDP port; 0 picks a free one")
+    ap.add_argument("--registers", type=cli.existing_file("a register TOML file"), default=None, help="register file")
+    for name, text in (("delay_s", "reply delay [s]"), ("drop_prob", "reply drop probability")):
+        flag = "--" + name.replace("_", "-")
+        ap.add_argument(flag, type=cli.arg(FAULT_TYPES[name], name), default=0.0, help=text)
+    return ap
+
+
 def run_emulator(serve, args) -> int:
     """Run an emulator's ``serve(args)`` coroutine; report a start-up failure on one line.
+
+    The launcher starts emulators in a session of their own (a Ctrl-C in the terminal reaches
+    the dry run, which stops the cell through them, not the emulators themselves), so an
+    emulator ends itself when its parent is gone, e.g. after a ``kill -9`` of the dry run.
 
     Returns:
         The process exit code: 0 on a clean stop (Ctrl-C included), 2 on a failure.
     """
-    import asyncio
-
     try:
-        asyncio.run(serve(args))
+        asyncio.run(_serve_until_orphaned(serve, args))
     except KeyboardInterrupt:
         return 0
     except Exception as exc:  # report any start-up failure on one line for the launcher
