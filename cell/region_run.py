@@ -44,6 +44,22 @@ RIPPLE_SIGMA = 0.6
 """Width of the smoothing that separates the ripple of the raster lines from the map, in line spacings."""
 
 
+def best_phase(fine: np.ndarray, uniform: list[np.ndarray], smooth, on: np.ndarray) -> int:
+    """Index of the raster phase whose line ripple best cancels the fine-scale residual so far.
+
+    Args:
+        fine: Fine-scale residual the earlier rounds were planned to leave [mm], (N,).
+        uniform: Each phase's uniform removal map over the region [mm], (N,) each.
+        smooth: Smoothing operator whose residual ``f - S f`` is the fine scale (models.gauge_map).
+        on: Points that count (the active zones'), (N,).
+
+    Returns:
+        The index minimising the sum of squares of ``fine + (u - S u)`` over ``on``.
+    """
+    costs = [float(np.sum(((fine + u - smooth @ u) * on) ** 2)) for u in uniform]
+    return int(np.argmin(costs))
+
+
 def equivalent_process(process: np.ndarray, share: np.ndarray) -> np.ndarray:
     """The uniform pass that removes what each scheduled pass did: (F, Rs, Ms) with Rs / Ms scaled.
 
@@ -121,7 +137,7 @@ class RegionRun:
         process = action_to_process(actions)
         active = np.flatnonzero(~self.done)
         depth = np.array([ep.bridge.predicted_depth(region, self.ma[i], process[i]) for i in range(n)])
-        passes, _ = self._phase_and_schedule(active, process, depth, k % 2 == 1)
+        passes = self._phase_and_schedule(active, process, depth, k % 2 == 1)
         dwell, target = self._schedule(passes, active, process, depth)
         resolved = cfg.feed_mode == "resolved"
         share, buffered = np.ones(n), []  # realised intensity relative to the uniform pass, per zone
@@ -162,7 +178,7 @@ class RegionRun:
         ep.advance_bar(len(active), region.name, int((~self.done).sum()))
         return len(active)
 
-    def _phase_and_schedule(self, active, process, depth, backwards: bool) -> tuple[list, np.ndarray]:
+    def _phase_and_schedule(self, active, process, depth, backwards: bool) -> list:
         """The round's passes at the raster phase whose line ripple best cancels what is left.
 
         For every planned phase, the uniform passes' fine-scale part (what differs from their own
@@ -171,16 +187,10 @@ class RegionRun:
         the smallest sum over the active zones wins. With the feed uniform this also works, since
         it only moves the lines.
         """
-        best, best_cost = None, np.inf
         on = np.isin(self.zone_of, active)
-        for phase in range(len(self.phases)):
-            passes = self._passes(active, process, depth, backwards, phase)
-            uniform = sum(p[3].columns @ np.ones(p[3].columns.shape[1]) for p in passes)
-            ripple = uniform - self.smooth @ uniform
-            cost = float(np.sum(((self.fine + ripple) * on) ** 2))
-            if cost < best_cost:
-                best, best_cost = passes, cost
-        return best, None
+        options = [self._passes(active, process, depth, backwards, p) for p in range(len(self.phases))]
+        uniform = [sum(p[3].columns @ np.ones(p[3].columns.shape[1]) for p in passes) for passes in options]
+        return options[best_phase(self.fine, uniform, self.smooth, on)]
 
     def _passes(self, active, process, depth, backwards: bool, phase: int) -> list:
         """Each active zone's pass of the round: (zone position, path, q, chords with their columns)."""
@@ -219,4 +229,4 @@ class RegionRun:
         return schedule(chords, process[active], aim, weights, cfg.feed_mode == "resolved"), target
 
 
-__all__ = ["RegionRun", "equivalent_process"]
+__all__ = ["RegionRun", "best_phase", "equivalent_process"]

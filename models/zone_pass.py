@@ -95,35 +95,3 @@ class ZonePassModel:
         """
         scale = (np.asarray(spindle_rpm) / RS_REF_RPM) * (MS_REF_MM_S / np.asarray(feed_mm_s))
         return np.asarray(k) * self.volume_per_mm(force_n, exponent) * scale / self.line_spacing_mm
-
-
-@lru_cache(maxsize=512)
-def _ripple(force_bin: float, exponent: float, spacing_mm: float, disc: DiscGeometry) -> tuple[float, float]:
-    t = StrokeTable.build(contact_footprint(force_bin, disc), 1.0, exponent, RS_REF_RPM, MS_REF_MM_S)
-    w, p = t.w_mm, t.line_profile_mm
-    total = p.sum()
-    return tuple(float((p * np.cos(2.0 * np.pi * h * w / spacing_mm)).sum() / total) for h in (1, 2))
-
-
-def ripple_harmonics(
-    force_n: float, exponent: float, spacing_mm: float, disc: DiscGeometry | None = None
-) -> np.ndarray:
-    """Ripple a raster of parallel lines leaves, per unit of its mean depth: harmonics 1 and 2 [-].
-
-    Lines ``spacing_mm`` apart sum the footprint's line profile P(w) into a periodic depth
-    ``mean (1 + 2 sum_h c_h cos(2 pi h (x - x_line) / s))`` with c_h = P^(h/s) / P^(0) (Poisson
-    summation), taken on the profile made symmetric (snake lines alternate its sense), so c_h
-    is real and signed. A narrow footprint (low force) on a wide spacing leaves the most.
-
-    Args:
-        force_n: Contact force [N] (binned to 0.5 N).
-        exponent: Pressure exponent a [-].
-        spacing_mm: Line spacing [mm].
-        disc: Disc geometry; the default disc when None.
-
-    Returns:
-        (c1, c2).
-    """
-    return np.array(
-        _ripple(round(2.0 * float(force_n)) / 2.0, float(exponent), float(spacing_mm), disc or DiscGeometry())
-    )

@@ -3,15 +3,14 @@
 import numpy as np
 import pytest
 
-from cell.episode import Episode
-from cell.episode_plan import PlannedZone, raster_phases
+from cell.episode_plan import raster_phases
 from cell.wear_trim import spindle_trim
 from controllers.raster import RasterConfig, plan_zone
 from controllers.timing import TimedPath
 from models.cabin import cabin_mesh
 from models.catalogue import default_catalogue
 from models.sandpaper import SandpaperState, capability_along
-from models.zone_pass import ZonePassModel, ripple_harmonics
+from models.zone_pass import ZonePassModel
 
 
 def _pass(duration_s=400.0, dt=0.01):
@@ -76,23 +75,3 @@ def test_raster_phases_stay_within_half_a_spacing_and_shift_the_lines():
     oa, ob = (np.array([ln.offset_mm for ln in p.lines]) for p in (a, b))
     assert len(oa) == len(ob)
     assert np.allclose(ob - oa, 0.5 * a.spacing_mm)
-
-
-def test_each_pass_takes_the_raster_that_cancels_the_ripple_so_far():
-    variants = tuple((p, f"path{p}", np.zeros((2, 6))) for p in raster_phases(2))
-    z = PlannedZone(0, None, np.arange(3), np.arange(3), variants[0][1], variants[0][2], 1.0, variants)
-    h = np.array([1.0, 2.0])
-    strong = 0.3 * ripple_harmonics(65.0, 1.0, 12.0)
-    assert Episode._variant(z, np.zeros(2, complex), strong)[0] == -0.25  # nothing to cancel yet: the first
-    after = strong * np.exp(2j * np.pi * h * -0.25)
-    assert Episode._variant(z, after, 0.5 * strong)[0] == 0.25
-    # a low-force pass ripples with the opposite sign: it cancels on the same raster
-    weak = 0.3 * ripple_harmonics(15.0, 1.0, 12.0)
-    assert np.sign(weak[0]) == -np.sign(strong[0])
-    assert Episode._variant(z, after, weak)[0] == -0.25
-
-
-def test_ripple_harmonics_follow_the_footprint_width():
-    c15, c65 = (abs(ripple_harmonics(f, 1.0, 12.17)[0]) for f in (15.0, 65.0))
-    assert 0.02 < c15 < 0.06 and c65 < c15  # a narrow footprint on a wide spacing ripples most
-    assert abs(ripple_harmonics(15.0, 1.0, 6.0)[0]) < 0.2 * c15  # halving the spacing smooths it
