@@ -81,20 +81,28 @@ def main() -> None:
     args = parser.parse_args()
     base = load_episode_config(args.config, seed=args.seed)
     paper = paper_zones(Episode(base, progress=False), args.seed)
+    spread_um, spacing = 1e3 * 0.5 * BAND_MM, line_spacing_mm(RasterConfig())
     print(
-        f"the paper's zoning (allowance spread <= {1e3 * 0.5 * BAND_MM:.0f} um) would need {paper['paper_zones']} zones, "
+        f"the paper's zoning (allowance spread <= {spread_um:.0f} um) would need {paper['paper_zones']} zones, "
         f"{paper['paper_zones_narrower_than_footprint']} of them narrower than the "
-        f"{paper['footprint_width_mm']:.0f} mm footprint; raster line spacing {line_spacing_mm(RasterConfig()):.1f} mm"
+        f"{paper['footprint_width_mm']:.0f} mm footprint; raster line spacing {spacing:.1f} mm"
     )
     runs = [("uniform", min(args.ratios))] + [("resolved", r) for r in args.ratios]
     rows = [run(args.config, args.seed, r, mode, Path(args.out) / f"{mode}-{r:g}") for mode, r in runs]
     print("| feed | zone ratio | zones | passes | paper changes | grinding time [s] | area in band | below target |")
     print("|---|---|---|---|---|---|---|---|")
     for row in rows:
-        print(
-            f"| {row['feed_mode']} | {row['zone_max_ratio']:g} | {row['zones']} | {row['passes']} | {row['paper_changes']} "
-            f"| {row['grinding_time_s']:.0f} | {100 * row['area_in_band']:.1f} % | {100 * row['area_below_target']:.2f} % |"
+        cells = (
+            row["feed_mode"],
+            f"{row['zone_max_ratio']:g}",
+            row["zones"],
+            row["passes"],
+            row["paper_changes"],
+            f"{row['grinding_time_s']:.0f}",
+            f"{100 * row['area_in_band']:.1f} %",
+            f"{100 * row['area_below_target']:.2f} %",
         )
+        print("| " + " | ".join(str(c) for c in cells) + " |")
     print(json.dumps({"seed": args.seed, **paper, "runs": rows}))
 
 

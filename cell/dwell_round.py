@@ -168,7 +168,9 @@ def dwell_bounds(feed_mm_s: float, spindle_rpm: float) -> tuple[float, float]:
     return lo, hi
 
 
-def schedule(chords: list[Chords], process: np.ndarray, target_mm, weight, resolved: bool) -> list[np.ndarray]:
+def schedule(
+    chords: list[Chords], process: np.ndarray, target_mm, weight, resolved: bool, over_weight: float = 1.0
+) -> list[np.ndarray]:
     """Relative intensity per chord of every active zone's pass, solved together.
 
     Args:
@@ -177,6 +179,7 @@ def schedule(chords: list[Chords], process: np.ndarray, target_mm, weight, resol
         target_mm: Wanted removal per evaluation point [mm].
         weight: Weight per evaluation point [-].
         resolved: Solve the schedule; False keeps every chord at (Rs, Ms) (g = 1).
+        over_weight: Weight factor of over-removed points in the fit (models.dwell.solve_dwell).
 
     Returns:
         g per chord, one array per zone.
@@ -190,7 +193,7 @@ def schedule(chords: list[Chords], process: np.ndarray, target_mm, weight, resol
     hi = np.concatenate([np.full(n, b[1]) for n, b in zip(sizes, bounds)])
     chains = tuple(ch + off for c, off in zip(chords, offsets) for ch in c.chains)
     a = sparse.hstack([c.columns for c in chords]).tocsc()
-    g = solve_dwell(DwellProblem(a, np.zeros(a.shape[0]), target_mm, weight, lo, hi, chains))
+    g = solve_dwell(DwellProblem(a, np.zeros(a.shape[0]), target_mm, weight, lo, hi, chains), over_weight=over_weight)
     return [g[offsets[i] : offsets[i + 1]] for i in range(len(chords))]
 
 

@@ -40,6 +40,8 @@ from models.gauge_map import interpolate, smoothing_operator
 from models.process import FEED_RANGE_MM_S, SPINDLE_RANGE_RPM
 from policy.zone_dynamics import action_to_process, process_to_action
 
+OVER_WEIGHT = 9.0
+"""Extra weight of over-removed points in the round's fit at the share 1 (the last pass) [-]."""
 RIPPLE_SIGMA = 0.6
 """Width of the smoothing that separates the ripple of the raster lines from the map, in line spacings."""
 
@@ -221,12 +223,13 @@ class RegionRun:
         excess -= region.target_mm + AIM_MM
         e_zone = np.array([r.mean() - region.target_mm - AIM_MM for r in self.estimate])
         chords = [p[3] for p in passes]
-        target, wclass, _ = round_map(chords, process[active], excess, self.zone_of, active, depth, e_zone)
+        target, wclass, share = round_map(chords, process[active], excess, self.zone_of, active, depth, e_zone)
         aim = target
         if cfg.feed_mode == "resolved":  # take back the fine-scale ridges earlier rounds were planned to leave
             aim = np.where(wclass == 1.0, np.maximum(target - self.fine, 0.0), target)
         weights = self.ep.field.areas_mm2[self.rp.vertices] * wclass
-        return schedule(chords, process[active], aim, weights, cfg.feed_mode == "resolved"), target
+        over = 1.0 + OVER_WEIGHT * share**2  # the nearer the band, the less a point may lose too much
+        return schedule(chords, process[active], aim, weights, cfg.feed_mode == "resolved", over), target
 
 
 __all__ = ["RegionRun", "best_phase", "equivalent_process"]

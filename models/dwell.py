@@ -110,14 +110,23 @@ def _difference_operator(chains: tuple[np.ndarray, ...], n: int) -> sparse.csr_m
     return sparse.csr_matrix((vals, (rows, cols)), shape=(k, n))
 
 
-def solve_dwell(problem: DwellProblem, smoothing: float = 0.3, prior: float = 0.01) -> np.ndarray:
+def solve_dwell(
+    problem: DwellProblem, smoothing: float = 0.3, prior: float = 0.01, over_weight: float = 1.0, rounds: int = 3
+) -> np.ndarray:
     """Relative dwell per chord that best makes the pass remove the target map.
+
+    Removing too much is worse than too little: what a pass leaves is measured and taken off
+    by the next, what it takes too much is lost. With ``over_weight`` > 1 the fit is repeated
+    (iteratively reweighted least squares) with the points it over-removed weighted that much
+    more, which moves the unavoidable misfit of steep spots to the side of too little.
 
     Args:
         problem: The dwell problem.
         smoothing: Weight mu_s of the dwell differences along a line, relative to the mean
             squared weighted column norm of the influence [-].
         prior: Weight mu_0 of the pull towards the uniform dwell g = 1, relative likewise [-].
+        over_weight: Weight factor of the points the fit over-removes [-], >= 1.
+        rounds: Fits with over_weight > 1 (the first is the plain one).
 
     Returns:
         g per chord, within [lower, upper], (J,).
@@ -129,19 +138,25 @@ def solve_dwell(problem: DwellProblem, smoothing: float = 0.3, prior: float = 0.
         raise ConfigError(f"dwell bounds must be (J,) = ({j},) with 0 <= lower <= upper")
     if j == 0:
         return np.empty(0)
-    w = np.sqrt(np.maximum(np.asarray(problem.weight, dtype=float), 0.0))
-    wa = sparse.diags(w) @ a
-    norm2 = float(np.mean(np.asarray(wa.multiply(wa).sum(axis=0)).ravel()))
-    norm2 = norm2 if norm2 > 0 else 1.0
-    d = _difference_operator(problem.chains, j)
-    blocks = [wa, np.sqrt(smoothing * norm2) * d, np.sqrt(prior * norm2) * sparse.identity(j)]
-    rhs = [w * (problem.target_mm - problem.fixed_mm), np.zeros(d.shape[0]), np.full(j, np.sqrt(prior * norm2))]
-    m = sparse.vstack(blocks).tocsr()
-    b = np.concatenate(rhs)
     if np.all(hi - lo < 1e-12):
         return lo.copy()
-    res = lsq_linear(m, b, bounds=(lo, hi + 1e-12), method="trf", lsmr_tol="auto", max_iter=200)
-    return np.clip(res.x, lo, hi)
+    weight = np.maximum(np.asarray(problem.weight, dtype=float), 0.0)
+    wanted = problem.target_mm - problem.fixed_mm
+    d = _difference_operator(problem.chains, j)
+    factor = np.ones(len(weight))
+    for _ in range(max(1, rounds) if over_weight > 1.0 else 1):
+        w = np.sqrt(weight * factor)
+        wa = sparse.diags(w) @ a
+        norm2 = float(np.mean(np.asarray(wa.multiply(wa).sum(axis=0)).ravel()))
+        norm2 = norm2 if norm2 > 0 else 1.0
+        blocks = [wa, np.sqrt(smoothing * norm2) * d, np.sqrt(prior * norm2) * sparse.identity(j)]
+        b = np.concatenate([w * wanted, np.zeros(d.shape[0]), np.full(j, np.sqrt(prior * norm2))])
+        res = lsq_linear(
+            sparse.vstack(blocks).tocsr(), b, bounds=(lo, hi + 1e-12), method="trf", lsmr_tol="auto", max_iter=200
+        )
+        g = np.clip(res.x, lo, hi)
+        factor = np.where(a @ g > wanted, over_weight, 1.0)
+    return g
 
 
 __all__ = ["DwellProblem", "chord_columns", "solve_dwell"]
