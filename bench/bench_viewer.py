@@ -210,20 +210,15 @@ def _cell_toll(scene, target, update_s: float) -> dict:
     start = np.asarray(scene.config.apex_m) + np.array([-0.05, 0.0, 0.0])
     q_ref, v_ref, q0, _ = sweep_reference(plant, robot, start, [1, 0, 0], 0.1, 0.01, 40.0, CELL_Q_GUESS)
     live, client = _with_live(scene, target, 8473)
-    shape = None
 
     def run(viewer: LiveViewer | None) -> Meter:
-        nonlocal shape
         hook = RemovalInLoop(scene, ThicknessField.from_mesh(scene.mesh_mm, 1.2), k_eff=1e-4, exponent=1.0)
-        if shape is not None:
-            hook._shape = shape  # same surface: reuse the curvature estimates, as bench_cell does
         plant.reset(q0)
         loop = CellLoop(plant, robot, removal=Watched(hook, viewer))
         loop.force.set_force(40.0)
         loop.spindle.set_speed(400.0)
         with Meter(viewer) as m:
             loop.run(q_ref, v_ref)
-        shape = hook._shape
         return m
 
     run(None)  # the first run builds the footprint tables

@@ -39,16 +39,21 @@ with the measured normal force.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from models.errors import MeshError
 
+_LOCAL_SLACK_M = 0.002
+"""Least distance the query point may move before the local candidates are gathered anew [m]."""
+_LOCAL_REACH_M = 0.025
+"""Farthest nearest vertex for which local candidates are kept; beyond it each query asks the tree [m]."""
 
-@dataclass(frozen=True)
-class TangentPlane:
+
+class TangentPlane(NamedTuple):
     """A local tangent plane of the surface.
 
     Attributes:
@@ -65,7 +70,17 @@ class TangentPlane:
 
 
 class TangentPlaneContact:
-    """Tangent planes of a surface mesh under a query point, from a KD-tree of its vertices."""
+    """Tangent planes of a surface mesh under a query point, from a KD-tree of its vertices.
+
+    The plant asks every 20 ms for the plane under a tool that has moved a fraction of a
+    millimetre, and a KD-tree query of one point costs tens of microseconds of call overhead.
+    So the vertices within ``d0 + slack`` of the last point asked of the tree (``d0``: its
+    nearest vertex's distance; ``slack``: 2 mm or four vertex spacings, the larger) are kept,
+    and a new point ``p`` is answered from them alone while ``d + |p - c| <= d0 + slack``
+    (``d``: its nearest kept vertex, ``c``: the point the set was gathered for): every vertex
+    left out is then farther from ``p`` than ``d``, so the answer is the tree's. The cost of a
+    query does not grow with the mesh, only with the vertices within a few millimetres.
+    """
 
     def __init__(self, vertices_m: np.ndarray, normals: np.ndarray, border_factor: float = 3.0):
         """Index the surface.
@@ -90,6 +105,38 @@ class TangentPlaneContact:
         self.spacing_m = float(np.median(d[:, 1]))
         """Median distance between neighbouring vertices [m]."""
         self._border_m = border_factor * self.spacing_m
+        self._slack_m = max(_LOCAL_SLACK_M, 4.0 * self.spacing_m)
+        # local candidates: centre [m] (3 floats), radius [m], indices, 2 (v - centre), |v - centre|^2
+        self._local: tuple | None = None
+
+    def nearest_vertex(self, point_m: np.ndarray) -> int:
+        """Index of the mesh vertex nearest to a point (the KD-tree's answer; see the class docstring).
+
+        Args:
+            point_m: Query point in the world frame [m], (3,).
+        """
+        p = np.asarray(point_m, dtype=float)
+        px, py, pz = p.tolist()
+        local = self._local
+        if local is not None:
+            (cx, cy, cz), radius, idx, twice, sq = local
+            x, y, z = px - cx, py - cy, pz - cz
+            rel = np.array((x, y, z))
+            d2 = sq - twice @ rel  # |v - p|^2 - |p - c|^2, centred to keep the digits
+            j = int(d2.argmin())
+            moved2 = x * x + y * y + z * z
+            d = math.sqrt(max(float(d2[j]) + moved2, 0.0))
+            if d + math.sqrt(moved2) <= radius - 1e-9:
+                return int(idx[j])
+        d0, i = self._tree.query(p)
+        if d0 <= _LOCAL_REACH_M:
+            radius = float(d0) + self._slack_m
+            idx = np.asarray(self._tree.query_ball_point(p, radius), dtype=np.intp)
+            rel = self.vertices_m[idx] - p
+            self._local = ((px, py, pz), radius, idx, 2.0 * rel, np.einsum("ij,ij->i", rel, rel))
+        else:
+            self._local = None
+        return int(i)
 
     def plane_at(self, point_m: np.ndarray) -> TangentPlane:
         """Return the tangent plane of the surface nearest to a point.
@@ -101,21 +148,23 @@ class TangentPlaneContact:
             The plane at the nearest vertex; ``on_surface`` is False beyond the mesh border.
         """
         p = np.asarray(point_m, dtype=float)
-        _, i = self._tree.query(p)
+        i = self.nearest_vertex(p)
         origin, normal = self.vertices_m[i], self.normals[i]
-        offset = p - origin
-        h = offset @ normal
-        on = bool(offset @ offset - h * h <= self._border_m * self._border_m)
-        return TangentPlane(origin, normal, on, int(i))
+        ox, oy, oz = (p - origin).tolist()
+        nx, ny, nz = normal.tolist()
+        h = ox * nx + oy * ny + oz * nz
+        on = ox * ox + oy * oy + oz * oz - h * h <= self._border_m * self._border_m
+        return TangentPlane(origin, normal, on, i)
 
 
 def plane_quat(normal: np.ndarray) -> np.ndarray:
     """Quaternion (w, x, y, z) of the shortest turn taking +z to ``normal`` (a unit vector)."""
-    nx, ny, nz = (float(c) for c in normal)
+    nx, ny, nz = np.asarray(normal, dtype=float).tolist()
     if nz < -0.999999:
         return np.array([0.0, 1.0, 0.0, 0.0])
-    q = np.array([1.0 + nz, -ny, nx, 0.0])
-    return q / np.sqrt(q @ q)
+    w = 1.0 + nz
+    r = math.sqrt(w * w + ny * ny + nx * nx)
+    return np.array([w / r, -ny / r, nx / r, 0.0])
 
 
 def friction_basis(edge_in_disc_m: np.ndarray, axis: np.ndarray) -> np.ndarray:

@@ -156,7 +156,14 @@ class CellLoop:
     interfaces once (``assign``) from the backend's slot tables (for the MuJoCo plant,
     zero-copy views into its memory), and every step is the ros2_control cycle
     ``read_slots`` - update - ``write_slots``. The loop itself reads its log from the same
-    state interfaces and the backend's clock.
+    state interfaces; its time stamps are the backend's clock at the start plus ``dt`` per
+    write (MuJoCo's own clock, a step-by-step sum, differs from it by that sum's rounding:
+    1e-12 s after 11 s).
+
+    Per step the loop does what a control cycle needs and no more: the references and the log
+    rows are Python floats (a numpy row costs more to make than a step's arithmetic), the
+    controllers' methods and views are fetched once per run, the plant steps MuJoCo ``nstep``
+    times in one call, and the set-point log follows from the run's inputs.
     """
 
     def __init__(
@@ -276,26 +283,35 @@ class CellLoop:
         if force_n is not None:
             self.force.set_force(force_n)
         self.force.scale = 1.0 if scale is None else scale[0]
-        hw, joint, force, spindle = self.hardware, self.joint, self.force, self.spindle
+        hw, force, spindle = self.hardware, self.force, self.spindle
+        # bound methods and views fetched once; references and log rows as Python floats (a
+        # numpy row costs more to make than the scalar arithmetic of a step)
         read, write = hw.read_slots, hw.write_slots
+        joint_control, force_control, spindle_control = self.joint.control, force.control, spindle.control
         q, touch, stroke, speed, tcp_pos = self._log_views
-        n = len(q_ref)
-        log = np.empty((n, 6))
-        tcp = np.empty((n, 3))
-        q_log = np.empty((n, 6))
-        for k in range(n):
+        rows, tcp, q_log = [], [], []
+        log_row, log_tcp, log_q = rows.append, tcp.append, q_log.append
+        t0 = hw.time_s
+        for k, (qr, vr) in enumerate(zip(q_ref.tolist(), v_ref.tolist())):
             if scale is not None:
                 force.scale = scale[k]
             if spin is not None:
                 spindle.command_rad_s = spin[k]
             read()
-            joint.control(q_ref[k], v_ref[k])
-            force.control()
-            spindle.control()
+            joint_control(qr, vr)
+            force_control()
+            spindle_control()
             write()
-            log[k] = (hw.time_s, force.setpoint_n, force.measured_n, touch[0], stroke[0], speed[0])
-            tcp[k] = tcp_pos
-            q_log[k] = q
+            log_row((force.measured_n, touch.item(), stroke.item(), speed.item()))
+            log_tcp(tcp_pos.tolist())
+            log_q(q.tolist())
+        n = len(q_ref)
+        log, tcp, q_log = np.array(rows).reshape(-1, 4), np.array(tcp).reshape(-1, 3), np.array(q_log).reshape(-1, 6)
         if not (np.all(np.isfinite(log)) and np.all(np.isfinite(q_log))):
             raise FloatingPointError("the simulation produced NaN or inf")
-        return LoopLog(*log.T, tcp_m=tcp, q_error_rad=np.abs(q_ref - q_log).max(axis=1))
+        # the set-point and the clock follow from the run's inputs: the force loop's command
+        # does not change within a run, and a simulated backend's clock advances dt per write
+        command = force.command_n if force.active else 0.0
+        setpoint = command * (np.ones(n) if scale is None else np.array(scale, dtype=float))
+        time_s = t0 + hw.dt * np.arange(1, n + 1)
+        return LoopLog(time_s, setpoint, *log.T, tcp_m=tcp, q_error_rad=np.abs(q_ref - q_log).max(axis=1))

@@ -128,6 +128,9 @@ class CellPlant:
         self._xmat_spindle = d.xmat[self._spindle_b]
         self._xfrc_disc = d.xfrc_applied[self._disc_b]
         self._mocap = int(m.body_mocapid[m.body(names.PROXY_BODY).id])
+        self._mocap_pos, self._mocap_quat = d.mocap_pos[self._mocap], d.mocap_quat[self._mocap]
+        self._plane_key: tuple | None = None  # (vertex, on_surface) the proxy plane sits at
+        self._spin_smoothing = float(cfg.spin_smoothing_rad_s)
         self.contact = TangentPlaneContact(scene.to_world_m(scene.mesh_mm.vertices), scene.world_normals())
         self.plane = self.contact.plane_at(np.asarray(scene.config.apex_m))
         mujoco.mj_kinematics(m, d)
@@ -140,9 +143,11 @@ class CellPlant:
         for i in range(3):
             self._friction[i, 3 * i : 3 * i + 3] = basis[:, 0]
             self._friction[3 + i, 3 * i : 3 * i + 3] = basis[:, 1]
-        self._friction_unit = self._friction @ self._xmat_spindle
+        self._friction_list = (self._friction @ self._xmat_spindle).tolist()
+        self._xfrc_out = memoryview(self._xfrc_disc)  # six float stores beat a numpy call per step
         self._rubbing = False
         self._count = 0
+        self._refresh_steps = cfg.refresh_steps
 
     @property
     def time_s(self) -> float:
@@ -189,6 +194,7 @@ class CellPlant:
             raise ConfigError(f"q_arm must be 6 finite joint angles [rad], got shape {q.shape}")
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
+        self._plane_key = None  # the reset put the mocap plane back at its model pose
         self.q_arm[:] = q
         lo, hi = self.stroke_range_m
         self.qpos[self._stroke_q] = hi if stroke_m is None else check_range("stroke_m", stroke_m, lo, hi, "m")
@@ -220,27 +226,35 @@ class CellPlant:
         speed, then MuJoCo steps ``substeps`` times; the proxy plane follows the tool every
         ``refresh_steps`` calls.
         """
-        fn = self._touch[0]
+        fn = self._touch.item()
         if fn > 0.0:
-            spin = self.data.qvel[self._spin_v]
-            scale = self.mu * fn * math.tanh(spin / self.config.spin_smoothing_rad_s)
-            np.multiply(self._friction_unit, scale, out=self._xfrc_disc)
+            s = self.mu * fn * math.tanh(self.qvel.item(self._spin_v) / self._spin_smoothing)
+            f0, f1, f2, f3, f4, f5 = self._friction_list
+            x = self._xfrc_out
+            x[0], x[1], x[2], x[3], x[4], x[5] = f0 * s, f1 * s, f2 * s, f3 * s, f4 * s, f5 * s
             self._rubbing = True
         elif self._rubbing:
             self._xfrc_disc[:] = 0.0
             self._rubbing = False
         mujoco.mj_step(self.model, self.data, self.substeps)
         self._count += 1
-        if self._count >= self.config.refresh_steps:
+        if self._count >= self._refresh_steps:
             self._count = 0
             self._refresh_plane()
 
     def _refresh_plane(self) -> None:
-        """Move the proxy plane to the tangent plane under the pressed rim; update the friction axes."""
+        """Move the proxy plane to the tangent plane under the pressed rim; update the friction axes.
+
+        The mocap pose is rewritten only when the plane's vertex (or its on/off-surface state)
+        changed: the same vertex gives the same plane.
+        """
         plane = self.contact.plane_at(self.tcp_pos)
         self.plane = plane
-        origin = plane.origin_m if plane.on_surface else plane.origin_m - _FAR_M * plane.normal
-        self.data.mocap_pos[self._mocap] = origin
-        self.data.mocap_quat[self._mocap] = plane_quat(plane.normal)
+        key = (plane.vertex, plane.on_surface)
+        if key != self._plane_key:
+            self._plane_key = key
+            origin = plane.origin_m if plane.on_surface else plane.origin_m - _FAR_M * plane.normal
+            self._mocap_pos[:] = origin
+            self._mocap_quat[:] = plane_quat(plane.normal)
         # friction wrench per newton in world axes; the tool turns little in one refresh period
-        self._friction_unit = self._friction @ self._xmat_spindle
+        self._friction_list = (self._friction @ self._xmat_spindle).tolist()

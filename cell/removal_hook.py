@@ -118,18 +118,17 @@ class RemovalInLoop:
         self.contact_s = 0.0
         self.work_kj = 0.0
         self.segments = 0
-        self._shape: dict[int, np.ndarray] = {}
         self._start: np.ndarray | None = None
         self._fsum = self._wsum = 0.0
         self._n = 0
 
     def observe(self, plant: CellPlant) -> None:
         """Accumulate one control step; apply the segment when it closes."""
-        f = plant.touch[0]
+        f = plant.touch.item()
         n = self._n + 1
         self._n = n
         self._fsum += f
-        self._wsum += plant.sensordata[plant.sensor_index_spindle]
+        self._wsum += plant.sensordata.item(plant.sensor_index_spindle)
         if n < self.min_steps or (n < self.max_steps and abs(f * n - self._fsum) <= self.force_step_n * n):
             return
         dt = n * plant.dt
@@ -186,9 +185,10 @@ class RemovalInLoop:
         ``eu`` is the stroke's unit direction in the tangent plane (the tool's x axis, see
         ``_apply``); the curvatures along and across the feed are taken along it.
         """
-        n0, n1, n2 = normal
-        ew = np.array([n1 * eu[2] - n2 * eu[1], n2 * eu[0] - n0 * eu[2], n0 * eu[1] - n1 * eu[0]])
-        shape = self._shape_operator(vertex, normal)
+        n0, n1, n2 = normal.tolist()
+        e0, e1, e2 = eu.tolist()
+        ew = np.array([n1 * e2 - n2 * e1, n2 * e0 - n0 * e2, n0 * e1 - n1 * e0])
+        shape = self.field.shape_operator(vertex, normal)
         kf, kc = float(eu @ shape @ eu), float(ew @ shape @ ew)
         table = self._table(force, rpm, kf, kc, 1.0 if omega >= 0 else -1.0)
         k = self.k_eff if self._wear is None else self.k_eff * self.paper.capability(*self._wear)
@@ -213,23 +213,3 @@ class RemovalInLoop:
             round(min(lim, max(-lim, kc)) / _KAPPA_BIN) * _KAPPA_BIN,
             disc,
         )
-
-    def _shape_operator(self, vertex: int, normal: np.ndarray) -> np.ndarray:
-        """Shape operator dn/dp at a vertex from its neighbours' normals, (3, 3) [1/mm], cached.
-
-        Least squares over the vertices within 8 mm: (n_j - n_i) = S (p_j - p_i) projected
-        on the tangent plane; positive curvature is convex (normals diverge).
-        """
-        s = self._shape.get(vertex)
-        if s is None:
-            f = self.field
-            p0 = f.vertices_mm[vertex]
-            idx = f.index.query_box(p0 - 8.0, p0 + 8.0)
-            dp = f.vertices_mm[idx] - p0
-            dn = f.normals[idx] - f.normals[vertex]
-            proj = np.eye(3) - np.outer(normal, normal)
-            dp, dn = dp @ proj, dn @ proj
-            sol, *_ = np.linalg.lstsq(dp, dn, rcond=None)
-            s = 0.5 * (sol + sol.T)
-            self._shape[vertex] = s
-        return s

@@ -70,6 +70,20 @@ class ForceController:
         self.gains = gains or ForceGains()
         self.limits = limits or SetpointLimits()
         self._axis = [float(x) for x in np.asarray(tool.axis_in_sensor)]
+        g = self.gains
+        # the settings each step reads, as floats, fetched once
+        self._consts = (
+            float(tool.actuator_range_n[0]),
+            float(tool.actuator_range_n[1]),
+            float(tool.stroke_range_m[1]) - g.stroke_margin_m,
+            float(tool.stroke_range_m[0]) + g.stroke_margin_m,
+            float(tool.spring_n_m),
+            float(tool.spring_ref_m),
+            GRAVITY_M_S2 * tool.moving_mass_kg,
+            float(g.kp),
+            float(g.ki),
+        )
+        self._sensed_weight_n = GRAVITY_M_S2 * tool.sensed_mass_kg
         self.command_n = 0.0
         self.measured_n = 0.0
         self.at_stop = ""
@@ -99,7 +113,7 @@ class ForceController:
     def control(self) -> None:
         """One control step on the assigned interfaces (see ``update``)."""
         f, z, stroke, u = self._views
-        u[0] = self.update(f, z, stroke[0])
+        u[0] = self.update(f.tolist(), z.tolist(), stroke.item())
 
     @property
     def setpoint_n(self) -> float:
@@ -127,36 +141,30 @@ class ForceController:
         f = force_local[0] * a[0] + force_local[1] * a[1] + force_local[2] * a[2]
         return float(f - GRAVITY_M_S2 * self.tool.sensed_mass_kg * tool_z_world[2])
 
-    def update(self, force_local: np.ndarray, tool_z_world: np.ndarray, stroke_m: float) -> float:
+    def update(self, force_local, tool_z_world, stroke_m: float) -> float:
         """One control step.
 
         Args:
-            force_local: Sensor force, sensor frame [N], (3,).
+            force_local: Sensor force, sensor frame [N], (3,) (an array or 3 floats).
             tool_z_world: Actuator axis in the world, (3,).
             stroke_m: Measured carriage position [m].
 
         Returns:
             Actuator force command [N].
         """
-        t, g = self.tool, self.gains
-        self.measured_n = self.measure(force_local, tool_z_world)
-        lo, hi = t.actuator_range_n
+        a = self._axis
+        f = float(force_local[0] * a[0] + force_local[1] * a[1] + force_local[2] * a[2])
+        z = float(tool_z_world[2])
+        self.measured_n = measured = f - self._sensed_weight_n * z
+        lo, hi, s_ext, s_ret, spring, spring_ref, weight, kp, ki = self._consts
         if not self.active or self.scale <= 0.0:
             self._integral = 0.0
             return lo
-        s0, s1 = t.stroke_range_m
-        self.at_stop = (
-            "extended"
-            if stroke_m >= s1 - g.stroke_margin_m
-            else "retracted"
-            if stroke_m <= s0 + g.stroke_margin_m
-            else ""
-        )
+        stroke_m = float(stroke_m)
+        self.at_stop = at_stop = "extended" if stroke_m >= s_ext else "retracted" if stroke_m <= s_ret else ""
         cmd = self.command_n * self.scale
-        e = cmd - self.measured_n
-        ff = cmd + t.spring_n_m * (stroke_m - t.spring_ref_m) + GRAVITY_M_S2 * t.moving_mass_kg * tool_z_world[2]
-        u = ff + g.kp * e + g.ki * self._integral
-        saturated = (u >= hi and e > 0.0) or (u <= lo and e < 0.0)
-        if not saturated and not self.at_stop:
+        e = cmd - measured
+        u = cmd + spring * (stroke_m - spring_ref) + weight * z + kp * e + ki * self._integral
+        if not ((u >= hi and e > 0.0) or (u <= lo and e < 0.0) or at_stop):  # not saturated, off the stops
             self._integral += e * self.dt
-        return float(min(hi, max(lo, u)))
+        return min(hi, max(lo, u))

@@ -49,7 +49,9 @@ class JointController:
 
     g(q) comes from the controller's own model (Pinocchio), including the tool at its
     measured stroke, as a real robot controller computes it; the integral term is clamped
-    (anti-windup). Run at 500 Hz (dt = 2 ms).
+    (anti-windup). Run at 500 Hz (dt = 2 ms). A step is computed joint by joint on Python
+    floats, in the order of the formula above: for six joints numpy's cost per call exceeds
+    the arithmetic, and nothing is allocated but the six results.
     """
 
     def __init__(self, robot: RobotModel, gains: JointGains | None = None, dt: float = 0.002):
@@ -68,16 +70,14 @@ class JointController:
             raise ConfigError("the arm joints must come first in the configuration")
         self.kp, self.kd, ki, self._i_limit = arrays
         self._ki_dt = ki * float(dt)
-        self._neg_i_limit = -self._i_limit
         self.robot = robot
         self._limit = robot.torque_limit.copy()
-        self._neg_limit = -self._limit
-        self._integral = np.zeros(6)
-        self._e = np.zeros(6)
-        self._t1, self._t2 = np.zeros(6), np.zeros(6)
+        # per joint: ki dt, integral bound, kp, kd, torque bound, as floats for the scalar step
+        self._joints = tuple(zip(*(a.tolist() for a in (self._ki_dt, self._i_limit, self.kp, self.kd, self._limit))))
+        self._integral = [0.0] * 6
         self._q: np.ndarray | None = None
         self._dq: np.ndarray | None = None
-        self._tau: np.ndarray | None = None
+        self._tau: memoryview | None = None
 
     def state_interfaces(self) -> tuple[str, ...]:
         """Names of the state interfaces ``control`` reads: the configuration, then the arm rates."""
@@ -97,20 +97,28 @@ class JointController:
         q = state(*CONFIGURATION)
         if q.shape != (self.robot.model.nq,):
             raise ConfigError(f"the robot model has {self.robot.model.nq} coordinates; the boundary {q.shape[0]}")
-        self._q, self._dq, self._tau = q, state(*VELOCITY), command(*EFFORT)
+        # the torques are written through a memoryview of the command view: six float stores
+        # cost half of numpy's conversion of a list
+        self._q, self._dq, self._tau = q, state(*VELOCITY), memoryview(command(*EFFORT))
 
     def reset(self) -> None:
         """Clear the integral term."""
-        self._integral[:] = 0.0
+        self._integral = [0.0] * 6
 
-    def control(self, q_ref: np.ndarray, v_ref: np.ndarray) -> None:
+    @property
+    def integral_nm(self) -> np.ndarray:
+        """The integral term's torques now [N m], (6,) (a copy)."""
+        return np.array(self._integral)
+
+    def control(self, q_ref, v_ref) -> None:
         """One control step on the assigned interfaces: read q and dq, write the torques.
 
         Args:
-            q_ref: Reference arm angles [rad], (6,).
+            q_ref: Reference arm angles [rad], (6,) (an array or a list of floats).
             v_ref: Reference arm velocities [rad/s], (6,).
         """
-        self.torque(self._q, self._dq, q_ref, v_ref, out=self._tau)
+        out = self._tau
+        out[0], out[1], out[2], out[3], out[4], out[5] = self._step(self._q, self._dq.tolist(), q_ref, v_ref)
 
     def torque(
         self, q: np.ndarray, dq_arm: np.ndarray, q_ref: np.ndarray, v_ref: np.ndarray, out: np.ndarray | None = None
@@ -127,12 +135,39 @@ class JointController:
         Returns:
             Arm joint torques [N m], (6,): ``out`` or a new array.
         """
-        e = np.subtract(q_ref, q[:6], out=self._e)
-        t1, t2 = self._t1, self._t2  # scratch: no allocation per step
-        i = self._integral
-        i += np.multiply(self._ki_dt, e, out=t1)
-        np.minimum(np.maximum(i, self._neg_i_limit, out=i), self._i_limit, out=i)
-        tau = np.add(self.robot.gravity(q)[:6], i, out=np.empty(6) if out is None else out)
-        tau += np.multiply(self.kp, e, out=t1)
-        tau += np.multiply(self.kd, np.subtract(v_ref, dq_arm, out=t2), out=t2)
-        return np.minimum(np.maximum(tau, self._neg_limit, out=tau), self._limit, out=tau)
+        tau = self._step(np.asarray(q, dtype=float), np.asarray(dq_arm, dtype=float).tolist(), q_ref, v_ref)
+        if out is None:
+            return np.array(tau)
+        out[:] = tau
+        return out
+
+    def _step(self, q: np.ndarray, dq: list, q_ref, v_ref) -> list:
+        """The torques of one step as floats; advances the integral (see the class docstring).
+
+        Args:
+            q: Measured full configuration, float64 (nq,) (the gravity model reads it).
+            dq: Measured arm joint velocities [rad/s], 6 floats.
+            q_ref: Reference arm angles [rad], an array or a list of 6 floats.
+            v_ref: Reference arm velocities [rad/s], likewise.
+
+        Returns:
+            Arm joint torques [N m], 6 floats, clipped to the torque limits.
+        """
+        if type(q_ref) is np.ndarray:
+            q_ref = q_ref.tolist()
+        if type(v_ref) is np.ndarray:
+            v_ref = v_ref.tolist()
+        integral = self._integral
+        tau = []
+        j = 0
+        for r, x, v, w, g, (ki_dt, i_lim, kp, kd, lim) in zip(
+            q_ref, q.tolist(), v_ref, dq, self.robot.gravity(q).tolist(), self._joints
+        ):
+            e = r - x
+            i = integral[j] + ki_dt * e
+            i = i_lim if i > i_lim else -i_lim if i < -i_lim else i
+            integral[j] = i
+            t = g + i + kp * e + kd * (v - w)
+            tau.append(lim if t > lim else -lim if t < -lim else t)
+            j += 1
+        return tau

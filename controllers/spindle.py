@@ -43,6 +43,9 @@ class SpindleController:
         self.dt = float(dt)
         self.gains = gains or SpindleGains()
         self.limits = limits or SetpointLimits()
+        g = self.gains
+        self._consts = (float(g.kp), float(g.ki), float(g.torque_limit_nm))
+        """The gains each step reads, as floats, fetched once."""
         self.command_rad_s = 0.0
         self._integral = 0.0
         self._views: tuple = ()
@@ -67,7 +70,7 @@ class SpindleController:
     def control(self) -> None:
         """One control step on the assigned interfaces (see ``torque``)."""
         speed, tau = self._views
-        tau[0] = self.torque(speed[0])
+        tau[0] = self.torque(speed.item())
 
     def set_speed(self, spindle_rpm: float) -> None:
         """Command a spindle speed [rpm], refused outside the safety limits."""
@@ -86,9 +89,9 @@ class SpindleController:
         Returns:
             Motor torque [N m].
         """
-        g = self.gains
+        kp, ki, limit = self._consts
         e = self.command_rad_s - speed_rad_s
-        u = g.kp * e + g.ki * self._integral
-        if -g.torque_limit_nm < u < g.torque_limit_nm or (u > 0.0) != (e > 0.0):
+        u = kp * e + ki * self._integral
+        if -limit < u < limit or (u > 0.0) != (e > 0.0):
             self._integral += e * self.dt
-        return min(g.torque_limit_nm, max(-g.torque_limit_nm, u))
+        return min(limit, max(-limit, u))

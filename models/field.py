@@ -11,6 +11,17 @@ from models.errors import ConfigError
 from models.removal import StrokeTable
 from models.surface import VertexIndex, vertex_areas
 
+SHAPE_POINTS = 512
+"""Most neighbours a curvature estimate takes (``ThicknessField.shape_operator``); meshes up to
+about 200k vertices on a cabin section have fewer within its window."""
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors (np.cross's value without its broadcasting machinery)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
 
 def _stroke_frame(start_mm, end_mm, normal):
     """Start point, unit normal, unit feed direction (end - start in the tangent plane), length [mm]."""
@@ -56,6 +67,7 @@ class ThicknessField:
     areas_mm2: np.ndarray
     events: list[SubstrateEvent] = field(default_factory=list)
     index_cell_mm: float = 4.0
+    _shape: dict[int, np.ndarray] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         v = np.array(self.vertices_mm, dtype=float)
@@ -114,7 +126,7 @@ class ThicknessField:
         p0, n, eu, length = _stroke_frame(start_mm, end_mm, normal)
         if length < 1e-9:
             return 0.0
-        idx, u, w = self._candidates(p0, eu, np.cross(n, eu), n, table, length, normal_tolerance_mm)
+        idx, u, w = self._candidates(p0, eu, _cross(n, eu), n, table, length, normal_tolerance_mm)
         if idx.size == 0:
             return 0.0
         depth = table.stroke_depth(u, w, length)
@@ -123,21 +135,23 @@ class ThicknessField:
     def _candidates(self, p0, eu, ew, n, table, length, tol):
         u_lo, u_hi = table.u_edges_mm[0], table.u_edges_mm[-1] + length
         w_lo, w_hi = table.w_mm[0], table.w_mm[-1]
-        corners = np.array(
-            [p0 + a * eu + b * ew + c * n for a in (u_lo, u_hi) for b in (w_lo, w_hi) for c in (-tol, tol)]
-        )
-        cand = self.index.query_box(corners.min(axis=0), corners.max(axis=0))
+        # the swept box p0 + a eu + b ew + c n over its corners, axis by axis: each term at its extreme
+        basis = np.stack([eu, ew, n])
+        ends = np.array([[u_lo, u_hi], [w_lo, w_hi], [-tol, tol]])[:, :, None] * basis[:, None, :]
+        cand = self.index.query_box(p0 + ends.min(axis=1).sum(axis=0), p0 + ends.max(axis=1).sum(axis=0))
         rel = self.vertices_mm[cand] - p0
-        u, w, h = rel @ eu, rel @ ew, rel @ n
-        keep = (np.abs(h) <= tol) & (u >= u_lo) & (u <= u_hi) & (w >= w_lo) & (w <= w_hi)
+        uwh = np.empty((3, cand.size))
+        for row, axis in zip(uwh, (eu, ew, n)):
+            np.matmul(rel, axis, out=row)
+        keep = ((uwh >= np.array([[u_lo], [w_lo], [-tol]])) & (uwh <= np.array([[u_hi], [w_hi], [tol]]))).all(axis=0)
         keep &= self.normals[cand] @ n > 0.5
-        return cand[keep], u[keep], w[keep]
+        return cand[keep], uwh[0, keep], uwh[1, keep]
 
     def _remove(self, idx: np.ndarray, depth: np.ndarray) -> float:
         t = self.thickness_mm[idx]
         taken = np.minimum(depth, t)
         through = depth > t
-        if np.any(through & (depth > 0)):
+        if (through & (depth > 0)).any():
             self.events.append(SubstrateEvent(idx[through].copy(), float((depth - taken).max())))
         self.thickness_mm[idx] = t - taken
         return float(taken @ self.areas_mm2[idx])
@@ -161,6 +175,36 @@ class ThicknessField:
         idx, u, w = self._candidates(p0, eu, np.cross(n, eu), n, table, length, normal_tolerance_mm)
         order = np.argsort(u, kind="stable")
         return StrokeLine(self, idx[order], u[order], w[order], length)
+
+    def shape_operator(self, vertex: int, normal: np.ndarray) -> np.ndarray:
+        """Shape operator dn/dp of the surface at a vertex, from its neighbours' normals, (3, 3) [1/mm].
+
+        Least squares over the vertices within 8 mm (a box of the bucket index):
+        (n_j - n_i) = S (p_j - p_i), both projected on the tangent plane of ``normal``,
+        symmetrised; positive curvature is convex (normals diverge). On a dense mesh the
+        window's vertices are thinned evenly (every k-th in bucket order) to at most
+        ``SHAPE_POINTS``, so the estimate costs the same on any mesh; the curvature of a
+        smooth surface over an 8 mm window needs no more. Cached per vertex on the field, so
+        every pass over the surface shares it.
+
+        Args:
+            vertex: Vertex index.
+            normal: Unit normal of the tangent plane there (the vertex normal), (3,).
+        """
+        s = self._shape.get(vertex)
+        if s is None:
+            p0 = self.vertices_mm[vertex]
+            idx = self.index.query_box(p0 - 8.0, p0 + 8.0)
+            if idx.size > SHAPE_POINTS:
+                idx = idx[:: -(-idx.size // SHAPE_POINTS)]
+            dp = self.vertices_mm[idx] - p0
+            dn = self.normals[idx] - self.normals[vertex]
+            proj = np.eye(3) - np.outer(normal, normal)
+            dp, dn = dp @ proj, dn @ proj
+            sol, *_ = np.linalg.lstsq(dp, dn, rcond=None)
+            s = 0.5 * (sol + sol.T)
+            self._shape[vertex] = s
+        return s
 
     def zone_vertices(self, zone: int) -> np.ndarray:
         """Indices of the vertices of one zone."""

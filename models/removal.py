@@ -105,7 +105,14 @@ class StrokeTable:
         Returns:
             C(u, w) - C(u - L, w) [mm], shape (M,).
         """
-        return self._cum(u_mm, w_mm) - self._cum(u_mm - length_mm, w_mm)
+        iw, tw, inside = self.column_weights(w_mm)
+        u = np.asarray(u_mm, dtype=float)
+        m = u.size
+        both = np.empty(2 * m)  # C at u and at u - L in one pass: half the numpy calls
+        both[:m] = u
+        np.subtract(u, length_mm, out=both[m:])
+        c = self.cumulative_at(both, np.concatenate([iw, iw]), np.concatenate([tw, tw]))
+        return np.where(inside, c[:m] - c[m:], 0.0)
 
     def column_weights(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interpolation across the feed for points at ``w`` [mm]: column, weight, inside mask.
@@ -115,8 +122,9 @@ class StrokeTable:
         """
         ww = self.w_mm
         fw = (np.asarray(w, dtype=float) - ww[0]) / (ww[1] - ww[0])
-        iw = np.clip(np.floor(fw).astype(np.intp), 0, ww.size - 2)
-        tw = np.clip(fw - iw, 0.0, 1.0)
+        # np.minimum/np.maximum rather than np.clip: the same values without clip's Python layers
+        iw = np.minimum(np.maximum(np.floor(fw).astype(np.intp), 0), ww.size - 2)
+        tw = np.minimum(np.maximum(fw - iw, 0.0), 1.0)
         # columns beyond the table are zero: the footprint grid has a zero margin
         return iw, tw, (fw > -1.0) & (fw < ww.size)
 
@@ -124,7 +132,7 @@ class StrokeTable:
         """C(u, w) for points with precomputed column weights: linear in u and in w."""
         e, c = self.u_edges_mm, self.cumulative_mm
         nu = e.size - 1
-        fu = np.clip((u - e[0]) * (1.0 / (e[1] - e[0])), 0.0, nu)
+        fu = np.minimum(np.maximum((u - e[0]) * (1.0 / (e[1] - e[0])), 0.0), nu)
         iu = np.minimum(fu.astype(np.intp), nu - 1)
         tu = fu - iu
         flat = c.ravel()
@@ -134,7 +142,3 @@ class StrokeTable:
         left = c00 + tu * (flat[k] - c00)
         right = c01 + tu * (flat[k + 1] - c01)
         return left + tw * (right - left)
-
-    def _cum(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        iw, tw, inside = self.column_weights(w)
-        return np.where(inside, self.cumulative_at(u, iw, tw), 0.0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import trimesh
 
@@ -50,26 +52,39 @@ class VertexIndex:
         keys = self._key(np.floor((v - self.origin) / self.cell).astype(np.int64))
         self.order = np.argsort(keys, kind="stable")
         self.sorted_keys = keys[self.order]
+        self._top = (self.shape - 1).tolist()
+        self._ny, self._nz = int(self.shape[1]), int(self.shape[2])
 
     def _key(self, ijk: np.ndarray) -> np.ndarray:
         ny, nz = self.shape[1], self.shape[2]
         return (ijk[..., 0] * ny + ijk[..., 1]) * nz + ijk[..., 2]
 
     def query_box(self, lo_mm: np.ndarray, hi_mm: np.ndarray) -> np.ndarray:
-        """Indices of vertices in buckets overlapping the box [lo, hi] (a superset), int array."""
-        lo = np.clip(np.floor((np.asarray(lo_mm) - self.origin) / self.cell).astype(np.int64), 0, self.shape - 1)
-        hi = np.clip(np.floor((np.asarray(hi_mm) - self.origin) / self.cell).astype(np.int64), 0, self.shape - 1)
-        if np.any(np.asarray(hi_mm) < self.origin) or np.any(lo > hi):
+        """Indices of vertices in buckets overlapping the box [lo, hi] (a superset), int array.
+
+        The cost is that of the buckets the box covers (a search in the sorted keys per
+        bucket column, then the vertices found), not of the mesh.
+        """
+        lo_f = ((np.asarray(lo_mm, dtype=float) - self.origin) / self.cell).tolist()
+        hi_f = ((np.asarray(hi_mm, dtype=float) - self.origin) / self.cell).tolist()
+        top = self._top
+        if not math.isfinite(sum(lo_f) + sum(hi_f)):
             return np.empty(0, dtype=np.intp)
-        ix, iy = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
-        ny, nz = self.shape[1], self.shape[2]
-        col = (ix.ravel() * ny + iy.ravel()) * nz
-        starts = np.searchsorted(self.sorted_keys, col + lo[2], side="left")
-        ends = np.searchsorted(self.sorted_keys, col + hi[2], side="right")
+        if min(hi_f) < 0.0:  # the box ends below the grid's origin on some axis
+            return np.empty(0, dtype=np.intp)
+        lo = [min(max(math.floor(x), 0), t) for x, t in zip(lo_f, top)]
+        hi = [min(max(math.floor(x), 0), t) for x, t in zip(hi_f, top)]
+        if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
+            return np.empty(0, dtype=np.intp)
+        ny, nz = self._ny, self._nz
+        col = ((np.arange(lo[0], hi[0] + 1) * ny)[:, None] + np.arange(lo[1], hi[1] + 1)).ravel() * nz
+        starts = self.sorted_keys.searchsorted(col + lo[2], side="left")
+        ends = self.sorted_keys.searchsorted(col + hi[2], side="right")
         counts = ends - starts
         total = int(counts.sum())
         if total == 0:
             return np.empty(0, dtype=np.intp)
         # ranges -> flat indices: position within the concatenation minus the range offset
-        offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-        return self.order[np.arange(total) + offsets]
+        offsets = np.repeat(starts - (np.cumsum(counts) - counts), counts)
+        offsets += np.arange(total)
+        return self.order[offsets]
