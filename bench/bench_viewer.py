@@ -1,22 +1,29 @@
-"""Viewer push cost: a 100k-vertex heatmap update, and the live view's toll on a MuJoCo loop.
+"""Viewer push cost: heatmap updates on 100k and 1M vertices, and the live view's toll on a MuJoCo loop.
 
-Workload: the default cell with a 100k-vertex cabin section. (1) ``CellViewer.set_thickness``
-(deviation look-up, GLB bytes, viser queueing) with one websocket client process attached
-that reads and discards every message, as a browser tab would, median over repeats; for
-reference the same colours through trimesh's GLB export, the path viser's add_mesh_trimesh
-takes. (2) ``mujoco.mj_step`` on the cell model in 1 s segments, alternately alone and
-calling ``LiveViewer.update`` every step (new joint angles each step, a new thickness field
-every 50 steps) while the live view pushes at its default rate; the slowdown is the drop in steps per
+Run from the repository root:  python bench/bench_viewer.py [--vertices 100000 1000000] [--push-only]
+
+Workload: the default cell with cabin sections of the sizes given (the first, 100k by default,
+for everything; the others for the push figures). (1) ``CellViewer.set_thickness`` (deviation
+look-up, GLB bytes, viser queueing; above 200k vertices the decimated display mesh and its
+worst-member colours, ``cell.viewer.display_mesh``) with one websocket client process
+attached that reads and discards every message, as a browser tab would, median over
+repeats, whole fields and a moving footprint; for reference, on the first size, the same
+colours through trimesh's GLB export, the path viser's add_mesh_trimesh takes. (2)
+``mujoco.mj_step`` on the cell model in 1 s segments, alternately alone and calling
+``LiveViewer.update`` every step (new joint angles each step, a new thickness field every 50
+steps) while the live view pushes at its default rate; the slowdown is the drop in steps per
 second, against the alone segments of the same run. The live view's push process (viser,
-colours, GLB, websocket) is timed by its own CPU, read from /proc, since it holds no GIL of
-the simulation's process but does take a core. Thickness fields come either as a pass makes
-them (a footprint moving over the part, so a push resends the few tiles under it) or changed
-everywhere (the worst case). (3) The same for the full cell loop. Goals (issue 7): push
-< 20 ms, slowdown < 10 %, at least 10 pushes a second. The last line is one JSON object.
+colours, GLB, websocket) is timed by its own CPU, read from /proc, since it holds no GIL of the
+simulation's process but does take a core. Thickness fields come either as a pass makes them (a
+footprint moving over the part, so a push resends the few tiles under it) or changed everywhere
+(the worst case). (3) The same for the full cell loop. Goals: push < 20 ms on 100k vertices,
+slowdown < 10 %, at least 10 pushes a second (issue 7); push < 50 ms on 1M (issue 16). The
+last line is one JSON object.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -252,21 +259,28 @@ def _live_toll(scene, target, source, update_s: float) -> dict:
     return _toll(pairs, update_s)
 
 
-def main() -> None:
-    scene = build_scene(SceneConfig(min_vertices=N_VERTICES, visual_mesh=False))
+def heatmap_pushes(n_vertices: int, port: int) -> tuple:
+    """Heatmap push figures on one surface size, with a draining client attached.
+
+    Returns:
+        The scene, the target, the whole-field thickness fields and the figures (a dict).
+    """
+    scene = build_scene(SceneConfig(min_vertices=n_vertices, visual_mesh=False))
     nv = len(scene.mesh_mm.vertices)
     rng = np.random.default_rng(0)
     target = np.full(nv, 1.0)
     fields = [1.0 + rng.uniform(-0.1, 0.4, nv) for _ in range(4)]
-
-    viewer = CellViewer(scene, target, port=8471)
+    tic = time.perf_counter()
+    viewer = CellViewer(scene, target, port=port)
+    build_s = time.perf_counter() - tic
     client = _drain(viewer.server.get_port())
     time.sleep(2.0)
-    push, local, tiles = [], [], 0
+    push, cpu, local, tiles = [], [], [], 0
     for i in range(REPEATS):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         viewer.set_thickness(fields[i % len(fields)])
         push.append(time.perf_counter() - t)
+        cpu.append(time.thread_time() - c)
         time.sleep(0.05)
     grinding = Grinding(scene.mesh_mm, 1.2)
     for _ in range(REPEATS):
@@ -275,6 +289,50 @@ def main() -> None:
         tiles = viewer.set_thickness(th)
         local.append(time.perf_counter() - t)
         time.sleep(0.05)
+    figures = {
+        "vertices": nv,
+        "drawn_vertices": len(viewer.display.vertices),
+        "heatmap_tiles": viewer.n_tiles,
+        "viewer_build_s": round(build_s, 2),
+        "heatmap_push_median_ms": round(1e3 * float(np.median(push)), 3),
+        "heatmap_push_min_ms": round(1e3 * min(push), 3),
+        "heatmap_push_max_ms": round(1e3 * max(push), 3),
+        "heatmap_push_thread_cpu_median_ms": round(1e3 * float(np.median(cpu)), 3),
+        "heatmap_push_footprint_median_ms": round(1e3 * float(np.median(local)), 3),
+        "heatmap_footprint_tiles": tiles,
+    }
+    print(
+        f"heatmap push, {nv:,} vertices ({figures['drawn_vertices']:,} drawn in {viewer.n_tiles} tiles), all changed: "
+        f"median {figures['heatmap_push_median_ms']:.2f} ms (min {figures['heatmap_push_min_ms']:.2f}, max "
+        f"{figures['heatmap_push_max_ms']:.2f}; "
+        f"this thread's CPU {figures['heatmap_push_thread_cpu_median_ms']:.2f} ms); "
+        f"under a moving footprint ({tiles} tiles): median {figures['heatmap_push_footprint_median_ms']:.2f} ms"
+    )
+    viewer.close()
+    client.wait(timeout=10)
+    return scene, target, fields, figures
+
+
+def main() -> None:
+    """Run the benchmark and print its figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--vertices", type=int, nargs="+", default=[N_VERTICES, 1_000_000], help="surface sizes of the push figures"
+    )
+    parser.add_argument("--push-only", action="store_true", help="only the heatmap push figures")
+    args = parser.parse_args()
+    by_mesh = []
+    for i, n in enumerate(args.vertices):
+        scene_i, target_i, fields_i, figures = heatmap_pushes(n, 8471 + 10 * i)
+        by_mesh.append(figures)
+        if i == 0:
+            scene, target, fields = scene_i, target_i, fields_i
+        del scene_i, target_i, fields_i
+    if args.push_only:
+        print(json.dumps({"heatmap_push_by_mesh": by_mesh}))
+        return
+    first = by_mesh[0]
+    nv = first["vertices"]
     export = []
     for i in range(5):
         t = time.perf_counter()
@@ -282,17 +340,12 @@ def main() -> None:
         m.visual.vertex_colors = deviation_rgb(fields[i % len(fields)] - target)
         m.export(file_type="glb")
         export.append(time.perf_counter() - t)
-    n_tiles = viewer.n_tiles
-    viewer.close()
-    client.wait(timeout=10)
 
     update_s = update_cost_s()
     foot = _live_toll(scene, target, Grinding(scene.mesh_mm, 1.2), update_s)
     whole = _live_toll(scene, target, Whole(fields), update_s)
     cell = _cell_toll(scene, target, update_s)
     print(f"LiveViewer.update: {1e6 * update_s:.3f} us of CPU per call")
-    print(f"heatmap push, {nv} vertices all changed: median {1e3 * np.median(push):.2f} ms (max {1e3 * max(push):.2f})")
-    print(f"heatmap push under a moving footprint ({tiles} of {n_tiles} tiles): median {1e3 * np.median(local):.2f} ms")
     print(f"trimesh GLB export of the same colours: median {1e3 * np.median(export):.1f} ms")
     for name, r in (("footprint updates", foot), ("whole-field updates", whole), ("full cell loop", cell)):
         print(
@@ -304,10 +357,11 @@ def main() -> None:
         )
     result = {
         "vertices": nv,
-        "heatmap_tiles": n_tiles,
-        "heatmap_push_median_ms": round(1e3 * float(np.median(push)), 3),
-        "heatmap_push_max_ms": round(1e3 * max(push), 3),
-        "heatmap_push_footprint_median_ms": round(1e3 * float(np.median(local)), 3),
+        "heatmap_tiles": first["heatmap_tiles"],
+        "heatmap_push_median_ms": first["heatmap_push_median_ms"],
+        "heatmap_push_max_ms": first["heatmap_push_max_ms"],
+        "heatmap_push_footprint_median_ms": first["heatmap_push_footprint_median_ms"],
+        "heatmap_push_by_mesh": by_mesh,
         "trimesh_glb_export_median_ms": round(1e3 * float(np.median(export)), 2),
         "live_update_call_us": round(1e6 * update_s, 3),
         "live_pushes_per_s": foot["pushes_per_s"],

@@ -72,8 +72,10 @@ class VertexIndex:
             return np.empty(0, dtype=np.intp)
         if min(hi_f) < 0.0:  # the box ends below the grid's origin on some axis
             return np.empty(0, dtype=np.intp)
-        lo = [min(max(math.floor(x), 0), t) for x, t in zip(lo_f, top)]
-        hi = [min(max(math.floor(x), 0), t) for x, t in zip(hi_f, top)]
+        lo = [max(math.floor(x), 0) for x in lo_f]
+        if lo[0] > top[0] or lo[1] > top[1] or lo[2] > top[2]:  # the box starts beyond the grid
+            return np.empty(0, dtype=np.intp)
+        hi = [min(math.floor(x), t) for x, t in zip(hi_f, top)]
         if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
             return np.empty(0, dtype=np.intp)
         ny, nz = self._ny, self._nz

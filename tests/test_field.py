@@ -55,3 +55,37 @@ def test_gauge_points_lie_on_a_20_mm_grid_per_zone():
     assert np.allclose(np.unique(p[:, 1]), [10, 30])
     readings = measure(np.full(1000, 1.0), np.random.default_rng(1), 0.005)
     assert readings.std() == pytest.approx(0.005, rel=0.15)
+
+
+def test_index_query_of_any_box_holds_the_vertices_inside_and_only_those_of_nearby_buckets():
+    rng = np.random.default_rng(1)
+    v = rng.uniform(0, 100, (30000, 3))
+    index = VertexIndex(v, 4.0)
+    for _ in range(200):
+        lo = rng.uniform(-20, 110, 3)
+        hi = lo + rng.uniform(0, 30, 3)
+        got = index.query_box(lo, hi)
+        inside = np.flatnonzero(np.all((v >= lo) & (v <= hi), axis=1))
+        assert set(inside.tolist()) <= set(got.tolist())
+        near = np.all((v >= np.maximum(lo, index.origin) - 4.0) & (v <= hi + 4.0), axis=1)
+        assert np.all(near[got])  # every answer lies within one bucket of the box
+        assert len(np.unique(got)) == len(got)
+    assert index.query_box([np.nan, 0, 0], [1, 1, 1]).size == 0
+
+
+@pytest.mark.parametrize("min_vertices", [20_000, 1_000_000])
+def test_curvature_of_a_cylinder_is_one_over_its_radius_on_coarse_and_dense_meshes(min_vertices):
+    from models.cabin import cabin_mesh
+    from models.field import SHAPE_POINTS
+
+    mesh = cabin_mesh(1000.0, 400.0, 30.0, min_vertices=min_vertices)
+    field = ThicknessField.from_mesh(mesh, 1.0)
+    apex = int(np.argmax(field.vertices_mm[:, 2] - np.abs(field.vertices_mm[:, 0])))
+    n = field.normals[apex]
+    s = field.shape_operator(apex, n)
+    axis = np.array([1.0, 0.0, 0.0])  # along the cylinder axis: no curvature
+    hoop = np.cross(n, axis)
+    assert abs(axis @ s @ axis) < 2e-5 and hoop @ s @ hoop == pytest.approx(1e-3, rel=0.02)
+    assert field.shape_operator(apex, n) is s  # cached on the field
+    window = field.index.query_box(field.vertices_mm[apex] - 8.0, field.vertices_mm[apex] + 8.0)
+    assert (len(window) > SHAPE_POINTS) == (min_vertices > 100_000)  # the dense mesh's window is thinned

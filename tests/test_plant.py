@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 from cell import names
 from cell.contact import TangentPlaneContact
@@ -61,6 +62,35 @@ def test_tangent_plane_matches_the_analytic_surface_on_convex_and_concave_sectio
         assert plane.on_surface
         assert plane.normal @ true_n > 1 - 1e-5
         assert abs((surface - plane.origin_m) @ plane.normal) < 2e-6  # < 2 um height error
+
+
+def _walk_and_jumps(contact, rng, n=400):
+    """Query points: a slow walk 1-4 mm off the surface (the tool while it grinds), then jumps far off."""
+    v = contact.vertices_m
+    start = v[rng.integers(len(v))]
+    walk = start + np.cumsum(rng.normal(0.0, 3e-4, (n, 3)), axis=0) + 0.002 * contact.normals[0]
+    jumps = v[rng.integers(len(v), size=n // 4)] + rng.normal(0.0, 0.05, (n // 4, 3))
+    return np.vstack([walk, jumps, walk[::-1]])
+
+
+def test_the_nearest_vertex_from_the_local_candidates_is_the_kd_trees(convex):
+    plant, _ = convex
+    contact = TangentPlaneContact(plant.contact.vertices_m, plant.contact.normals)
+    tree = cKDTree(contact.vertices_m)
+    for p in _walk_and_jumps(contact, np.random.default_rng(3)):
+        d, i = tree.query(p)
+        j = contact.nearest_vertex(p)
+        assert j == i or np.linalg.norm(contact.vertices_m[j] - p) == pytest.approx(d, abs=1e-12)
+
+
+@pytest.mark.slow
+def test_on_a_million_vertices_the_nearest_vertex_is_still_the_kd_trees():
+    mesh = cabin_mesh(1000.0, 400.0, 30.0, min_vertices=1_000_000)
+    contact = TangentPlaneContact(mesh.vertices * 1e-3, mesh.vertex_normals)
+    tree = cKDTree(contact.vertices_m)
+    points = _walk_and_jumps(contact, np.random.default_rng(4), 2000)
+    nearest = [contact.nearest_vertex(p) for p in points]
+    assert np.array_equal(nearest, tree.query(points)[1])
 
 
 def test_beyond_the_mesh_border_there_is_no_contact(convex):

@@ -12,6 +12,7 @@ from cell.listen import DEFAULT_HOST, DEFAULT_PORT, check_bind
 from cell.scene import CellScene, SceneConfig, build_scene
 from cell.viewer.arm import ArmDrawing
 from cell.viewer.colormap import DeviationLut, colour_bar_html
+from cell.viewer.display_mesh import DisplayMesh
 from cell.viewer.glb import ColouredMeshGlb
 from models.errors import ConfigError
 from models.process import BAND_MM
@@ -75,7 +76,11 @@ class CellViewer:
     The heatmap colours residual - target (colormap.deviation_rgb). It is drawn as GLB tiles
     (mesh_tiles) whose geometry is packed once; ``set_thickness`` resends only the tiles
     holding a vertex whose thickness changed (during a pass, the few under the tool), their
-    colours looked up in a table. Clicking the cabin shows the thickness at the vertex nearest the click.
+    colours looked up in a table. A surface of more than ``display_mesh.DISPLAY_VERTICES``
+    vertices is drawn decimated, each drawn vertex coloured by the worst of the surface
+    vertices it stands for (``DisplayMesh``), so a push costs the same on a 1M-vertex scan as
+    on a 200k-vertex surface. Clicking the cabin shows the thickness at the surface vertex
+    nearest the click.
 
     Args:
         scene: The cell scene; None builds the default one (without the MuJoCo visual mesh).
@@ -111,19 +116,24 @@ class CellViewer:
         self.server.initial_camera.position = tuple(apex + np.array([0.55, -0.75, 0.75]))
         self.arm = ArmDrawing(self.server, self.scene.model)
         self.arm.set_q(HOME_Q)
-        verts = self.scene.to_world_m(self.scene.mesh_mm.vertices)
+        mesh = self.scene.mesh_mm
+        self.display = DisplayMesh(mesh.vertices, mesh.faces)
+        """The mesh the heatmap draws (the surface, or its decimated copy) and what each drawn vertex stands for."""
+        verts = self.scene.to_world_m(self.display.vertices)
         self._lut = DeviationLut(band_mm)
-        self._edge_mm = float(np.median(self.scene.mesh_mm.edges_unique_length))
-        rgba = self._lut.linear_rgba(self.thickness_mm - self.target_mm)
-        self._tiles: list[tuple[np.ndarray, ColouredMeshGlb, viser.GlbHandle]] = []
-        for i, (ids, faces) in enumerate(mesh_tiles(self.scene.mesh_mm.vertices, self.scene.mesh_mm.faces)):
+        self._edge_mm = _median_edge(mesh.vertices, mesh.faces)
+        self._tiles: list[tuple[tuple, ColouredMeshGlb, viser.GlbHandle]] = []
+        tiles = mesh_tiles(self.display.vertices, self.display.faces)
+        for i, (ids, faces) in enumerate(tiles):
             glb = ColouredMeshGlb(verts[ids], faces)
+            members = self.display.members(ids, self.target_mm)
+            rgba = self._lut.linear_rgba(self.display.deviation(self.thickness_mm, members, band_mm))
             handle = self.server.scene.add_glb(
-                f"/cabin/heatmap/tile{i}", glb_data=glb.encode(rgba[ids]), cast_shadow=False, receive_shadow=False
+                f"/cabin/heatmap/tile{i}", glb_data=glb.encode(rgba), cast_shadow=False, receive_shadow=False
             )
             handle.on_click(self._on_click)
-            self._tiles.append((ids, glb, handle))
-        self._tiles_of = _tiles_of_vertices(len(verts), [ids for ids, _, _ in self._tiles])
+            self._tiles.append((members, glb, handle))
+        self._tiles_of = _tiles_of_vertices(len(verts), [ids for ids, _ in tiles])
         self.server.gui.add_html(colour_bar_html(band_mm), order=0)
         self.readout = self.server.gui.add_markdown("click the cabin to read the thickness there", order=1)
 
@@ -155,11 +165,11 @@ class CellViewer:
                 touched = np.arange(len(self._tiles))
             else:
                 mark = np.zeros(len(self._tiles) + 1, dtype=bool)  # the extra last slot takes the -1 padding
-                mark[self._tiles_of[idx]] = True
+                mark[self._tiles_of[self.display.cluster[idx]]] = True
                 touched = np.flatnonzero(mark[:-1])
             for k in touched:
-                ids, glb, handle = self._tiles[k]
-                d = self.thickness_mm[ids] - self.target_mm[ids]
+                members, glb, handle = self._tiles[k]
+                d = self.display.deviation(self.thickness_mm, members, self.band_mm)
                 handle.glb_data = glb.encode(self._lut.linear_rgba(d))
         return len(touched)
 
@@ -221,6 +231,13 @@ def _tiles_of_vertices(n_vertices: int, tile_ids: list[np.ndarray]) -> np.ndarra
         table[ids, fill[ids]] = k
         fill[ids] += 1
     return table
+
+
+def _median_edge(vertices, faces) -> float:
+    """Median length of the faces' edges (each inner edge counted from both of its faces)."""
+    v, f = np.asarray(vertices, dtype=float), np.asarray(faces)
+    d = v[np.roll(f, -1, axis=1)] - v[f]
+    return float(np.median(np.sqrt((d * d).sum(axis=2))))
 
 
 def cabin_trimesh(vertices_mm, faces) -> trimesh.Trimesh:
