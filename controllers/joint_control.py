@@ -51,7 +51,7 @@ class JointController:
     measured stroke, as a real robot controller computes it; the integral term is clamped
     (anti-windup). Run at 500 Hz (dt = 2 ms). A step is computed joint by joint on Python
     floats, in the order of the formula above: for six joints numpy's cost per call exceeds
-    the arithmetic, and nothing is allocated but the six results.
+    the arithmetic, so a step makes no numpy array (but the gravity model's).
     """
 
     def __init__(self, robot: RobotModel, gains: JointGains | None = None, dt: float = 0.002):
@@ -105,11 +105,6 @@ class JointController:
         """Clear the integral term."""
         self._integral = [0.0] * 6
 
-    @property
-    def integral_nm(self) -> np.ndarray:
-        """The integral term's torques now [N m], (6,) (a copy)."""
-        return np.array(self._integral)
-
     def control(self, q_ref, v_ref) -> None:
         """One control step on the assigned interfaces: read q and dq, write the torques.
 
@@ -157,17 +152,15 @@ class JointController:
             q_ref = q_ref.tolist()
         if type(v_ref) is np.ndarray:
             v_ref = v_ref.tolist()
-        integral = self._integral
-        tau = []
-        j = 0
-        for r, x, v, w, g, (ki_dt, i_lim, kp, kd, lim) in zip(
-            q_ref, q.tolist(), v_ref, dq, self.robot.gravity(q).tolist(), self._joints
+        integral, tau = [], []
+        for r, x, v, w, g, i, (ki_dt, i_lim, kp, kd, lim) in zip(
+            q_ref, q.tolist(), v_ref, dq, self.robot.gravity(q).tolist(), self._integral, self._joints
         ):
             e = r - x
-            i = integral[j] + ki_dt * e
+            i += ki_dt * e
             i = i_lim if i > i_lim else -i_lim if i < -i_lim else i
-            integral[j] = i
+            integral.append(i)
             t = g + i + kp * e + kd * (v - w)
             tau.append(lim if t > lim else -lim if t < -lim else t)
-            j += 1
+        self._integral = integral
         return tau
