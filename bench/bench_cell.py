@@ -15,8 +15,9 @@ each figure is the best of its repeats and the ratio is full cell over bare. Onc
 on a fresh field (its curvature estimated on the way, as on a first pass) is timed alone.
 The issue's goals: the full cell with removal at >= 0.5 of bare on 100k vertices and >= 0.4
 on 1M. ``--profile`` adds, per size, the functions that take most of one full run with
-removal (cProfile, own time; the profiler's overhead inflates small calls). Single thread,
-one core. The last line is one JSON object; keys carry their units.
+removal (cProfile, own time; its overhead inflates small calls, so for shares of the loop
+sample it instead: ``py-spy record -f raw -o prof.txt -- python bench/bench_cell.py``). Single
+thread, one core. The last line is one JSON object; keys carry their units.
 """
 
 from __future__ import annotations

@@ -73,7 +73,7 @@ def test_index_query_of_any_box_holds_the_vertices_inside_and_only_those_of_near
     assert index.query_box([np.nan, 0, 0], [1, 1, 1]).size == 0
 
 
-@pytest.mark.parametrize("min_vertices", [20_000, 1_000_000])
+@pytest.mark.parametrize("min_vertices", [20_000, pytest.param(1_000_000, marks=pytest.mark.slow)])
 def test_curvature_of_a_cylinder_is_one_over_its_radius_on_coarse_and_dense_meshes(min_vertices):
     from models.cabin import cabin_mesh
     from models.field import SHAPE_POINTS
