@@ -2,7 +2,7 @@
 
 Everything is checked before planning: the arguments, the config file, the seed's output
 folder (created and test-written), the decision maker's checkpoint and, with ``--view``, the
-viewer's address.
+viewer's address. ``--seeds A-B`` runs one episode per seed as a sweep (cell.episode_sweep).
 """
 
 from __future__ import annotations
@@ -13,10 +13,30 @@ import time
 from cell.episode_config import load_episode_config
 from cell.listen import check_bind
 from models import args as cli
+from models.errors import UsageError
 from models.outputs import prepare_out_dir
+from policy.sweep.options import add_sweep_arguments
+
+
+def _episode_seeds(args: argparse.Namespace) -> int:
+    from cell.episode_sweep import episode_seeds
+    from policy.sweep import sweep_options
+
+    if args.view:
+        raise UsageError("--view shows one episode; it cannot be combined with --seeds")
+    made = episode_seeds(args.config, args.seeds, args.decision, args.out, sweep_options(args), not args.quiet)
+    if made is None:
+        print("episodes: seeds are left; the same command runs them")
+        return 0
+    md, js, text = made
+    print(text)
+    print(f"seeds table: {md}, {js}")
+    return 0
 
 
 def _episode(args: argparse.Namespace) -> int:
+    if args.seeds is not None:
+        return _episode_seeds(args)
     given = {"seed": args.seed, "decision": args.decision, "out_dir": args.out}
     overrides = {k: v for k, v in given.items() if v is not None}
     cfg = load_episode_config(args.config, **overrides)
@@ -68,7 +88,14 @@ def register(sub) -> None:
         type=cli.existing_file("an episode TOML file"),
         help="episode TOML (default: assets/episodes/default.toml)",
     )
-    p.add_argument("--seed", type=cli.seed, default=None, help="override the config's seed")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=cli.seed, default=None, help="override the config's seed")
+    seeds.add_argument(
+        "--seeds",
+        type=cli.seed_range,
+        default=None,
+        help="A-B: one episode per seed (OUT/seedN each), fanned out, and a table over the seeds",
+    )
     p.add_argument(
         "--decision", type=cli.text, default=None, help="'model-based' or a checkpoint from `grindcell train`"
     )
@@ -79,4 +106,5 @@ def register(sub) -> None:
     p.add_argument("--view", action="store_true", help="show the running episode in a browser (viser)")
     p.add_argument("--host", type=cli.text, default="127.0.0.1", help="viewer interface (default loopback only)")
     p.add_argument("--port", type=cli.port, default=8080, help="viewer port")
+    add_sweep_arguments(p)
     p.set_defaults(func=_episode)

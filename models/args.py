@@ -9,6 +9,7 @@ is allowed (``argument --zones: 0 is out of range; allowed: a whole number in [1
 
 import argparse
 import functools
+import re
 import typing
 from collections.abc import Callable
 from pathlib import Path
@@ -104,5 +105,54 @@ port = arg(Count[1, 65535], "port")
 """``--port``: a TCP port number."""
 text = arg(Name, "text")
 """A non-empty string (paths, names)."""
+workers = arg(Count[1, 4096], "workers")
+"""``--workers``: parallel jobs of a sweep, at least 1 (1: in process, without Ray)."""
+SEEDS_MAX = 10_000
+"""Most seeds one ``--seeds`` range takes."""
+SEED_RANGE = re.compile(r"([0-9]{1,10})(?:-([0-9]{1,10}))?")
+HOST = re.compile(r"(?:[A-Za-z0-9](?:[A-Za-z0-9.-]{0,251}[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\])")
 
-__all__ = ["SEED_MAX", "Parser", "arg", "choices", "existing_file", "port", "seed", "text"]
+
+def seed_range(text: str) -> tuple[int, ...]:
+    """``--seeds A-B`` (both ends included) or ``--seeds N``: the seeds, in order (argparse type)."""
+    allowed = f"N or A-B with 0 <= A <= B <= {SEED_MAX} and at most {SEEDS_MAX} seeds"
+    m = SEED_RANGE.fullmatch(text)
+    if m is None:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a seed range; allowed: {allowed}")
+    low = int(m[1])
+    high = int(m[2]) if m[2] is not None else low
+    if high > SEED_MAX or low > high or high - low >= SEEDS_MAX:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; allowed: {allowed}")
+    return tuple(range(low, high + 1))
+
+
+seed_range.annotation = tuple[Count[0, SEED_MAX], ...]
+
+
+def address(text: str) -> str:
+    """``--address HOST:PORT`` of a running Ray cluster's head (argparse type); returned as given."""
+    allowed = "HOST:PORT of a Ray head, PORT in [1, 65535]"
+    host, sep, port = text.rpartition(":")
+    if not sep or not HOST.fullmatch(host) or not re.fullmatch(r"[0-9]{1,5}", port):
+        raise argparse.ArgumentTypeError(f"{text!r} is not an address; allowed: {allowed}")
+    if not 1 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; allowed: {allowed}")
+    return text
+
+
+address.annotation = Name
+
+__all__ = [
+    "SEEDS_MAX",
+    "SEED_MAX",
+    "Parser",
+    "address",
+    "arg",
+    "choices",
+    "existing_file",
+    "port",
+    "seed",
+    "seed_range",
+    "text",
+    "workers",
+]

@@ -53,6 +53,10 @@ class HardwareError(GrindcellError):
     """A hardware interface or device emulator failed or reported a fault."""
 
 
+class SweepError(GrindcellError):
+    """A sweep's job failed, or its workers could not be started or reached."""
+
+
 class Interrupted(GrindcellError):
     """Ctrl-C or SIGTERM stopped a run at a clean point; the command exits 130.
 

@@ -11,9 +11,10 @@ import typing
 from pathlib import Path
 
 from models import args as cli
-from models.errors import ConfigError
+from models.errors import ConfigError, UsageError
 from models.outputs import prepare_out_dir
 from models.schema import Count
+from policy.sweep.options import add_sweep_arguments
 
 CHECKPOINT_EVERY = cli.arg(Count[1, 1_000_000], "checkpoint_every")
 """``--checkpoint-every``: iterations between checkpoints, at least 1."""
@@ -103,6 +104,8 @@ def _train(args: argparse.Namespace) -> int:
     _one_thread()
     cls = ALGORITHMS[args.algo].Config
     cfg = config_from_args(cls, args)
+    if args.seeds is not None:
+        return _train_seeds(args, cfg)
     tasks = resolve_tasks(args.tasks, args.seed)
     out = prepare_out_dir(args.out or f"runs/{args.algo}-seed{args.seed}", "run folder")
     run = train(
@@ -117,6 +120,29 @@ def _train(args: argparse.Namespace) -> int:
     )
     print(f"checkpoint: {run.checkpoint}")
     print(f"curves: {out / 'charts.csv'}, {out / 'losses.csv'}, {out / 'process.csv'}")
+    return 0
+
+
+def _train_seeds(args: argparse.Namespace, cfg) -> int:
+    from policy.sweep import sweep_options
+    from policy.train_sweep import seed_folders, train_seeds
+
+    if not args.resume:
+        raise UsageError(
+            "--no-resume cannot be combined with --seeds: a sweep goes on from its finished runs; give a new --out"
+        )
+    root, keys = seed_folders(args.algo, args.seeds, args.out)
+    for key in keys.values():  # every run folder usable before any training
+        prepare_out_dir(root / key, "run folder")
+    resolve_tasks(args.tasks, args.seeds[0])  # a bad task file fails here, not in a worker
+    sweep = sweep_options(args)
+    checkpoints = train_seeds(
+        args.algo, cfg, args.seeds, args.tasks, args.out, args.checkpoint_every, sweep, progress=args.progress
+    )
+    for path in checkpoints:
+        print(f"checkpoint: {path}")
+    if len(checkpoints) < len(args.seeds):
+        print(f"{len(checkpoints)} of {len(args.seeds)} seeds trained; the same command trains the rest")
     return 0
 
 
@@ -156,7 +182,14 @@ def register(subparsers) -> None:
         p = algos.add_parser(
             name, help=(learner.__doc__ or "").splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
         )
-        p.add_argument("--seed", type=cli.seed, default=0, help="seed of the whole run")
+        seeds = p.add_mutually_exclusive_group()
+        seeds.add_argument("--seed", type=cli.seed, default=0, help="seed of the whole run")
+        seeds.add_argument(
+            "--seeds",
+            type=cli.seed_range,
+            default=None,
+            help="A-B: one run per seed, fanned out (runs/ALGO-seedN each, or OUT/seedN with --out)",
+        )
         p.add_argument("--tasks", type=tasks_spec, default="train", help="'train', 'test' or a task TOML file")
         p.add_argument("--out", type=cli.text, default=None, help="run folder (default runs/ALGO-seedN)")
         p.add_argument(
@@ -169,6 +202,7 @@ def register(subparsers) -> None:
             "--checkpoint-every", type=CHECKPOINT_EVERY, default=1, help="iterations between checkpoints (>= 1)"
         )
         p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+        add_sweep_arguments(p)
         add_config_options(p, learner.Config)
         p.set_defaults(func=_train)
     ev = subparsers.add_parser("evaluate", help="adapt and evaluate a decision maker on tasks")

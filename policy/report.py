@@ -19,6 +19,7 @@ bootstrap intervals resample the per-seed means (the seeds are the independent r
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -195,39 +196,41 @@ def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False
     return run.learner, np.asarray(workspace.env.records, dtype=float).reshape(-1, 4)
 
 
-def run_table5(cfg: ReportConfig, seed: int, root: Path) -> dict:
-    """One seed of the Table 5 analogue.
+def run_t5_cell(cfg: ReportConfig, algo: str, target: float, seed: int, root: Path) -> dict:
+    """One learner on one TR-48 target and seed of the Table 5 analogue (one job of the report's sweep).
 
     Args:
         cfg: Report settings.
-        seed: Seed of the tasks' hidden factors, the training and the test zones.
+        algo: Learner (``T5_ALGOS``).
+        target: Target [mm].
+        seed: Seed of the task's hidden factors, the training and the test zones.
         root: Folder of the training runs.
 
     Returns:
-        ``{algo: {target: convergence [episodes] and [transitions], final abs(d) [mm], share in band,
-        curves}}``.
+        Convergence [episodes] and [transitions], final abs(d) [mm], share in band, curves.
     """
-    out: dict = {a: {} for a in T5_ALGOS}
-    for target in cfg.t5_targets:
-        task = t5_task(target, seed)
-        for algo in T5_ALGOS:
-            conf = learner_config(algo, cfg.t5_steps, cfg, single_task=True)
-            run_dir = root / f"t5-{cfg.t5_steps}" / algo / f"H{target:g}" / f"seed{seed}"
-            dm, rec = fit(algo, conf, run_dir, seed, [task], record=True)
-            row = evaluate(dm, [task], zones=cfg.t5_test_zones, seed=seed, adapt_samples=0)[0]
-            k_ret, k_dev = convergence_episode(rec[:, 1]), convergence_episode(rec[:, 2])
-            out[algo][f"{target:g}"] = {
-                "reward_convergence": k_ret,
-                "deviation_convergence": k_dev,
-                "reward_convergence_transitions": transitions_at(rec, k_ret),
-                "deviation_convergence_transitions": transitions_at(rec, k_dev),
-                "final_deviation_mm": row.mean_abs_dev_mm,
-                "points_in_band": row.points_in_band,
-                "episodes": int(rec.shape[0]),
-                "curve_return": rec[:, 1].tolist(),
-                "curve_deviation_mm": rec[:, 2].tolist(),
-            }
-    return out
+    task = t5_task(target, seed)
+    conf = learner_config(algo, cfg.t5_steps, cfg, single_task=True)
+    run_dir = root / f"t5-{cfg.t5_steps}" / algo / f"H{target:g}" / f"seed{seed}"
+    dm, rec = fit(algo, conf, run_dir, seed, [task], record=True)
+    row = evaluate(dm, [task], zones=cfg.t5_test_zones, seed=seed, adapt_samples=0)[0]
+    k_ret, k_dev = convergence_episode(rec[:, 1]), convergence_episode(rec[:, 2])
+    return {
+        "reward_convergence": k_ret,
+        "deviation_convergence": k_dev,
+        "reward_convergence_transitions": transitions_at(rec, k_ret),
+        "deviation_convergence_transitions": transitions_at(rec, k_dev),
+        "final_deviation_mm": row.mean_abs_dev_mm,
+        "points_in_band": row.points_in_band,
+        "episodes": int(rec.shape[0]),
+        "curve_return": rec[:, 1].tolist(),
+        "curve_deviation_mm": rec[:, 2].tolist(),
+    }
+
+
+def run_table5(cfg: ReportConfig, seed: int, root: Path) -> dict:
+    """One seed of the Table 5 analogue: ``{algo: {target: run_t5_cell(...)}}``."""
+    return {a: {f"{t:g}": run_t5_cell(cfg, a, t, seed, root) for t in cfg.t5_targets} for a in T5_ALGOS}
 
 
 def make_decision_maker(algo: str, cfg: ReportConfig, seed: int, root: Path):
@@ -240,31 +243,63 @@ def make_decision_maker(algo: str, cfg: ReportConfig, seed: int, root: Path):
     return fit(algo, conf, root / f"t7-{cfg.t7_steps}" / algo / f"seed{seed}", seed, training_tasks(seed))[0]
 
 
-def run_table7(cfg: ReportConfig, seed: int, root: Path, algos=T7_ALGOS) -> dict:
-    """One seed of the Table 7 analogue.
+def trained_transitions(dm) -> int | None:
+    """Training transitions a decision maker has seen (our learners and SB3 models count them; None: no training)."""
+    model = getattr(dm, "model", None)
+    n = getattr(dm, "num_timesteps", getattr(model, "num_timesteps", None))
+    return None if n is None else int(n)
+
+
+def budget_of(algo: str, cfg: ReportConfig, dm, train_wall_s: float) -> dict:
+    """The training budget a Table 7 decision maker got, beside its own default budget.
+
+    Returns:
+        ``requested_transitions`` (the report's ``t7_steps``), ``trained_transitions`` (what the
+        learner counted), ``default_transitions`` (its config's default ``total_steps``) and
+        ``train_wall_s`` (training, or loading a finished run [s]); all None for FLC and
+        model-based, which do not train.
+    """
+    conf = learner_config(algo, cfg.t7_steps, cfg)
+    if conf is None:
+        return dict.fromkeys(("requested_transitions", "trained_transitions", "default_transitions", "train_wall_s"))
+    return {
+        "requested_transitions": int(conf.total_steps),
+        "trained_transitions": trained_transitions(dm),
+        "default_transitions": int(type(conf)().total_steps),
+        "train_wall_s": float(train_wall_s),
+    }
+
+
+def run_t7_cell(cfg: ReportConfig, algo: str, seed: int, root: Path) -> dict:
+    """One decision maker and seed of the Table 7 analogue (one job of the report's sweep).
 
     Args:
         cfg: Report settings.
+        algo: Decision maker (``T7_ALGOS``).
         seed: Seed of the task sets' hidden factors, the training and the evaluation.
         root: Folder of the training runs.
-        algos: Decision makers to run.
 
     Returns:
-        ``{algo: {"summary", "tasks", "zones" (raw per zone), "adapt_curve", "train_summary"}}``.
+        ``{"summary", "tasks", "zones" (raw per zone), "adapt_curve", "train_summary", "budget"}``.
     """
     torch.set_num_threads(1)
     tests, trains = test_tasks(seed), training_tasks(seed)[:: cfg.gap_every]
-    out = {}
-    for algo in algos:
-        dm = make_decision_maker(algo, cfg, seed, root)
-        rec = Recorder(dm)
-        rows = evaluate(rec, tests, zones=cfg.zones, seed=seed, adapt_samples=cfg.adapt_samples)
-        res = {"summary": summary(rows), "tasks": [asdict(r) for r in rows], "zones": rec.sink}
-        if algo in GRADIENT_ALGOS:
-            res["adapt_curve"] = [
-                summary(evaluate(dm, tests, cfg.curve_zones, seed + 100, None, cfg.adapt_samples, k))
-                for k in range(cfg.adapt_curve_steps + 1)
-            ]
-        res["train_summary"] = summary(evaluate(dm, trains, cfg.curve_zones, seed + 200, None, cfg.adapt_samples))
-        out[algo] = res
-    return out
+    t0 = time.perf_counter()
+    dm = make_decision_maker(algo, cfg, seed, root)
+    budget = budget_of(algo, cfg, dm, time.perf_counter() - t0)
+    rec = Recorder(dm)
+    rows = evaluate(rec, tests, zones=cfg.zones, seed=seed, adapt_samples=cfg.adapt_samples)
+    res = {"summary": summary(rows), "tasks": [asdict(r) for r in rows], "zones": rec.sink}
+    if algo in GRADIENT_ALGOS:
+        res["adapt_curve"] = [
+            summary(evaluate(dm, tests, cfg.curve_zones, seed + 100, None, cfg.adapt_samples, k))
+            for k in range(cfg.adapt_curve_steps + 1)
+        ]
+    res["train_summary"] = summary(evaluate(dm, trains, cfg.curve_zones, seed + 200, None, cfg.adapt_samples))
+    res["budget"] = budget
+    return res
+
+
+def run_table7(cfg: ReportConfig, seed: int, root: Path, algos=T7_ALGOS) -> dict:
+    """One seed of the Table 7 analogue: ``{algo: run_t7_cell(...)}``."""
+    return {algo: run_t7_cell(cfg, algo, seed, root) for algo in algos}

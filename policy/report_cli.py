@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 import typing
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 
 import torch
-from tqdm.auto import tqdm
 
 from models import args as cli
 from models.errors import ConfigError
@@ -20,40 +18,53 @@ from policy import report
 from policy.checkpoint import code_version
 from policy.fuzzy import rules_text
 from policy.report_compare import default_dm_lines, table5_lines, table7_lines
-from policy.report_write import t5_section, t7_aggregate, t7_section
+from policy.report_jobs import assemble, job_times, report_jobs
+from policy.report_write import budget_section, t5_section, t7_aggregate, t7_section
+from policy.sweep import SweepOptions, add_sweep_arguments, run_sweep, sweep_options
 
 
 def run_report(
-    cfg: report.ReportConfig, out_dir: str | Path, command: str = "", progress: bool = True, runs_dir=None
-) -> Path:
-    """Run (or reuse the checkpoints of) every experiment and write the report.
+    cfg: report.ReportConfig,
+    out_dir: str | Path,
+    command: str = "",
+    progress: bool = True,
+    runs_dir=None,
+    sweep: SweepOptions | None = None,
+) -> Path | None:
+    """Run (or reuse) every job of the comparison, fanned out as ``sweep`` says, and write the report.
+
+    Every job (policy.report_jobs) writes its checkpoint and its ``result.json`` into its run
+    folder; a finished job is never run again, so a report that is stopped, or run in parts
+    (``sweep.max_jobs``), goes on from its finished jobs when called again.
 
     Args:
         cfg: Budgets and sizes.
         out_dir: Folder for ``report.md``, the PNGs and ``results.json``.
         command: The command line that made the report (written into it).
-        progress: Show a progress bar over the seeds.
-        runs_dir: Folder of the training runs (checkpoints, reused when present); ``out_dir/runs`` if None.
+        progress: Show a progress bar over the jobs.
+        runs_dir: Folder of the jobs (checkpoints and results, reused when present); ``out_dir/runs`` if None.
+        sweep: Where the jobs run; a local Ray sized to the machine (or in process) if None.
 
     Returns:
-        The path of ``report.md``.
+        The path of ``report.md``, or None when jobs are left (``sweep.max_jobs``).
     """
     check_config(cfg, "report")
     torch.set_num_threads(1)
     out = prepare_out_dir(out_dir, "report folder")
     runs = prepare_out_dir(runs_dir if runs_dir is not None else out / "runs", "runs folder")
-    reused = runs.is_dir() and any(runs.rglob("run.json"))
     version = code_version()  # of the code this process runs (the tree may change while it runs)
-    t0 = time.perf_counter()
-    t5, t7 = [], []
-    for seed in tqdm(range(cfg.seeds), desc="report seeds", disable=not progress):
-        t5.append(report.run_table5(cfg, seed, runs))
-        t7.append(report.run_table7(cfg, seed, runs))
-    wall = time.perf_counter() - t0
-    data = {"config": asdict(cfg), "command": command, "t5": t5, "t7": t7, "wall_s": wall, "runs_reused": reused}
+    jobs = report_jobs(cfg, runs)
+    done = run_sweep(jobs, runs, sweep, progress=progress, desc="report")
+    if not done.complete:
+        print(f"report: {len(done.records)} of {len(jobs)} jobs finished; the same command runs the rest")
+        return None
+    t5, t7 = assemble(cfg, jobs, done)
+    times = {**job_times(jobs, done), "backend": done.backend, "startup_s": done.startup_s}
+    data = {"config": asdict(cfg), "command": command, "t5": t5, "t7": t7, "wall_s": done.wall_s, "times": times}
+    data["runs_reused"] = bool(done.reused)
     data["code_version"] = version
     atomic_write(out / "results.json", lambda p: p.write_text(json.dumps(data)))
-    return write_markdown(cfg, t5, t7, out, command, wall, reused, version)
+    return write_markdown(cfg, t5, t7, out, command, done.wall_s, bool(done.reused), version, times)
 
 
 def write_markdown(
@@ -65,6 +76,7 @@ def write_markdown(
     wall_s: float,
     reused: bool = False,
     version: dict | None = None,
+    times: dict | None = None,
 ) -> Path:
     """Write ``report.md`` (and the PNGs) from the experiments' results.
 
@@ -77,6 +89,7 @@ def write_markdown(
         wall_s: Wall time of the run [s].
         reused: Whether earlier training runs were reused (then ``wall_s`` excludes their training).
         version: ``code_version()`` of the code that made the results; the current one if None.
+        times: The sweep's job times and backend (``report_jobs.job_times``); None for older results.
 
     Returns:
         The path of ``report.md``.
@@ -90,14 +103,16 @@ def write_markdown(
     lines = [
         "# grindcell: the paper's comparison, reproduced",
         "",
-        f"Made by `{command or 'grindcell report'}` in {wall_s:.0f} s of wall time"
-        f"{' (reusing earlier training runs: their training time is not included)' if reused else ''} ({seeds}"
+        f"Made by `{command or 'grindcell report'}` ({seeds}"
         f"{', QUICK budgets: a smoke test, not a result' if cfg.quick else ''}); code "
         f"{version['package']}, source {version['source_sha256']}.",
+        "",
+        *wall_lines(wall_s, reused, times),
         "",
         "Settings: " + ", ".join(f"{k} = {v}" for k, v in asdict(cfg).items()) + ".",
         "",
         *budget_note(cfg),
+        *budget_section(t7),
         *(line.strip() for line in report.__doc__.strip().splitlines()[1:]),
         "",
         f"## Table 5 analogue: PPO-BE vs PPO vs TRPO, TR-48 ({ci_note})",
@@ -145,9 +160,9 @@ def render(out_dir: str | Path, command: str = "", reused: bool | None = None) -
     data, cfg = read_results(path)
     cmd = command or data.get("command", "")
     reused = data.get("runs_reused", False) if reused is None else reused
-    version = data.get("code_version")
+    version, times = data.get("code_version"), data.get("times")
     try:
-        return write_markdown(cfg, data["t5"], data["t7"], out, cmd, data["wall_s"], reused, version)
+        return write_markdown(cfg, data["t5"], data["t7"], out, cmd, data["wall_s"], reused, version, times)
     except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:  # a results file of another shape
         why = f"{type(exc).__name__} {exc}"
         raise ConfigError(f"results file {str(path)!r} does not hold a report's results: {why}") from None
@@ -186,6 +201,20 @@ def read_results(path: Path) -> tuple[dict, report.ReportConfig]:
     return data, cfg
 
 
+def wall_lines(wall_s: float, reused: bool, times: dict | None) -> list[str]:
+    """The header's wall time: the jobs' summed time over every part, and this run's wall time."""
+    if times is None:  # results of a report made before the sweep
+        note = " (reusing earlier training runs: their training time is not included)" if reused else ""
+        return [f"Wall time: {wall_s:.0f} s{note}."]
+    earlier = times["jobs"] - times["jobs_this_run"]
+    parts = f"; {earlier} of them had finished in earlier runs (parts) of the same command" if earlier else ""
+    startup = f" (Ray started in {times['startup_s']:.0f} s)" if times.get("startup_s") else ""
+    return [
+        f"Wall time: the {times['jobs']} jobs took {times['jobs_wall_s']:.0f} s of job time in all{parts}. "
+        f"This run: {wall_s:.0f} s of wall time for {times['jobs_this_run']} jobs on {times['backend']}{startup}."
+    ]
+
+
 def budget_note(cfg: report.ReportConfig) -> list[str]:
     """A warning line when the training budget is below the learners' defaults."""
     default = report.ReportConfig().t7_steps
@@ -211,7 +240,9 @@ def _report(args: argparse.Namespace) -> int:
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in over.items())
     quick = " --quick" if args.quick else ""
     command = f"grindcell report{quick} {flags} --out {args.out} --runs {args.runs}".replace("  ", " ")
-    path = run_report(cfg, args.out, command, progress=args.progress, runs_dir=args.runs)
+    path = run_report(cfg, args.out, command, progress=args.progress, runs_dir=args.runs, sweep=sweep_options(args))
+    if path is None:
+        return 0
     print(f"report: {path}")
     print(f"plots and results: {path.parent}/*.png, {path.parent / 'results.json'}")
     return 0
@@ -232,8 +263,12 @@ def register(subparsers) -> None:
         p.add_argument(flag, type=cli.arg(hints[name], name), default=None, help=text)
     p.add_argument("--out", type=cli.text, default="reports", help="output folder")
     p.add_argument(
-        "--runs", type=cli.text, default="runs/report", help="folder of the training runs (checkpoints are reused)"
+        "--runs",
+        type=cli.text,
+        default="runs/report",
+        help="folder of the jobs: checkpoints and results, reused (a stopped report resumes from them)",
     )
     p.add_argument("--render-only", action="store_true", help="rewrite report.md from OUT/results.json, no runs")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+    add_sweep_arguments(p)
     p.set_defaults(func=_report)

@@ -163,3 +163,42 @@ def t7_section(agg: dict, out: Path) -> list[str]:
         "",
         *(f"![{LABELS[a]}](deviation_{a}.png)" for a in agg),
     ]
+
+
+def budget_section(t7: list[dict]) -> list[str]:
+    """The training budget each Table 7 decision maker got (from its jobs' ``budget``), as a table.
+
+    Args:
+        t7: Per-seed Table 7 results (``report.run_t7_cell`` per decision maker).
+
+    Returns:
+        Markdown lines; empty for results made before the budget was recorded.
+    """
+    algos = list(t7[0])
+    if not all("budget" in s[a] for s in t7 for a in algos):
+        return []
+    rows = []
+    for a in algos:
+        b = [s[a]["budget"] for s in t7]
+        if b[0]["requested_transitions"] is None:
+            rows.append([LABELS[a], "no training", "-", "-", "-", "-"])
+            continue
+        trained = [x["trained_transitions"] for x in b if x["trained_transitions"] is not None]
+        default = b[0]["default_transitions"]
+        got = f"{np.mean(trained):,.0f}" if trained else "n/a"
+        if trained and min(trained) != max(trained):
+            got += f" ({min(trained):,}-{max(trained):,})"
+        share = f"{100 * np.mean(trained) / default:.1f} %" if trained else "n/a"
+        wall = f"{np.mean([x['train_wall_s'] for x in b]):.0f}"
+        rows.append([LABELS[a], f"{b[0]['requested_transitions']:,}", got, f"{default:,}", share, wall])
+    head = ["decision maker", "budget [transitions]", "trained [transitions]", "its own default", "share of it"]
+    return [
+        "## Training budget per decision maker",
+        "",
+        "Every learner gets the same budget; trained is what the learner counted, mean over the seeds "
+        "(whole rollouts, so it can pass the budget by less than one rollout). Training time is the mean over "
+        "the seeds, as its job measured it (a job that found its finished checkpoint only loaded it).",
+        "",
+        *_table([*head, "training wall [s] per seed"], rows),
+        "",
+    ]

@@ -1,0 +1,98 @@
+"""The report as a sweep: one job per Table 7 decision maker x seed and per Table 5 learner x target x seed.
+
+A job's folder is its training run's folder under the runs folder
+(``t7-<steps>/<algo>/seed<N>``, ``t5-<steps>/<algo>/H<target>/seed<N>``): its checkpoint
+beside its ``result.json``. A job's spec holds only the settings its result depends on
+(``T5_SETTINGS`` or ``T7_SETTINGS``), so a report with more seeds reuses the finished
+seeds' jobs, and a change of, say, the evaluation zones re-runs the Table 7 jobs (their
+training is reused from the checkpoints) but not the Table 5 ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, fields
+from pathlib import Path
+
+from policy import report
+from policy.sweep import Job, SweepResult
+
+T5_SETTINGS = ("t5_steps", "t5_test_zones", "quick")
+"""ReportConfig fields a Table 5 job's result depends on (besides its learner, target and seed)."""
+T7_SETTINGS = ("t7_steps", "zones", "adapt_samples", "adapt_curve_steps", "curve_zones", "gap_every", "quick")
+"""ReportConfig fields a Table 7 job's result depends on (besides its decision maker and seed)."""
+LAYOUT_SETTINGS = ("seeds", "t5_targets")
+"""ReportConfig fields that say which jobs there are, not what one of them gives."""
+
+
+def _config(settings: dict) -> report.ReportConfig:
+    return report.ReportConfig(**settings)
+
+
+def t5_job(folder: Path, settings: dict, algo: str, target: float, seed: int, runs: str) -> dict:
+    """Sweep job: ``report.run_t5_cell`` (the folder is its run folder under ``runs``)."""
+    row = report.run_t5_cell(_config(settings), algo, target, seed, Path(runs))
+    return {**row, "line": f"final abs(d) {1e3 * row['final_deviation_mm']:.1f} um"}
+
+
+def t7_job(folder: Path, settings: dict, algo: str, seed: int, runs: str) -> dict:
+    """Sweep job: ``report.run_t7_cell`` (the folder is its run folder under ``runs``)."""
+    res = report.run_t7_cell(_config(settings), algo, seed, Path(runs))
+    s = res["summary"]
+    line = f"{100 * s['points_in_band']:.1f} % in band, {100 * s['zones_overground']:.2f} % zones over-ground"
+    return {**res, "line": line}
+
+
+def report_jobs(cfg: report.ReportConfig, runs: Path) -> list[Job]:
+    """The report's jobs, Table 7's first (the long training runs), seed by seed."""
+    conf = asdict(cfg)
+    t5 = {k: conf[k] for k in T5_SETTINGS}
+    t7 = {k: conf[k] for k in T7_SETTINGS}
+    runs_text = str(Path(runs).resolve())
+    jobs = []
+    for seed in range(cfg.seeds):
+        for algo in report.T7_ALGOS:
+            key = f"t7-{cfg.t7_steps}/{algo}/seed{seed}"
+            kwargs = {"settings": t7, "algo": algo, "seed": seed, "runs": runs_text}
+            jobs.append(Job(key, t7_job, kwargs, f"Table 7 {report.LABELS[algo]} seed {seed}"))
+    for seed in range(cfg.seeds):
+        for target in cfg.t5_targets:
+            for algo in report.T5_ALGOS:
+                key = f"t5-{cfg.t5_steps}/{algo}/H{target:g}/seed{seed}"
+                kwargs = {"settings": t5, "algo": algo, "target": target, "seed": seed, "runs": runs_text}
+                jobs.append(Job(key, t5_job, kwargs, f"Table 5 {report.LABELS[algo]} H{target:g} seed {seed}"))
+    return jobs
+
+
+def _row(metrics: dict) -> dict:
+    return {k: v for k, v in metrics.items() if k != "line"}
+
+
+def assemble(cfg: report.ReportConfig, jobs: list[Job], done: SweepResult) -> tuple[list[dict], list[dict]]:
+    """Per-seed Table 5 and Table 7 results (``run_table5`` / ``run_table7``'s shapes) from the jobs' results."""
+    t5: list[dict] = [{a: {} for a in report.T5_ALGOS} for _ in range(cfg.seeds)]
+    t7: list[dict] = [{} for _ in range(cfg.seeds)]
+    for job in jobs:
+        kw, row = job.kwargs, _row(done.metrics(job.key))
+        if job.fn is t7_job:
+            t7[kw["seed"]][kw["algo"]] = row
+        else:
+            t5[kw["seed"]][kw["algo"]][f"{kw['target']:g}"] = row
+    t5 = [{a: {f"{t:g}": s[a][f"{t:g}"] for t in cfg.t5_targets} for a in report.T5_ALGOS} for s in t5]
+    t7 = [{a: s[a] for a in report.T7_ALGOS} for s in t7]
+    return t5, t7
+
+
+def job_times(jobs: list[Job], done: SweepResult) -> dict:
+    """Wall time of the finished jobs [s], summed: all of them, and those this call ran."""
+    total = sum(done.records[j.key]["wall_s"] for j in jobs if j.key in done.records)
+    now = sum(done.records[k]["wall_s"] for k in done.ran if k in done.records)
+    return {"jobs_wall_s": total, "jobs_wall_s_this_run": now, "jobs": len(jobs), "jobs_this_run": len(done.ran)}
+
+
+def check_settings_classified() -> list[str]:
+    """ReportConfig fields in none of T5_SETTINGS, T7_SETTINGS and LAYOUT_SETTINGS (must be empty)."""
+    known = set(T5_SETTINGS) | set(T7_SETTINGS) | set(LAYOUT_SETTINGS)
+    return [f.name for f in fields(report.ReportConfig) if f.name not in known]
+
+
+__all__ = ["assemble", "job_times", "report_jobs", "t5_job", "t7_job"]
