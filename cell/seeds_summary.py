@@ -77,10 +77,11 @@ def seeds_table(per_seed: dict[int, dict]) -> dict:
     return out
 
 
-def _show(value: float | None, scale: float, unit: str) -> str:
+def _show(value: float | None, scale: float, unit: str, mean: bool = True) -> str:
+    """A figure in its shown unit: seconds whole, shares and micrometres to 0.1, counts whole (means to 0.01)."""
     if value is None:
         return "n/a"
-    digits = ".0f" if unit == "s" else ".2f" if unit == "" else ".1f"
+    digits = ".0f" if unit == "s" or (unit == "" and not mean) else ".2f" if unit == "" else ".1f"
     return f"{value * scale:{digits}}"
 
 
@@ -97,7 +98,7 @@ def format_seeds(per_seed: dict[int, dict], table: dict) -> str:
     cols = [f"{name} [{unit}]" if unit else name for _, name, unit, _ in FIGURES]
     lines += ["", "| seed | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
     for seed, s in per_seed.items():
-        cells = [_show(s[key], scale, unit) for key, _, unit, scale in FIGURES]
+        cells = [_show(s[key], scale, unit, mean=False) for key, _, unit, scale in FIGURES]
         lines.append(f"| {seed} | " + " | ".join(cells) + " |")
     lines += ["", "Intervals: 95 % percentile bootstrap of the mean over the seeds (10,000 resamples, seed 0)."]
     return "\n".join(lines) + "\n"

@@ -337,6 +337,9 @@ def _check_argument_case(data: st.DataObject, folder) -> None:
     elif ann is not Path:
         assert within_contract(parsed, ann), (argv, parsed)
         expect = int(value) if type(parsed) is int else float(value) if type(parsed) is float else value
+        if type(parsed) is tuple:  # --seeds A-B: every seed from A to B
+            low, _, high = value.partition("-")
+            expect = tuple(range(int(low), int(high or low) + 1))
         assert parsed == expect, (argv, parsed)
 
 
@@ -367,6 +370,11 @@ def test_many_fuzzed_arguments(data, folder):
         ["calibrate", "--line-spacing", "0"],
         ["episode", "--seed", "-1"],
         ["episode", "--view", "--port", "70000"],
+        ["episode", "--seeds", "5-2"],
+        ["episode", "--workers", "0"],
+        ["report", "--address", "head:0"],
+        ["report", "--max-jobs", "0"],
+        ["train", "ppo", "--seeds", "0-99999"],
         ["view", "--port", "70000"],
     ],
     ids=" ".join,
