@@ -25,14 +25,14 @@ SMALL = """
 [episode]
 seed = 0
 cabin_vertices = 5000
-max_passes = 2
+max_passes = 4
 
 [[region]]
 name = "A"
 coating = "TR-52"
 target_mm = 1.2
 grit = 320
-thickness_mm = [1.77, 3.16]
+thickness_mm = [1.30, 1.45]
 axial_mm = [-130.0, -100.0]
 arc_mm = [-110.0, -80.0]
 patches = 1
@@ -79,7 +79,7 @@ def test_a_stopped_episode_sweep_goes_on_from_its_finished_seeds(small, tmp_path
     assert main(argv) == 0
     assert "3 jobs, 2 finished earlier, 1 to run in process" in capsys.readouterr().out
     assert [len(attempts(out / f"seed{s}")) for s in (3, 4, 5)] == [1, 1, 1]
-    small.write_text(SMALL.replace("max_passes = 2", "max_passes = 3"))  # an edited file: every seed again
+    small.write_text(SMALL.replace("max_passes = 4", "max_passes = 5"))  # an edited file: every seed again
     assert main(argv) == 0
     assert [len(attempts(out / f"seed{s}")) for s in (3, 4, 5)] == [2, 2, 2]
 
