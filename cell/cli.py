@@ -25,7 +25,7 @@ MODULE_OF = {
     "report": "policy.report_cli",
     "episode": "cell.episode_cli",
     "view": "cell.viewer_cli",
-    "dry-run": "cell.hardware.cli",
+    "dry-run": "cell.dry_run.cli",
 }
 """Where each subcommand lives, so a command imports only its own module (a fast start, and
 errors in its arguments reported at once); a name not listed here loads every module."""

@@ -78,17 +78,14 @@ def _check_jobs(jobs: Sequence[Job]) -> None:
 
 def _backend(options: SweepOptions, pending: int) -> str:
     """``"ray"`` or ``"process"`` for ``pending`` jobs (SweepError where Ray is asked for but missing)."""
-    asked = options.address is not None or (options.workers or 1) > 1
+    if options.address is None and (options.workers == 1 or pending <= 1):
+        return "process"
     if not ray_available():
-        if asked:
+        if options.address is not None or (options.workers or 1) > 1:
             raise SweepError(
                 "Ray is not installed, so --workers above 1 and --address cannot be used; "
                 'install it with `pip install -e ".[cluster]"` or run with --workers 1'
             )
-        return "process"
-    if options.address is not None:
-        return "ray"
-    if options.workers == 1 or pending <= 1:
         return "process"
     return "ray"
 
