@@ -109,3 +109,13 @@ def test_a_local_ray_with_two_workers_runs_every_job_once_on_both(tmp_path):
     pids = {a["pid"] for i in range(4) for a in attempts(tmp_path / f"seed{i}")}
     assert len(pids) == 2  # both workers took jobs, each job once
     assert all(len(attempts(tmp_path / f"seed{i}")) == 1 for i in range(4))
+
+
+@pytest.mark.skipif(not ray_available(), reason="needs the [cluster] extra (ray)")
+def test_an_address_where_no_ray_head_answers_is_refused_at_once(tmp_path):
+    from sweep_support import free_port
+
+    address = f"127.0.0.1:{free_port()}"
+    with pytest.raises(SweepError, match=rf"^no Ray head answers at --address {address}: Connection refused"):
+        run_sweep(_jobs(2), tmp_path, SweepOptions(address=address), progress=False)
+    assert not list(tmp_path.rglob("attempts.jsonl"))

@@ -19,6 +19,7 @@ import logging
 import os
 import shutil
 import signal
+import socket
 import sys
 import tempfile
 import time
@@ -93,6 +94,19 @@ def _ship_job_modules(ray, jobs: Sequence[Job]) -> None:
         ray.cloudpickle.register_pickle_by_value(module)
 
 
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """SweepError unless something accepts TCP connections at ``address`` (Ray itself would retry for minutes)."""
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise SweepError(
+            f"no Ray head answers at --address {address}: {why}; start one with `ray start --head`"
+        ) from None
+
+
 def connect(address: str | None, workers: int | None) -> tuple[object, bool, str, float]:
     """Start the local Ray, or join the cluster at ``address``.
 
@@ -104,6 +118,8 @@ def connect(address: str | None, workers: int | None) -> tuple[object, bool, str
 
     if ray.is_initialized():
         return ray, False, "the Ray this process has joined", 0.0
+    if address is not None:
+        check_reachable(address)
     old_term = signal.getsignal(signal.SIGTERM)  # ray.init installs its own SIGTERM handler
     t0 = time.perf_counter()
     common = {"runtime_env": _runtime_env(), "log_to_driver": False, "logging_level": logging.WARNING}
