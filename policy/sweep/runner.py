@@ -160,7 +160,7 @@ def run_sweep(
             for job in todo:
                 done(job, _in_process(job, root))
     except (KeyboardInterrupt, Interrupted) as exc:
-        why = exc.args[0] if isinstance(exc, KeyboardInterrupt) and exc.args else "Ctrl-C"
+        why = exc.args[0] if isinstance(exc, KeyboardInterrupt) and exc.args else "Ctrl-C or SIGTERM"
         kept = [root / k / RESULT_NAME for k in (*result.reused, *result.ran)]
         n = len(kept)
         raise Interrupted(
