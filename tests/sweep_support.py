@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -65,19 +66,21 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def ray_env(label: str) -> dict:
-    """Environment of a node or driver: token authentication, this tree on the path, the node's label."""
-    path = os.pathsep.join([str(ROOT), str(ROOT / "tests")])
-    return {**os.environ, "RAY_AUTH_MODE": "token", "PYTHONPATH": path, NODE_ENV: label, "RAY_USAGE_STATS_ENABLED": "0"}
-
-
 class Cluster:
-    """A head and further nodes of a real Ray cluster on this machine, one CPU each."""
+    """A head and further nodes of a real Ray cluster on this machine, one CPU each, with a token of its own."""
 
     def __init__(self) -> None:
         self.port = free_port()
         self.temp = tempfile.mkdtemp(prefix="gcray", dir="/tmp")  # short: Ray's socket paths must fit 107 chars
+        self.token = Path(self.temp) / "auth_token"
+        self.token.write_text(secrets.token_hex(32))  # as Ray makes one; never the user's ~/.ray/auth_token
         self.nodes: dict[str, subprocess.Popen] = {}
+
+    def env(self, label: str) -> dict:
+        """Environment of a node or driver: the cluster's token, this tree on the path, the node's label."""
+        path = os.pathsep.join([str(ROOT), str(ROOT / "tests")])
+        auth = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(self.token)}
+        return {**os.environ, **auth, "PYTHONPATH": path, NODE_ENV: label, "RAY_USAGE_STATS_ENABLED": "0"}
 
     @property
     def address(self) -> str:
@@ -88,7 +91,7 @@ class Cluster:
         cmd = [sys.executable, "-m", "ray.scripts.scripts", "start", *args, "--node-ip-address=127.0.0.1", *common]
         with open(Path(self.temp) / f"{label}.log", "w") as log:  # the node keeps its own copy of the descriptor
             self.nodes[label] = subprocess.Popen(
-                cmd, env=ray_env(label), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+                cmd, env=self.env(label), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
             )
 
     def start_head(self) -> None:
@@ -110,7 +113,7 @@ class Cluster:
                     raise RuntimeError(f"ray node {label} exited: {self.log(label)[-2000:]}")
             r = subprocess.run(
                 [sys.executable, "-c", probe, self.address],
-                env=ray_env("probe"),
+                env=self.env("probe"),
                 capture_output=True,
                 text=True,
                 timeout=60,

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from sweep_support import ROOT, Cluster, ray_env
+from sweep_support import ROOT, Cluster
 
 from policy.sweep import attempts
 from policy.sweep.ray_backend import ray_available
@@ -30,6 +30,7 @@ def cluster():
     c = Cluster()
     try:
         c.start_head()
+        c.wait_nodes(1)  # the head is up before a node joins it
         c.start_node("n2")
         c.wait_nodes(2)
         yield c
@@ -37,9 +38,10 @@ def cluster():
         c.stop()
 
 
-def _driver(root: Path, address: str) -> subprocess.Popen:
-    cmd = [sys.executable, str(ROOT / "tests" / "sweep_support.py"), str(root), address, str(JOBS), str(SECONDS)]
-    return subprocess.Popen(cmd, env=ray_env("driver"), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+def _driver(root: Path, cluster: Cluster) -> subprocess.Popen:
+    script = str(ROOT / "tests" / "sweep_support.py")
+    cmd = [sys.executable, script, str(root), cluster.address, str(JOBS), str(SECONDS)]
+    return subprocess.Popen(cmd, env=cluster.env("driver"), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 def _result(proc: subprocess.Popen, timeout_s: float = 240.0) -> dict:
@@ -62,14 +64,14 @@ def _wait_for(predicate, proc: subprocess.Popen, timeout_s: float = 120.0) -> No
 
 
 def test_a_sweep_stopped_and_restarted_does_not_redo_finished_jobs(cluster, tmp_path):
-    proc = _driver(tmp_path, cluster.address)
+    proc = _driver(tmp_path, cluster)
     _wait_for(lambda: len(_finished(tmp_path)) >= 2, proc)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=120)
     assert proc.returncode != 0 and "test sweep stopped by" in out and "the same command resumes" in out, out[-3000:]
     before = _finished(tmp_path)
     assert 2 <= len(before) < JOBS
-    again = _result(_driver(tmp_path, cluster.address))
+    again = _result(_driver(tmp_path, cluster))
     assert set(again["reused"]) == before and not set(again["ran"]) & before
     assert sorted(again["ran"]) == sorted(set(again["ran"])) and len(again["records"]) == JOBS
     for key in before:  # a finished job was never started again
@@ -78,7 +80,7 @@ def test_a_sweep_stopped_and_restarted_does_not_redo_finished_jobs(cluster, tmp_
 
 
 def test_a_sweep_whose_worker_node_is_killed_finishes_every_job_exactly_once(cluster, tmp_path):
-    proc = _driver(tmp_path, cluster.address)
+    proc = _driver(tmp_path, cluster)
 
     def running_on_n2() -> list[str]:
         return [p.parent.name for p in tmp_path.glob("*/started-n2") if not (p.parent / "result.json").exists()]
