@@ -17,7 +17,7 @@ from models.errors import ConfigError
 from models.gauge import GAUGE_GRID_MM
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
 from models.schema import Count, Flag, Invalid, Name, Range, Real, Vector, check_tables, read_toml, schema, validate
-from models.spray import SprayModel
+from models.spray import PATCH_BLEND_MM, SprayModel
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 DEFAULT_EPISODE = ASSETS / "episodes" / "default.toml"
@@ -54,8 +54,9 @@ class RegionSpec:
     (patches of different build; models.spray.patch_field)."""
     patches: Count[1, 20] = 3
     """Number of patches of different build (``coat = "patches"``)."""
-    patch_blend_mm: Real[0.0, 500.0] = 30.0
-    """10-90 % width of the transitions between patches [mm]; 0 gives hard steps."""
+    patch_blend_mm: Real[0.0, 500.0] = PATCH_BLEND_MM
+    """10-90 % width of the transitions between patches [mm] (models.spray.PATCH_BLEND_MM);
+    0 gives hard steps."""
     build_length_mm: Real[5.0, 5000.0] = _SPRAY.build_length_mm
     """Correlation length of the build differences (``coat = "spray"``) [mm]."""
     spray_pitch_mm: Real[2.0, 500.0] = _SPRAY.pitch_mm

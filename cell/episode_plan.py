@@ -170,7 +170,7 @@ class _Draft:
     gauge: np.ndarray
     k_factor: float
     line_origin_mm: float
-    strips: tuple[np.ndarray, ...]
+    strips: tuple[tuple[np.ndarray, float, float], ...]
 
 
 def _draft_region(r: RegionSpec, index: int, rv, uv, thickness, cfg, model, spacing, rng) -> _Draft:
@@ -188,7 +188,8 @@ def _draft_region(r: RegionSpec, index: int, rv, uv, thickness, cfg, model, spac
     gauge_mask[local] = True
     for t in tiles:
         check_zone(r, t, uv, gauge_mask)
-    return _Draft(r, index, rv, uv, rv[local], k_factor, origin, tuple(t.members for t in tiles))
+    strips = tuple((t.members, t.lo_mm[0], t.hi_mm[0]) for t in tiles)
+    return _Draft(r, index, rv, uv, rv[local], k_factor, origin, strips)
 
 
 def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> EpisodePlan:
@@ -227,15 +228,15 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
     zones, regions, q = [], [], Q_GUESS
     for d in drafts:
         first = len(zones)
-        for si, members in enumerate(d.strips):
+        for si, (members, u_lo, u_hi) in enumerate(d.strips):
             label = len(zones)
             zv = d.vertices[members]
             field.zone[zv] = label
-            edge = (si == 0, si == len(d.strips) - 1)
-            raster_v = _raster_vertices(uv_all, owner, d.spec, zv, *edge, cfg.raster_margin_mm)
+            lines, sliced = _strip_raster(uv_all, owner, d, u_lo, u_hi, si, cfg.raster_margin_mm, spacing)
             variants = []
             for phase in raster_phases(cfg.raster_phases):
-                path = plan_zone(mesh, label, raster_v, RasterConfig(phase=phase, grid_origin_mm=d.line_origin_mm))
+                rc = RasterConfig(phase=phase, grid_origin_mm=d.line_origin_mm, line_range_mm=lines)
+                path = plan_zone(mesh, label, sliced, rc)
                 variants.append((phase, path, ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)))
             q = variants[0][2][-1]
             gauge = np.intersect1d(d.gauge, zv)
@@ -245,19 +246,21 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
     return EpisodePlan(field, zones, regions, target, uv_all, zones[0].q[0], model)
 
 
-def _raster_vertices(uv_all, owner, r: RegionSpec, zone_v, first: bool, last: bool, margin_mm: float):
-    """Vertices a zone's raster is sliced over: the zone, and beyond the region's u-edges for the
-    first and last strips the masked surround within ``margin_mm`` (never another region)."""
-    if margin_mm <= 0 or not (first or last):
-        return zone_v
-    u, vv = uv_all[:, 0], uv_all[:, 1]
-    free = (owner < 0) & (vv >= r.arc_mm[0]) & (vv <= r.arc_mm[1])
-    extra = np.zeros(len(u), bool)
-    if first:
-        extra |= free & (u < r.axial_mm[0]) & (u >= r.axial_mm[0] - margin_mm)
-    if last:
-        extra |= free & (u > r.axial_mm[1]) & (u <= r.axial_mm[1] + margin_mm)
-    return np.union1d(zone_v, np.flatnonzero(extra))
+def _strip_raster(uv_all, owner, d: _Draft, u_lo: float, u_hi: float, si: int, margin_mm: float, spacing: float):
+    """The range of line offsets a zone strip owns, and the vertices its raster is sliced over.
+
+    A strip owns the lines of the region's grid between its borders; the first and last strips
+    also the lines up to ``margin_mm`` beyond the region's edges, onto the masked surround (never
+    another region). The faces sliced reach a line spacing beyond the owned range, so that a line
+    next to a border still cuts faces on both of its sides.
+    """
+    r, first, last = d.spec, si == 0, si == len(d.strips) - 1
+    lines = (u_lo - margin_mm if first else u_lo, u_hi + margin_mm if last else u_hi)
+    u, v = uv_all[:, 0], uv_all[:, 1]
+    surround = (owner < 0) & (v >= r.arc_mm[0]) & (v <= r.arc_mm[1])
+    surround &= (u >= r.axial_mm[0] - margin_mm) & (u <= r.axial_mm[1] + margin_mm)
+    near = (u >= lines[0] - spacing) & (u <= lines[1] + spacing)
+    return lines, np.flatnonzero(near & ((owner == d.index) | surround))
 
 
 __all__ = [

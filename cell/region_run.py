@@ -2,16 +2,18 @@
 
 Every zone not yet finished gets one pass per round. One decision maker acts for all of the
 region's zones at once (env i is zone i), from what the gauge read and the removal rate Ma the
-cell has observed. The round's position-resolved schedule is solved for all active zones
-together (cell.dwell_round). Rounds alternate the pass direction. The 20 mm gauge grid cannot see
-the ripple the raster lines leave (one and two line spacings), so the plan keeps account of it:
-what each round's planned removal leaves on that scale beside its aim is accumulated, every
-round takes the raster phase whose lines best cancel it, and the round's map asks for it back
-where the line-by-line dwell can. After the round every active zone is gauged, its points'
-thickness filtered over the passes (models.gauge_filter), its Ma updated from the measured
-removal, and the stop rule applied.
+cell has observed, pooled over the region's zones (they share the coat, the paper and its
+hidden factor, so one rate scales every zone's pass in the schedule alike). The round's
+position-resolved schedule is solved for all active zones together (cell.dwell_round) on the
+region's map (models.region_map: predicted from every pass's planned removal, corrected by the
+filtered gauge readings), which also keeps the line ripple the 20 mm gauge grid cannot see:
+every round takes the raster phase whose lines best take it off, and the schedule takes back
+what the line-by-line dwell can. Rounds alternate the pass direction. After the round every
+active zone is gauged, the map updated, Ma updated from the measured removal, and the stop
+rule applied.
 
-Sandpaper. The paper is changed before a pass once its usage exceeds the limit. Every pass of a
+Sandpaper. The paper is changed before a pass once its usage exceeds the limit, but not while a
+region is finishing (every zone's excess within FINISH_EXCESS_MM). Every pass of a
 round is held, by the spindle trim along it (cell.wear_trim), at the paper capability the round
 started with, so a pass later in the round, or one on a paper changed within the round, removes
 what the round was planned for. Between rounds the capability the next round starts with is
@@ -35,11 +37,15 @@ from cell.dwell_round import (
 )
 from cell.episode_plan import AIM_MM, RegionPlan
 from controllers.raster import reversed_path
-from models.gauge_filter import PointFilter
-from models.gauge_map import interpolate, smoothing_operator
+from models.gauge_map import smoothing_operator
 from models.process import FEED_RANGE_MM_S, SPINDLE_RANGE_RPM
+from models.region_map import RegionMap
 from policy.zone_dynamics import action_to_process, process_to_action
 
+FINISH_EXCESS_MM = 0.15
+"""Largest zone excess at which a region counts as finishing: its paper is then not changed
+(over its usage limit if need be), so the last passes run on a paper whose rate the rounds
+before have measured instead of a fresh one's first guess [mm]."""
 OVER_WEIGHT = 9.0
 """Extra weight of over-removed points in the round's fit at the share 1 (the last pass) [-]."""
 RIPPLE_SIGMA = 0.6
@@ -50,7 +56,8 @@ def best_phase(fine: np.ndarray, uniform: list[np.ndarray], smooth, on: np.ndarr
     """Index of the raster phase whose line ripple best cancels the fine-scale residual so far.
 
     Args:
-        fine: Fine-scale residual the earlier rounds were planned to leave [mm], (N,).
+        fine: Fine-scale removal the earlier passes left in excess [mm], (N,) (where the part is
+            lower than its smooth trend, positive).
         uniform: Each phase's uniform removal map over the region [mm], (N,) each.
         smooth: Smoothing operator whose residual ``f - S f`` is the fine scale (models.gauge_map).
         on: Points that count (the active zones'), (N,).
@@ -107,13 +114,19 @@ class RegionRun:
         self.rows[rp.vertices] = np.arange(len(rp.vertices))
         self.zone_of = np.searchsorted(np.array([z.label for z in self.zones]), field.zone[rp.vertices])
         self.gauge_rows = [self.rows[z.gauge] for z in self.zones]
-        self.gauge_uv = episode.plan.uv_mm[np.concatenate([z.gauge for z in self.zones])]
         self.readings = [episode.read_gauge(z) for z in self.zones]
         self.meas = np.array([r.mean() for r in self.readings])
-        self.filters = [PointFilter(r, episode.cfg.gauge_sigma_mm) for r in self.readings]
+        groups = np.concatenate([np.full(len(z.gauge), i) for i, z in enumerate(self.zones)])
+        cfg = episode.cfg
+        self.map = RegionMap(
+            rp.uv_mm,
+            np.concatenate(self.gauge_rows),
+            np.concatenate(self.readings),
+            groups,
+            cfg.gauge_sigma_mm,
+            cfg.gauge_interpolation,
+        )
         self.smooth = smoothing_operator(rp.uv_mm, RIPPLE_SIGMA * self.zones[0].path.spacing_mm)
-        self.fine = np.zeros(len(rp.vertices))  # planned fine-scale residual the gauge cannot see [mm]
-        self.estimate = [r.copy() for r in self.readings]
         self.ma = np.full(n, episode.bridge.nominal_rate(self.region, episode.paper))
         self.capability = episode.capability(self.region)
         self.done = np.zeros(n, bool)
@@ -131,7 +144,8 @@ class RegionRun:
     def round(self, k: int) -> int:
         """One round: every active zone's pass, then the gauge; returns the passes made."""
         ep, cfg, region, n = self.ep, self.ep.cfg, self.region, len(self.zones)
-        changed = ep.change_paper_if_worn(self.zones[int(np.argmin(self.done))])
+        finishing = float(self._zone_excess()[~self.done].max()) <= FINISH_EXCESS_MM
+        changed = not finishing and ep.change_paper_if_worn(self.zones[int(np.argmin(self.done))])
         capability = ep.capability(region)
         self.ma *= capability / self.capability
         self.capability = capability
@@ -140,34 +154,39 @@ class RegionRun:
         active = np.flatnonzero(~self.done)
         depth = np.array([ep.bridge.predicted_depth(region, self.ma[i], process[i]) for i in range(n)])
         passes = self._phase_and_schedule(active, process, depth, k % 2 == 1)
-        dwell, target = self._schedule(passes, active, process, depth)
+        dwell = self._schedule(passes, active, process, depth)
         resolved = cfg.feed_mode == "resolved"
-        share, buffered = np.ones(n), []  # realised intensity relative to the uniform pass, per zone
-        planned = np.zeros(len(self.rp.vertices))  # the round's planned removal over the region
+        uniform, buffered, removals = np.ones(n), [], []  # each zone's uniform pass at its points [mm]
         for j in range(len(passes)) if k % 2 == 0 else range(len(passes) - 1, -1, -1):
             i, path, q, chords = passes[j]
-            changed |= ep.change_paper_if_worn(self.zones[i])
+            changed |= not finishing and ep.change_paper_if_worn(self.zones[i])
             shape = chord_commands(path, chords, dwell[j], process[i]) if resolved else None
             tp, log = ep.run_pass(self.zones[i], process[i], path, q, self.ma[i], chords, shape, self.capability)
             got = realised_dwell(chords, ep.on_chord, tp, process[i], shape[1], path) if resolved else dwell[j]
-            rows, removal = self.gauge_rows[i], chords.columns @ got
-            planned += removal
-            share[i] = float(removal[rows].mean()) / max(float(chords.columns[rows].sum(axis=1).mean()), 1e-12)
+            removals.append((i, chords.columns @ got))
+            uniform[i] = max(float(chords.columns[self.gauge_rows[i]].sum(axis=1).mean()), 1e-12)
             buffered.append(ep.pass_record(self.zones[i], k, process[i], tp, log))
             ep.pending = (buffered, self.meas.copy(), self.zones)
-        residual = planned - target
-        self.fine += residual - self.smooth @ residual
+        # what each zone's points were planned to lose (its own pass and its neighbours'), relative to
+        # its own pass at the uniform feed: the intensity the zone effectively got
+        planned = sum((r for _, r in removals), np.zeros(len(self.rp.vertices)))
+        share = np.array([planned[rows].mean() for rows in self.gauge_rows]) / uniform
         before = self.meas.copy()
         for i in active:
             self.readings[i] = ep.read_gauge(self.zones[i])
             self.meas[i] = self.readings[i].mean()
-            self.estimate[i] = self.filters[i].step(self.readings[i], planned[self.gauge_rows[i]])
+        self.map.step(removals, {i: self.readings[i] for i in active})
         ep.flush(buffered, before, self.meas, self.zones)
         removed = before - self.meas
+        # one removal rate for the region (one coat, one paper, one hidden factor): the zones'
+        # measured removals, each as if its pass had run at the uniform feed, pooled by gauge points
+        points = np.array([len(self.readings[i]) for i in active], dtype=float)
+        rates = [
+            ep.bridge.updated_rate(region, self.ma[i], removed[i] / max(share[i], 1e-6), process[i]) for i in active
+        ]
+        self.ma[:] = float(np.dot(points, rates) / points.sum())
         ended = np.zeros(n, bool)
         for i in active:
-            # the removal as if the pass had run at the uniform feed, which Ma is defined for
-            self.ma[i] = ep.bridge.updated_rate(region, self.ma[i], removed[i] / max(share[i], 1e-6), process[i])
             in_band, over = ep.finished(region, self.readings[i])
             ended[i] = in_band or over
             if over:
@@ -181,18 +200,31 @@ class RegionRun:
         return len(active)
 
     def _phase_and_schedule(self, active, process, depth, backwards: bool) -> list:
-        """The round's passes at the raster phase whose line ripple best cancels what is left.
+        """The round's passes at the raster phase whose line ripple best takes off the map's ridges.
 
-        For every planned phase, the uniform passes' fine-scale part (what differs from their own
-        smoothed map: the ripple of one and two line spacings), scaled to the round's depth, is
-        added to the fine-scale residual the earlier rounds were planned to leave; the phase with
-        the smallest sum over the active zones wins. With the feed uniform this also works, since
-        it only moves the lines.
+        The map keeps each earlier pass's planned line ripple (models.region_map), which the
+        gauge grid cannot see. For every planned phase the uniform passes' fine-scale part (what
+        differs from their own smoothed map: ripple of one and two line spacings), scaled to the
+        share of the excess the round is expected to remove, is set against the map's fine-scale
+        part; the phase that leaves the least over the active zones wins. With the feed uniform
+        this also works, since it only moves the lines.
         """
         on = np.isin(self.zone_of, active)
+        e_zone = self._zone_excess()
+        asked = np.array([depth[i] / e_zone[i] if e_zone[i] > 1e-9 else 1.0 for i in active])
+        share = min(1.0, float(asked.min()))
         options = [self._passes(active, process, depth, backwards, p) for p in range(len(self.phases))]
-        uniform = [sum(p[3].columns @ np.ones(p[3].columns.shape[1]) for p in passes) for passes in options]
-        return options[best_phase(self.fine, uniform, self.smooth, on)]
+        uniform = [
+            sum((share / f) * (p[3].columns @ np.ones(p[3].columns.shape[1])) for p, f in zip(passes, asked))
+            for passes in options
+        ]
+        ridges = self.smooth @ self.map.values - self.map.values  # where the map lies below its trend
+        return options[best_phase(ridges, uniform, self.smooth, on)]
+
+    def _zone_excess(self) -> np.ndarray:
+        """Each zone's mean excess over the band's middle at its gauge points, from the map [mm]."""
+        level = self.region.target_mm + AIM_MM
+        return np.array([self.map.at_gauge(i).mean() - level for i in range(len(self.zones))])
 
     def _passes(self, active, process, depth, backwards: bool, phase: int) -> list:
         """Each active zone's pass of the round: (zone position, path, q, chords with their columns)."""
@@ -208,28 +240,21 @@ class RegionRun:
             out.append((i, path, q, chords))
         return out
 
-    def _schedule(self, passes, active, process, depth) -> tuple[list[np.ndarray], np.ndarray]:
-        """The round's relative intensity per chord of every active zone, and its wanted removal map.
+    def _schedule(self, passes, active, process, depth) -> list[np.ndarray]:
+        """The round's relative intensity per chord of every active zone (cell.dwell_round).
 
-        The map is the round's share of the excess (cell.dwell_round.round_map), less what the
-        earlier rounds' schedules were planned to leave on the scale of the raster lines (the
-        part of their planned removal that differs from their aim by ripple of one and two line
-        spacings): the gauge grid cannot see it, so the plan keeps account of it and takes it
-        back where the line-by-line dwell can. The map returned is the share of the excess alone,
-        against which the round's planned removal is accounted.
+        The wanted map is the round's share of the excess in the region's map, whose fine scale
+        holds the ridges the earlier passes were planned to leave: the fit takes them back where
+        the line-by-line dwell can.
         """
         cfg, region = self.ep.cfg, self.region
-        excess = interpolate(self.gauge_uv, np.concatenate(self.estimate), self.rp.uv_mm, cfg.gauge_interpolation)
-        excess -= region.target_mm + AIM_MM
-        e_zone = np.array([r.mean() - region.target_mm - AIM_MM for r in self.estimate])
+        excess = self.map.values - (region.target_mm + AIM_MM)
         chords = [p[3] for p in passes]
-        target, wclass, share = round_map(chords, process[active], excess, self.zone_of, active, depth, e_zone)
-        aim = target
-        if cfg.feed_mode == "resolved":  # take back the fine-scale ridges earlier rounds were planned to leave
-            aim = np.where(wclass == 1.0, np.maximum(target - self.fine, 0.0), target)
+        zone_excess = self._zone_excess()
+        target, wclass, share = round_map(chords, process[active], excess, self.zone_of, active, depth, zone_excess)
         weights = self.ep.field.areas_mm2[self.rp.vertices] * wclass
         over = 1.0 + OVER_WEIGHT * share**2  # the nearer the band, the less a point may lose too much
-        return schedule(chords, process[active], aim, weights, cfg.feed_mode == "resolved", over), target
+        return schedule(chords, process[active], target, weights, cfg.feed_mode == "resolved", over)
 
 
 __all__ = ["RegionRun", "best_phase", "equivalent_process"]

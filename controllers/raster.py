@@ -55,6 +55,10 @@ class RasterConfig:
             common line grid [mm]: the planes then lie at ``origin + (k + 1/2 + phase) s`` for
             every k whose plane cuts the zone, so that zones cut from one region continue each
             other's spacing across their borders. None centres the lines on the zone.
+        line_range_mm: With a grid origin, only the planes at offsets in [low, high) along the
+            cross direction [mm]: the zone's own lines, whatever the faces given to slice
+            (these may reach beyond the zone, so that a line next to its border still cuts
+            faces). None keeps every plane that cuts the faces.
     """
 
     overlap: float = 0.58
@@ -66,6 +70,7 @@ class RasterConfig:
     margin_mm: float = 0.0
     phase: float = 0.0
     grid_origin_mm: float | None = None
+    line_range_mm: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         check_range("raster.overlap", self.overlap, 0.0, 0.9)
@@ -181,6 +186,8 @@ def raster_lines(mesh: trimesh.Trimesh, zone_vertices: np.ndarray, spacing_mm: f
         k = np.arange(np.ceil((lo - first) / spacing_mm), np.floor((hi - first) / spacing_mm) + 1)
         offsets = first + spacing_mm * k
         offsets = offsets[(offsets > lo + 1e-6) & (offsets < hi - 1e-6)]
+        if cfg.line_range_mm is not None:
+            offsets = offsets[(offsets >= cfg.line_range_mm[0]) & (offsets < cfg.line_range_mm[1])]
     lines, ref = [], None
     for off in offsets:
         seg, faces = trimesh.intersections.mesh_plane(sub, cross, cross * off, return_faces=True)

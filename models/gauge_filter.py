@@ -3,12 +3,11 @@
 The cell reads every gauge point after every pass, with noise (5 um). A point's deviation from
 its zone's mean is mostly the coat's unevenness, which persists from pass to pass, so the
 readings of all passes hold it, not only the last. Each point gets a scalar Kalman filter:
-  * predict: the pass removed the planned removal p_i at the point (the schedule's own map),
-    times the pass's common factor c (measured removal over planned, from the zone means,
-    which average the noise of all its points away): x_i -= c p_i, and the variance grows by
-    (rel p_i)^2 for what varies from point to point within a pass;
+  * predict: the pass removed what was planned at the point, scaled by what was measured on its
+    zone as a whole (the zone mean averages the noise of all its points away): x_i -= r_i, and
+    the variance grows by (point_cv r_i)^2 for what varies from point to point within a pass;
   * update: the new reading y_i with the gauge variance sigma^2.
-With a uniform pass (p_i equal) this reduces to tracking each point's offset from the mean.
+models.region_map uses it for the points of a region's map.
 """
 
 from __future__ import annotations
@@ -34,33 +33,20 @@ class PointFilter:
         self.x = np.array(readings_mm, dtype=float)
         self.p = np.full(self.x.shape, max(self.sigma, 1e-6) ** 2)
 
-    def step(self, readings_mm, planned_mm, groups=None) -> np.ndarray:
-        """Fold in a pass: predict with the planned removal, update with the new readings.
+    def predict(self, removal_mm) -> None:
+        """Carry the estimates over a pass that removed ``removal_mm`` at each point [mm], (G,)."""
+        r = np.maximum(np.asarray(removal_mm, dtype=float), 0.0)
+        self.x = self.x - r
+        self.p = self.p + (self.point_cv * r) ** 2
 
-        Args:
-            readings_mm: The readings after the pass [mm], (G,).
-            planned_mm: Removal the pass was planned to leave at each point [mm], (G,) (its
-                absolute scale does not matter: the measured removal sets it per group).
-            groups: Group (zone) of each point, (G,): one common factor per group; None for one.
-
-        Returns:
-            The filtered thickness per point [mm], (G,).
-        """
+    def update(self, readings_mm, points=None) -> None:
+        """Fold new readings into the estimates of ``points`` (a mask or indices; all if None)."""
+        sel = np.arange(len(self.x)) if points is None else points
         y = np.asarray(readings_mm, dtype=float)
-        p_plan = np.maximum(np.asarray(planned_mm, dtype=float), 0.0)
-        g = np.zeros(len(y), dtype=int) if groups is None else np.asarray(groups)
-        removal = np.zeros_like(self.x)
-        for k in np.unique(g):
-            m = g == k
-            plan = float(p_plan[m].mean())
-            measured = float(self.x[m].mean() - y[m].mean())
-            removal[m] = p_plan[m] * (measured / plan) if plan > 1e-12 else measured
-        self.x = self.x - removal
-        self.p = self.p + (self.point_cv * removal) ** 2
-        gain = self.p / (self.p + self.sigma**2) if self.sigma > 0 else np.ones_like(self.p)
-        self.x = self.x + gain * (y - self.x)
-        self.p = (1.0 - gain) * self.p
-        return self.x.copy()
+        p = self.p[sel]
+        gain = p / (p + self.sigma**2) if self.sigma > 0 else np.ones_like(p)
+        self.x[sel] = self.x[sel] + gain * (y - self.x[sel])
+        self.p[sel] = (1.0 - gain) * p
 
 
 __all__ = ["PointFilter"]

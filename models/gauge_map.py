@@ -86,27 +86,42 @@ def interpolate(uv_points: np.ndarray, values: np.ndarray, uv_query: np.ndarray,
 
 
 def smoothing_operator(uv_mm: np.ndarray, sigma_mm: float) -> sparse.csr_matrix:
-    """Gaussian smoothing over scattered surface points, as a row-normalised sparse matrix.
+    """Gaussian local-linear smoothing over scattered surface points, as a sparse matrix.
 
-    ``S @ f`` is f averaged with weights exp(-d^2 / 2 sigma^2) over the points within 3 sigma.
-    ``f - S @ f`` keeps what varies on scales of the order of sigma and below: with sigma a
-    little over half a raster line spacing, the ripple the lines leave (period one and two
-    spacings), which a 20 mm gauge grid cannot see.
+    ``(S f)_i`` is the value at point i of the plane fitted to f by weighted least squares with
+    weights exp(-d^2 / 2 sigma^2) over the points within 3 sigma (local-linear regression: unlike
+    a plain weighted mean it has no bias at a region's edges and corners, where the
+    neighbourhood is one-sided, for fields that vary linearly). ``f - S f`` keeps what varies on
+    scales of the order of sigma and below: with sigma a little over half a raster line
+    spacing, the ripple the lines leave (period one and two spacings), which a 20 mm gauge grid
+    cannot see.
 
     Args:
         uv_mm: Points [mm], (M, 2).
         sigma_mm: Kernel width [mm].
 
     Returns:
-        (M, M) sparse matrix whose rows sum to 1.
+        (M, M) sparse matrix; S reproduces constant and linear fields exactly.
     """
     check_range("smoothing sigma_mm", sigma_mm, 1e-3, 1e3, "mm")
     uv = np.asarray(uv_mm, dtype=float)
     tree = cKDTree(uv)
-    pairs = tree.sparse_distance_matrix(tree, 3.0 * sigma_mm, output_type="coo_matrix")
-    w = np.exp(-0.5 * (pairs.data / sigma_mm) ** 2)
-    m = sparse.csr_matrix((w, (pairs.row, pairs.col)), shape=(len(uv), len(uv))) + sparse.identity(len(uv))
-    return sparse.diags(1.0 / np.asarray(m.sum(axis=1)).ravel()) @ m
+    neighbours = tree.query_ball_point(uv, 3.0 * sigma_mm)
+    rows, cols, vals = [], [], []
+    for i, nb in enumerate(neighbours):
+        nb = np.asarray(nb, dtype=np.intp)
+        d = uv[nb] - uv[i]
+        w = np.exp(-0.5 * (d**2).sum(axis=1) / sigma_mm**2)
+        x = np.column_stack([np.ones(len(nb)), d])
+        xtw = x.T * w
+        try:
+            coef = np.linalg.solve(xtw @ x, xtw)[0]  # row of the intercept: the fitted value at point i
+        except np.linalg.LinAlgError:
+            coef = w / w.sum()
+        rows.append(np.full(len(nb), i))
+        cols.append(nb)
+        vals.append(coef)
+    return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), (len(uv), len(uv)))
 
 
 __all__ = ["INTERPOLATIONS", "grid_points", "interpolate", "smoothing_operator"]

@@ -29,6 +29,11 @@ from models.errors import ConfigError, check_range
 
 _FEATURES = 256
 """Random Fourier features per Gaussian random field [-]."""
+PATCH_BLEND_MM = 60.0
+"""10-90 % width of the transition between two patches of different build [mm]: the edge of a
+spray pass's deposit, about 2.5 sigma of a fan of 25 mm sigma. Steeper steps need a gauge grid
+finer than 20 mm to be seen (episode.gauge_grid_mm) and a footprint narrower than 30 mm to be
+followed."""
 
 
 @dataclass(frozen=True)
@@ -135,7 +140,7 @@ def patch_field(
     thickness_mm: tuple[float, float],
     rng: np.random.Generator,
     patches: int = 3,
-    blend_mm: float = 30.0,
+    blend_mm: float = PATCH_BLEND_MM,
     ripple_mm: float = 0.006,
     ripple_length_mm: float = 60.0,
 ) -> np.ndarray:
@@ -177,4 +182,4 @@ def patch_field(
     return level + ripple
 
 
-__all__ = ["SprayModel", "gaussian_field", "patch_field", "spray_field"]
+__all__ = ["PATCH_BLEND_MM", "SprayModel", "gaussian_field", "patch_field", "spray_field"]

@@ -39,13 +39,13 @@ def _refused(tmp_path, text, message: str) -> None:
             "region[1] (B).grit = 600.7 is not a whole number; allowed: a whole number in [180, 800]",
         ),
         (
-            "axial_mm = [50.0, 110.0]",
+            "axial_mm = [20.0, 180.0]",
             "axial_mm = [-inf, 80.0]",
             "region[1] (B).axial_mm[0] = -inf mm is not a finite number; allowed: a finite number in "
             "[-10000, 10000] mm",
         ),
         (
-            "axial_mm = [50.0, 110.0]",
+            "axial_mm = [20.0, 180.0]",
             "axial_mm = [50.0]",
             "region[1] (B).axial_mm = [50.0] has too few items; allowed: a list of 2 with low <= high, each a finite "
             "number in [-10000, 10000] mm",
