@@ -13,7 +13,8 @@ active zone is gauged, the map updated, Ma updated from the measured removal, an
 rule applied.
 
 Sandpaper. The paper is changed before a pass once its usage exceeds the limit, but not while a
-region is finishing (every zone's excess within FINISH_EXCESS_MM). Every pass of a
+region is finishing (every zone's excess within FINISH_EXCESS_MM, up to 1.5 times the limit).
+Every pass of a
 round is held, by the spindle trim along it (cell.wear_trim), at the paper capability the round
 started with, so a pass later in the round, or one on a paper changed within the round, removes
 what the round was planned for. Between rounds the capability the next round starts with is
@@ -46,6 +47,8 @@ FINISH_EXCESS_MM = 0.15
 """Largest zone excess at which a region counts as finishing: its paper is then not changed
 (over its usage limit if need be), so the last passes run on a paper whose rate the rounds
 before have measured instead of a fresh one's first guess [mm]."""
+FINISH_USAGE_SHARE = 1.5
+"""A finishing region keeps its paper up to this share of the usage limit [-]."""
 OVER_WEIGHT = 9.0
 """Extra weight of over-removed points in the round's fit at the share 1 (the last pass) [-]."""
 RIPPLE_SIGMA = 0.6
@@ -145,6 +148,7 @@ class RegionRun:
         """One round: every active zone's pass, then the gauge; returns the passes made."""
         ep, cfg, region, n = self.ep, self.ep.cfg, self.region, len(self.zones)
         finishing = float(self._zone_excess()[~self.done].max()) <= FINISH_EXCESS_MM
+        finishing &= ep.paper.usage_s <= FINISH_USAGE_SHARE * cfg.paper_usage_limit_s
         changed = not finishing and ep.change_paper_if_worn(self.zones[int(np.argmin(self.done))])
         capability = ep.capability(region)
         self.ma *= capability / self.capability
