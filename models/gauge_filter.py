@@ -7,7 +7,8 @@ readings of all passes hold it, not only the last. Each point gets a scalar Kalm
     zone as a whole (the zone mean averages the noise of all its points away): x_i -= r_i, and
     the variance grows by (point_cv r_i)^2 for what varies from point to point within a pass;
   * update: the new reading y_i with the gauge variance sigma^2.
-models.region_map uses it for the points of a region's map.
+models.region_map uses it for the points of a region's map. (models.point_filter, the zone
+state's filter, tracks offsets from the zone mean instead, for zones of equal point counts.)
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 from models.errors import check_range
 
 
-class PointFilter:
+class ThicknessFilter:
     """Filtered thickness of a set of gauge points [mm]."""
 
     def __init__(self, readings_mm, sigma_mm: float, point_cv: float = 0.03):
@@ -49,4 +50,4 @@ class PointFilter:
         self.p[sel] = (1.0 - gain) * p
 
 
-__all__ = ["PointFilter"]
+__all__ = ["ThicknessFilter"]

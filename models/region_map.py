@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from models.errors import ConfigError
-from models.gauge_filter import PointFilter
+from models.gauge_filter import ThicknessFilter
 from models.gauge_map import interpolate
 
 
@@ -44,7 +44,7 @@ class RegionMap:
         if self.rows.shape != self.groups.shape or len(np.asarray(readings_mm)) != len(self.rows):
             raise ConfigError("region map: gauge rows, readings and groups must have one entry per gauge point")
         self.method = method
-        self.filter = PointFilter(readings_mm, sigma_mm)
+        self.filter = ThicknessFilter(readings_mm, sigma_mm)
         self.values = interpolate(self.uv[self.rows], self.filter.x, self.uv, method)
 
     def factors(self, planned_mm: np.ndarray, readings: dict) -> dict:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from models.gauge_filter import PointFilter
+from models.gauge_filter import ThicknessFilter
 from models.gauge_map import grid_points, interpolate, smoothing_operator
 
 
@@ -38,7 +38,7 @@ def test_the_point_filter_averages_the_gauge_noise_over_passes():
     rng = np.random.default_rng(0)
     truth = 2.0 + rng.normal(0.0, 0.01, 30)
     sigma = 0.005
-    f = PointFilter(truth + rng.normal(0.0, sigma, 30), sigma)
+    f = ThicknessFilter(truth + rng.normal(0.0, sigma, 30), sigma)
     for _ in range(8):
         truth = truth - 0.1 * (1.0 + 0.05 * rng.standard_normal())
         est = f.step(truth + rng.normal(0.0, sigma, 30), np.full(30, 0.1))
