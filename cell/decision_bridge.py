@@ -1,15 +1,20 @@
-"""The decision maker's view of a cell zone: the same (H, Ha, Ma) observation as the zone MDP.
+"""The decision maker's view of a cell zone: the same state as the zone MDP, built by the same code.
 
 A decision maker is written against the batched zone env (policy.env). In the cell it is bound,
 per coated region, to a one-zone context with the env's public fields (its task list with
 catalogue facts only, config, Ma normaliser), and fed observations built exactly as the MDP
-builds them: Ma starts at the catalogue nominal of the fitted paper and is updated from the
-measured removal of each pass (policy.zone_dynamics.update_rate).
+builds them: by ``policy.zone_state.ZoneState`` from the zone's gauge readings after every
+pass (the per-point filter of each point's offset from the zone mean, models.point_filter),
+the removal rate Ma (starting at the catalogue nominal of the fitted paper, updated from the
+measured removal of each pass by policy.zone_dynamics.update_rate) and the paper's usage.
+A pass whose feed is shaped along the lines (position-resolved dwell) hands its planned
+per-point removal, relative to the pass's mean depth, to ``ZoneView.after_pass``; a uniform
+pass hands nothing.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -21,6 +26,7 @@ from policy.decision import load_decision_maker
 from policy.env import default_config, rate_normaliser
 from policy.tasks import Task
 from policy.zone_dynamics import REFERENCE_ACTION, update_rate
+from policy.zone_state import ZoneState
 
 
 @dataclass
@@ -38,31 +44,78 @@ def region_task(r: RegionSpec) -> Task:
     return Task(r.name, r.coating, r.target_mm, r.grit, 0.0, r.thickness_mm)
 
 
+class ZoneView:
+    """The state of one zone as its passes go by: observations for the decision maker.
+
+    Args:
+        region: The zone's region.
+        readings: The zone's first gauge readings [mm], (P,).
+        state: A one-zone ``ZoneState`` of P points.
+    """
+
+    def __init__(self, region: RegionSpec, readings, state: ZoneState) -> None:
+        self.region = region
+        self.state = state
+        state.start(np.asarray(readings, dtype=float)[None])
+
+    def observe(self, ma_mm: float, usage_s: float) -> np.ndarray:
+        """The observation (1, obs_dim) float32 at removal rate ``ma_mm`` and paper usage ``usage_s`` [s]."""
+        return self.state.observe([self.region.target_mm], [ma_mm], [usage_s])
+
+    def after_pass(self, readings, planned=None) -> float:
+        """Take the readings after a pass (P,) [mm]; returns the measured removal [mm].
+
+        Args:
+            readings: Gauge readings after the pass [mm].
+            planned: The pass's planned removal at each gauge point relative to its mean depth
+                (P,) [-]; None for a uniform feed.
+        """
+        p = None if planned is None else np.asarray(planned, dtype=float)[None]
+        return float(self.state.after_pass(np.asarray(readings, dtype=float)[None], p)[0])
+
+    def restart_rate(self) -> None:
+        """A new paper: the rate estimate starts again (its pass count is reset)."""
+        self.state.restart_rate()
+
+
 class DecisionBridge:
     """Decision makers per region, and the observation and rate bookkeeping of the cell."""
 
-    def __init__(self, spec: str, zone_model: ZonePassModel, gauge_sigma_mm: float):
+    def __init__(self, spec: str, zone_model: ZonePassModel, gauge_sigma_mm: float, obs: str | None = None):
         """Set up.
 
         Args:
-            spec: ``"model-based"`` or a checkpoint path (policy.decision.load_decision_maker).
+            spec: ``"model-based"``, ``"maml-ppo-be"`` (the shipped checkpoint) or a checkpoint
+                path (policy.decision.load_decision_maker).
             zone_model: Zone pass model on the cell's raster spacing.
             gauge_sigma_mm: Gauge noise the cell has [mm].
+            obs: Observation mode; the decision maker's own (a learner's ``obs``) when None.
         """
         self.spec = spec
         self.zone_model = zone_model
+        self._obs = obs
         self.env_cfg = default_config(line_spacing_mm=zone_model.line_spacing_mm, gauge_sigma_mm=gauge_sigma_mm)
         self.m0 = rate_normaliser(zone_model)
         self.catalogue = default_catalogue()
         self._makers: dict[str, object] = {}
+        self._config: dict[str, object] = {}
 
-    def maker(self, region: RegionSpec):
-        """The region's decision maker, loaded and bound on first use."""
+    def maker(self, region: RegionSpec, n_points: int | None = None):
+        """The region's decision maker, loaded and bound on first use (to zones of ``n_points`` points)."""
         if region.name not in self._makers:
             dm = load_decision_maker(self.spec)
-            dm.bind(ZoneContext([region_task(region)], self.env_cfg, self.m0))
-            self._makers[region.name] = dm
+            obs = self._obs or getattr(getattr(dm, "cfg", None), "obs", None) or self.env_cfg.obs
+            cfg = replace(self.env_cfg, obs=obs, n_points=int(n_points or self.env_cfg.n_points))
+            dm.bind(ZoneContext([region_task(region)], cfg, self.m0))
+            self._makers[region.name], self._config[region.name] = dm, cfg
         return self._makers[region.name]
+
+    def start_zone(self, region: RegionSpec, readings) -> ZoneView:
+        """Begin a zone from its first gauge readings (P,) [mm]; binds the region's decision maker."""
+        readings = np.asarray(readings, dtype=float).ravel()
+        self.maker(region, readings.size)
+        cfg = self._config[region.name]
+        return ZoneView(region, readings, ZoneState(1, readings.size, cfg.state_config(), self.m0))
 
     def _unit_depth(self, region: RegionSpec, process) -> float:
         a = self.catalogue.pressure_exponent(region.coating, region.grit)
@@ -88,7 +141,15 @@ class DecisionBridge:
         d_ref = self._unit_depth(region, REFERENCE_ACTION)
         return float(update_rate(ma, removed_mm, self._unit_depth(region, process), d_ref, self.env_cfg.ma_smoothing))
 
-    def observation(self, region: RegionSpec, measured_mm: float, ma: float) -> np.ndarray:
-        """(H/H0, Ha/Ha0, Ma/M0) of one zone, (1, 3) float32."""
-        c = self.env_cfg
-        return np.array([[region.target_mm / c.h0_mm, measured_mm / c.ha0_mm, ma / self.m0]], dtype=np.float32)
+    def observation(self, region: RegionSpec, readings, ma: float, usage_s: float = 0.0) -> np.ndarray:
+        """The observation (1, obs_dim) of a zone seen once, before its first pass.
+
+        Args:
+            region: The zone's region.
+            readings: Its gauge readings (P,) [mm], or only their mean (a scalar; the gauge's
+                columns then read as a zone whose points all lie at the mean).
+            ma: Removal rate [mm/pass at the reference point].
+            usage_s: The fitted paper's usage [s].
+        """
+        r = np.asarray(readings, dtype=float).ravel()
+        return self.start_zone(region, np.repeat(r, 2) if r.size == 1 else r).observe(ma, usage_s)

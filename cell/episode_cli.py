@@ -53,7 +53,9 @@ def register(sub) -> None:
     p = sub.add_parser("episode", help="run a full-cell episode headlessly (default: the shipped cabin)")
     p.add_argument("config", nargs="?", default=None, help="episode TOML (default: assets/episodes/default.toml)")
     p.add_argument("--seed", type=int, default=None, help="override the config's seed")
-    p.add_argument("--decision", default=None, help="'model-based' or a checkpoint from `grindcell train`")
+    p.add_argument(
+        "--decision", default=None, help="'model-based', 'maml-ppo-be' (shipped) or a checkpoint from `grindcell train`"
+    )
     p.add_argument("--out", default=None, help="output folder (default: the config's out_dir)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--view", action="store_true", help="show the running episode in a browser (viser)")

@@ -47,8 +47,8 @@ def config_from_args(cls: type, args: argparse.Namespace):
 
 
 def resolve_tasks(spec: str, seed: int):
-    """``train`` (24 tasks), ``test`` (5 tasks) or a TOML task file."""
-    from policy.tasks import load_tasks, test_tasks, training_tasks
+    """``train`` (24 tasks), ``test`` (5 tasks), a shipped task file by name, or a TOML task file."""
+    from policy.tasks import TASK_DIR, load_tasks, test_tasks, training_tasks
 
     if spec == "train":
         return training_tasks(seed)
@@ -56,7 +56,10 @@ def resolve_tasks(spec: str, seed: int):
         return test_tasks(seed)
     if Path(spec).suffix == ".toml":
         return load_tasks(spec)
-    raise ConfigError(f"tasks {spec!r} must be 'train', 'test' or a .toml task file")
+    shipped = sorted(p.stem for p in TASK_DIR.glob("*.toml"))
+    if spec in shipped:
+        return load_tasks(TASK_DIR / f"{spec}.toml")
+    raise ConfigError(f"tasks {spec!r} must be 'train', 'test', one of {', '.join(shipped)} or a .toml task file")
 
 
 def _one_thread() -> None:
@@ -121,9 +124,7 @@ def register(subparsers) -> None:
     train_p = subparsers.add_parser("train", help="train a decision maker (PPO, PPO-BE, MAML-PPO-BE)")
     algos = train_p.add_subparsers(dest="algo", required=True, metavar="ALGO")
     for name, learner in ALGORITHMS.items():
-        p = algos.add_parser(
-            name, help=(learner.__doc__ or "").splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-        )
+        p = algos.add_parser(name, help=learner.help, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
         p.add_argument("--seed", type=int, default=0, help="seed of the whole run")
         p.add_argument("--tasks", default="train", help="'train', 'test' or a task TOML file")
         p.add_argument("--out", default=None, help="run folder (default runs/ALGO-seedN)")
@@ -133,13 +134,15 @@ def register(subparsers) -> None:
             default=True,
             help="continue from the run folder's checkpoint",
         )
-        p.add_argument("--checkpoint-every", type=int, default=1, help="iterations between checkpoints")
+        p.add_argument("--checkpoint-every", type=int, default=10, help="iterations between checkpoints")
         p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
         add_config_options(p, learner.Config)
         p.set_defaults(func=_train)
     ev = subparsers.add_parser("evaluate", help="adapt and evaluate a decision maker on tasks")
-    ev.add_argument("decision_maker", help="'model-based' or a checkpoint.pt of a trained learner")
-    ev.add_argument("--tasks", default="test", help="'train', 'test' or a task TOML file")
+    ev.add_argument(
+        "decision_maker", help="'model-based', 'maml-ppo-be' (the shipped checkpoint) or a checkpoint.pt of a learner"
+    )
+    ev.add_argument("--tasks", default="test", help="'train', 'test', a shipped task set (assets/tasks) or a TOML file")
     ev.add_argument("--zones", type=int, default=100, help="zones per task")
     ev.add_argument("--seed", type=int, default=0, help="seed of adaptation and evaluation envs")
     ev.add_argument("--adapt-samples", type=int, default=50, help="adaptation budget [transitions]")

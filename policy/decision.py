@@ -1,6 +1,6 @@
 """The DecisionMaker protocol that every learned policy and controller implements, and a registry.
 
-A decision maker turns zone observations (H/H0, Ha/Ha0, Ma/M0) into normalised process
+A decision maker turns zone observations (policy.zone_state) into normalised process
 parameters. ``bind`` attaches it to a batched env (a controller reads the env's public task
 list, geometry and normalisers there; learned policies need nothing), ``observe`` shows it the
 outcome of each pass (a controller updates its filter; learned policies ignore it) and
@@ -9,6 +9,7 @@ outcome of each pass (a controller updates its filter; learned policies ignore i
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -28,7 +29,7 @@ class DecisionMaker(Protocol):
         """Attach to a batched env before acting on it."""
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
-        """Normalised actions (N, 3) in [-1, 1] for observations (N, 3)."""
+        """Normalised actions (N, 3) in [-1, 1] for observations (N, obs_dim)."""
 
     def observe(self, actions, next_obs, terminated, truncated, info) -> None:
         """See the result of the last ``act`` (the env's step outputs)."""
@@ -37,11 +38,21 @@ class DecisionMaker(Protocol):
         """Adapt to the task(s) of ``env`` from at most ``max_samples`` transitions."""
 
 
+SHIPPED = {"maml-ppo-be": Path(__file__).resolve().parent.parent / "assets" / "policies" / "maml-ppo-be.pt"}
+"""Trained decision makers shipped with grindcell, by name (``assets/policies/``; README: how each was made)."""
+
+
+def resolve_decision(spec: str) -> str:
+    """The checkpoint path a shipped name stands for, or ``spec`` itself (a path or ``"model-based"``)."""
+    return str(SHIPPED[spec]) if spec in SHIPPED else spec
+
+
 def load_decision_maker(spec: str) -> DecisionMaker:
-    """A decision maker from ``"model-based"`` or a checkpoint path of a trained learner.
+    """A decision maker from ``"model-based"``, a shipped name (``SHIPPED``) or a checkpoint path.
 
     Args:
-        spec: ``"model-based"`` or the path of a ``checkpoint.pt`` written by ``policy.train``.
+        spec: ``"model-based"``, ``"maml-ppo-be"`` (the shipped checkpoint) or the path of a
+            ``checkpoint.pt`` written by ``policy.train``.
 
     Returns:
         The decision maker.
@@ -50,10 +61,10 @@ def load_decision_maker(spec: str) -> DecisionMaker:
         from policy.model_based import ModelBasedController
 
         return ModelBasedController()
-    from pathlib import Path
-
     from policy.train import load_learner
 
-    if not Path(spec).exists():
-        raise ConfigError(f"decision maker {spec!r} is neither 'model-based' nor an existing checkpoint")
-    return load_learner(spec)
+    path = resolve_decision(spec)
+    if not Path(path).exists():
+        names = ", ".join(["model-based", *SHIPPED])
+        raise ConfigError(f"decision maker {spec!r} is neither one of {names} nor an existing checkpoint")
+    return load_learner(path)

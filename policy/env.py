@@ -1,11 +1,16 @@
 """The zone-level grinding MDP (paper section 3): a batched env and a gymnasium env.
 
-State (H/H0, Ha/Ha0, Ma/M0): target, measured zone-mean thickness and the removal rate the
-cell has observed (models: policy.zone_dynamics); the hidden task factors never appear.
+State: policy.zone_state, built from what the cell measures (the hidden task factors never
+appear): by default (``obs="gauge"``) the paper's (H/H0, Ha/Ha0, Ma/M0) and what the gauge has
+read of the zone's points, filtered over the passes; ``obs="paper"`` the paper's three alone.
 Action (F, Rs, Ms) normalised to [-1, 1]^3 about the range mid-points (the paper normalises
-by the means). Reward: policy.reward (Eq. 14 made finite). An episode ends when the measured
-mean deviation lies in the band (success), below the target (over-ground), or at the pass
-limit (truncated). Both envs run the same ZoneDynamics code; the batched one auto-resets.
+by the means). Reward: policy.reward (Eq. 14 made finite), scored by default on the zone's
+lowest estimated gauge point. An episode ends by the cell's stop rule (``stop_rule=
+"all_points"``): every gauge reading in band (success), or one below the target (over-ground
+as the cell sees it), or at the pass limit (truncated); ``stop_rule="mean"`` ends it when the
+measured mean lies in the band or below the target, as the paper does. Both envs run the same
+ZoneDynamics code; the batched one auto-resets. The metrics of a finished zone
+(``info["episode"]``) judge the simulated true thickness of every gauge point.
 """
 
 from __future__ import annotations
@@ -17,13 +22,19 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from models.errors import ConfigError
+from models.point_filter import PointFilterConfig
 from models.process import BAND_MM
-from policy.reward import RewardConfig, reward_terms, total_reward
+from policy.reward import RewardConfig, reward_terms, scored_deviation, total_reward
 from policy.tasks import Task, training_tasks
 from policy.zone_dynamics import REFERENCE_ACTION, ZoneDynamics, action_to_process
+from policy.zone_state import ZoneState, ZoneStateConfig, obs_dim
 
-OBS_DIM = 3
 ACT_DIM = 3
+OBS_BOUND = 10.0
+"""Bound of the gymnasium observation space (every normalised column lies well inside it)."""
+STOP_RULES = ("all_points", "mean")
+"""Allowed episode stop rules (module docstring)."""
 
 
 @dataclass(frozen=True)
@@ -44,6 +55,8 @@ class ZoneEnvConfig:
         ma_smoothing: Weight of the newest observation in the removal-rate estimate Ma [-].
         h0_mm: Normaliser of the target H [mm] (mean target).
         ha0_mm: Normaliser of the thickness Ha [mm] (mean thickness).
+        obs: Observation mode: ``"gauge"`` or ``"paper"`` (policy.zone_state).
+        stop_rule: ``"all_points"`` (the cell's rule) or ``"mean"`` (the paper's).
         reward: Reward settings.
     """
 
@@ -60,7 +73,19 @@ class ZoneEnvConfig:
     ma_smoothing: float = 0.5
     h0_mm: float = 1.0
     ha0_mm: float = 2.0
+    obs: str = "gauge"
+    stop_rule: str = "all_points"
     reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        obs_dim(self.obs)
+        if self.stop_rule not in STOP_RULES:
+            raise ConfigError(f"stop_rule = {self.stop_rule!r}; allowed: {', '.join(STOP_RULES)}")
+
+    def state_config(self) -> ZoneStateConfig:
+        """How this MDP's observations are built (policy.zone_state)."""
+        pf = PointFilterConfig(gauge_sigma_mm=self.gauge_sigma_mm, point_cv=self.point_cv)
+        return ZoneStateConfig(obs=self.obs, h0_mm=self.h0_mm, ha0_mm=self.ha0_mm, point_filter=pf)
 
 
 def rate_normaliser(model) -> float:
@@ -77,7 +102,6 @@ def default_config(**overrides: Any) -> ZoneEnvConfig:
 class BatchedZoneEnv:
     """N zone MDPs stepped as arrays in one call; env i runs task i mod len(tasks)."""
 
-    observation_dim = OBS_DIM
     action_dim = ACT_DIM
 
     def __init__(
@@ -101,6 +125,8 @@ class BatchedZoneEnv:
         self.dyn = ZoneDynamics(self.tasks, self.num_envs, self.config, seed)
         self.m0 = rate_normaliser(self.dyn.model)
         """Normaliser of Ma [mm/pass]: a fresh P320 on TR-48 at the reference point."""
+        self.state = ZoneState(self.num_envs, self.config.n_points, self.config.state_config(), self.m0)
+        self.observation_dim = self.state.dim
         self.episode_return = np.zeros(self.num_envs)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -108,14 +134,18 @@ class BatchedZoneEnv:
         if seed is not None:
             self.dyn.rng = np.random.default_rng(seed)
         self.dyn.reset(np.ones(self.num_envs, dtype=bool))
+        self.state.start(self.dyn.readings)
         self.episode_return[:] = 0.0
         return self.observe()
 
     def observe(self) -> np.ndarray:
-        """Current observations (N, 3) float32: (H/H0, Ha/Ha0, Ma/M0)."""
-        d, c = self.dyn, self.config
-        h = d.arr.target[d.task_index]
-        return np.stack([h / c.h0_mm, d.meas / c.ha0_mm, d.ma / self.m0], axis=1).astype(np.float32)
+        """Current observations (N, observation_dim) float32 (policy.zone_state)."""
+        d = self.dyn
+        return self.state.observe(d.arr.target[d.task_index], d.ma, d.usage)
+
+    def _scored(self, target: np.ndarray) -> np.ndarray:
+        """The deviation each zone's reward is scored on [mm] (policy.reward.scored_deviation)."""
+        return scored_deviation(self.state.meas - target, self.state.point_deviation(target), self.config.reward)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """One pass in every env.
@@ -124,7 +154,7 @@ class BatchedZoneEnv:
             actions: Normalised actions (N, 3) in [-1, 1] (clipped).
 
         Returns:
-            obs (N, 3) float32 (next episode's first for finished envs), reward (N,),
+            obs (N, observation_dim) float32 (next episode's first for finished envs), reward (N,),
             terminated (N,), truncated (N,), info with ``final_obs``, ``reward_terms``,
             ``done`` and, for the done envs, ``episode`` metrics (see ``_episode_info``).
         """
@@ -134,13 +164,19 @@ class BatchedZoneEnv:
         d, c = self.dyn, self.config
         process = action_to_process(a)
         target = d.arr.target[d.task_index]
-        old = d.grind(process)
-        dev_old, dev_new = old - target, d.meas - target
-        terms = reward_terms(dev_old, dev_new, c.band_mm, c.reward)
+        score_old = self._scored(target)
+        d.grind(process)
+        self.state.after_pass(d.readings)
+        terms = reward_terms(score_old, self._scored(target), c.band_mm, c.reward)
         reward = total_reward(terms, c.reward)
         self.episode_return += reward
-        in_band = (dev_new >= 0.0) & (dev_new <= c.band_mm)
-        over = dev_new < 0.0
+        if c.stop_rule == "mean":
+            dev = d.meas - target
+            in_band, over = (dev >= 0.0) & (dev <= c.band_mm), dev < 0.0
+        else:
+            dev = d.readings - target[:, None]
+            over = dev.min(axis=1) < 0.0
+            in_band = ~over & (dev.max(axis=1) <= c.band_mm)
         terminated = in_band | over
         truncated = ~terminated & (d.passes >= c.max_passes)
         done = terminated | truncated
@@ -150,6 +186,7 @@ class BatchedZoneEnv:
             info["episode"] = self._episode_info(done, in_band)
             self.episode_return[done] = 0.0
             d.reset(done)
+            self.state.start(d.readings[done], np.flatnonzero(done))
         return self.observe(), reward, terminated, truncated, info
 
     def _episode_info(self, done: np.ndarray, in_band: np.ndarray) -> dict[str, np.ndarray]:
@@ -182,7 +219,8 @@ class ZoneEnv(gym.Env):
         self._tasks = list(tasks) if tasks is not None else training_tasks()
         self._batch = BatchedZoneEnv(self._tasks, 1, config, seed)
         self._task_rng = np.random.default_rng(seed)
-        self.observation_space = gym.spaces.Box(0.0, 10.0, (OBS_DIM,), np.float32)
+        dim = self._batch.observation_dim
+        self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -196,7 +234,7 @@ class ZoneEnv(gym.Env):
             ti = int(self._task_rng.integers(len(self._tasks)))
         self._batch.dyn.task_index[0] = ti
         obs = self._batch.reset()
-        return np.clip(obs[0], 0.0, 10.0), {"task": self._tasks[ti].name}
+        return np.clip(obs[0], -OBS_BOUND, OBS_BOUND), {"task": self._tasks[ti].name}
 
     def step(self, action):
         """One pass; returns obs, reward, terminated, truncated, info (gymnasium API)."""
@@ -205,4 +243,4 @@ class ZoneEnv(gym.Env):
         if "episode" in info:
             out["episode"] = {k: v[0] for k, v in info["episode"].items()}
             obs = info["final_obs"]
-        return np.clip(obs[0], 0.0, 10.0), float(rew[0]), bool(term[0]), bool(trunc[0]), out
+        return np.clip(obs[0], -OBS_BOUND, OBS_BOUND), float(rew[0]), bool(term[0]), bool(trunc[0]), out

@@ -107,7 +107,8 @@ def evaluate(
         tasks: Tasks to evaluate on.
         zones: Zones per task.
         seed: Seed of the adaptation and evaluation envs.
-        env_factory: (tasks, num_envs, seed) -> batched env; the zone MDP if None.
+        env_factory: (tasks, num_envs, seed) -> batched env; the zone MDP (in the decision
+            maker's observation mode, if it has one) if None.
         adapt_samples: Transition budget of the adaptation (0: no adaptation).
         adapt_steps: Gradient steps of the adaptation (learner default if None).
 
@@ -117,7 +118,7 @@ def evaluate(
     if env_factory is None:
         from policy.train import zone_env_factory
 
-        env_factory = zone_env_factory()
+        env_factory = zone_env_factory(obs=getattr(getattr(dm, "cfg", None), "obs", None))
     out = []
     for i, task in enumerate(tasks):
         local = copy.deepcopy(dm)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch.func import functional_call
 
-from policy.networks import ActorCritic
+from policy.networks import ActorCritic, Heads, PolicyEval
 
 
 def sgd_steps(loss_fn, params: dict, steps: int, lr: float, create_graph: bool, max_norm=None):
@@ -52,11 +52,21 @@ def _clip_groups(names: list[str], grads: list, max_norm: float) -> list:
     return out
 
 
-def evaluate(model: ActorCritic, obs, actions, params: dict | None = None):
-    """``model(obs, actions)``, or with ``params`` substituted via ``functional_call``."""
+def evaluate(model: ActorCritic, obs, actions=None, params: dict | None = None) -> PolicyEval | Heads:
+    """``model(obs, actions)``, or with ``params`` substituted via ``functional_call``.
+
+    Returns the ``PolicyEval`` of ``actions``, or the ``Heads`` at ``obs`` when they are None.
+    """
     if params is None:
         return model(obs, actions)
     return functional_call(model, params, (obs, actions))
+
+
+def normalised(adv: torch.Tensor, on: bool) -> torch.Tensor:
+    """Advantages scaled to zero mean and unit std over the batch when ``on`` (as SB3 and CleanRL)."""
+    if on and adv.numel() > 1:
+        return (adv - adv.mean()) / (adv.std() + 1e-8)
+    return adv
 
 
 def clipped_surrogate(log_ratio: torch.Tensor, adv: torch.Tensor, eps: float) -> torch.Tensor:
@@ -74,3 +84,9 @@ def value_loss(values, old_values, returns, eps: float, clip: bool, reduce: str)
     err_clip = (v_clip - returns) ** 2
     both = torch.max(err, err_clip) if reduce == "max" else torch.min(err, err_clip)
     return both.mean()
+
+
+def approx_kl(log_ratio: torch.Tensor) -> float:
+    """The k3 estimate of KL(old || new) from log ratios (Schulman's), for logging."""
+    with torch.no_grad():
+        return float(((torch.exp(log_ratio) - 1) - log_ratio).mean())

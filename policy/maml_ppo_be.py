@@ -1,4 +1,9 @@
-"""MAML-PPO-BE (paper section 2.2, Table 1): MAML outer loop over PPO-BE inner loops.
+"""MAML-PPO-BE (paper section 2.2, Table 1): the MAML meta wrapper around the on-policy learner with PPO-BE's loss.
+
+A reader follows MAML-PPO-BE here (the outer loop, ``MAML.iterate``) and in policy.ppo_be (the
+loss and its better experience); the rollouts, GAE and SGD steps are policy.learner's. The
+same wrapper around the learner with the REINFORCE loss is conventional MAML
+(policy.maml_vpg).
 
 One meta-iteration samples ``meta_batch_tasks`` of the training tasks. For each task T_i it
 collects D_train (``task_samples`` transitions) with the meta-parameters phi, adapts
@@ -63,23 +68,22 @@ import torch
 
 from models.errors import ConfigError
 from policy.buffers import Batch
+from policy.learner import OnPolicyLearner
 from policy.losses import sgd_steps, value_loss
-from policy.ppo_be import PPOBE, PPOBEConfig
+from policy.ppo_be import PPOBEConfig, PPOBELoss
 from policy.rollout import Collector, RolloutResult, episode_stats
 
 LossFn = Callable[[dict], torch.Tensor]
 
 
 @dataclass
-class MAMLPPOBEConfig(PPOBEConfig):
-    """Hyperparameters of MAML-PPO-BE (Tables 1, 2 and 6 defaults where given)."""
+class MetaConfig:
+    """Settings of the MAML meta wrapper (Tables 1, 2 and 6 where they give one)."""
 
-    total_steps: int = 960_000
-    """Environment steps of meta-training (all tasks, D_train and D_test together)."""
     meta_batch_tasks: int = 12
     """Tasks T_A sampled per meta-iteration (of the 24 training tasks)."""
     task_samples: int = 50
-    """Transitions per task for D_train and again for D_test (paper: 50 samples per task)."""
+    """Transitions per task for D_train (paper: 50 samples per task; the few-shot budget)."""
     task_envs: int = 10
     """Parallel envs per task rollout (task_samples must be a multiple of it)."""
     test_samples: int = 200
@@ -96,12 +100,20 @@ class MAMLPPOBEConfig(PPOBEConfig):
     """Differentiate through the inner steps (see the module docstring)."""
     meta_critic: bool = False
     """Meta-learn the critic too (paper); default: fit it as a shared baseline (docstring)."""
+    fresh_train_zones: bool = True
+    """Collect D_train from fresh zones, as ``adapt`` does on a new task (module docstring)."""
+
+
+@dataclass
+class MAMLPPOBEConfig(PPOBEConfig, MetaConfig):
+    """Hyperparameters of MAML-PPO-BE: the learner's, PPO-BE's and the meta wrapper's."""
+
+    total_steps: int = 960_000
+    """Environment steps of meta-training (all tasks, D_train and D_test together)."""
     adapt_steps: int = 1
     """Gradient steps of the few-shot adaptation to a new task."""
     log_std_init: float = -2.0
     """Initial log std of the policy (0.14) [normalised action]; -1 (PPO's) measured worse (module docstring)."""
-    fresh_train_zones: bool = True
-    """Collect D_train from fresh zones, as ``adapt`` does on a new task (module docstring)."""
     guide_mode: str = "behaviour"
     """How O(phi) enters Eq. 5; 'behaviour' here, see the module docstring."""
 
@@ -145,47 +157,47 @@ def meta_gradient(
     return {k: v / n for k, v in total.items()}, outer_losses
 
 
-class MAMLPPOBE(PPOBE):
-    """Meta-learned PPO-BE initialisation over a set of training tasks (Fig. 3).
+class MAML:
+    """The meta wrapper: a meta-learned initialisation of an on-policy learner over training tasks (Fig. 3).
+
+    Acting, adaptation and the rest of the learner's interface are the wrapped learner's
+    (``adapt`` takes the meta-trained inner step size); ``iterate`` is the outer loop.
 
     Args:
-        config: Hyperparameters.
-        seed: Seed of initialisation, task sampling, action sampling and shuffles.
-        obs_dim: Observation width.
-        act_dim: Action width.
+        learner: The on-policy learner whose parameters are meta-learned.
+        config: Its hyperparameters, with the ``MetaConfig`` fields.
     """
 
-    name = "maml-ppo-be"
-    Config = MAMLPPOBEConfig
-
-    def __init__(self, config: MAMLPPOBEConfig | None = None, seed: int = 0, obs_dim=3, act_dim=3):
-        super().__init__(config, seed, obs_dim, act_dim)
-        cfg = self.cfg
+    def __init__(self, learner: OnPolicyLearner, config) -> None:
+        self.learner = learner
+        self.cfg = config
         for name in ("task_samples", "test_samples"):
-            n = getattr(cfg, name)
-            if n % cfg.task_envs or n < cfg.task_envs:
-                raise ConfigError(f"{name} = {n} must be a positive multiple of task_envs = {cfg.task_envs}")
-        if cfg.task_samples > 50:
-            raise ConfigError(f"task_samples = {cfg.task_samples} is out of range; allowed [1, 50] (few-shot)")
-        self.opt_meta = torch.optim.Adam(self.model.parameters(), lr=cfg.meta_lr)
-        self.task_guides: list = []
-        self.task_pools: list = []
-        self.task_opts: list = []
+            n = getattr(config, name)
+            if n % config.task_envs or n < config.task_envs:
+                raise ConfigError(f"{name} = {n} must be a positive multiple of task_envs = {config.task_envs}")
+        if config.task_samples > 50:
+            raise ConfigError(f"task_samples = {config.task_samples} is out of range; allowed [1, 50] (few-shot)")
+        self.opt_meta = torch.optim.Adam(learner.model.parameters(), lr=config.meta_lr)
+        self.experience: list = []
+        """Each training task's own experience (PPO-BE: its pool and O(phi)), in task order."""
 
-    @property
-    def adapt_lr(self) -> float:
-        """Adaptation uses the meta-trained inner step size alpha."""
-        return self.cfg.inner_lr
+    def __getattr__(self, name: str):
+        if name == "learner":  # not set yet (unpickling): do not recurse
+            raise AttributeError(name)
+        return getattr(self.learner, name)
+
+    def adapt(self, env, max_samples: int | None = None, steps: int | None = None) -> dict:
+        """Few-shot adaptation: the inner loop itself on the new task, at the inner step size alpha."""
+        return self.learner.adapt(env, max_samples, steps, lr=self.cfg.inner_lr)
 
     def init_workspace(self, env_factory, tasks) -> list[Collector]:
-        """One persistent collector (and pool, O(phi)) per training task."""
+        """One persistent collector (and experience) per training task."""
+        ln = self.learner
         cols = []
         for task in tasks:
-            env = env_factory([task], self.cfg.task_envs, int(self.rng.integers(2**31)))
-            cols.append(Collector(env, self.cfg.gamma))
-            self.task_guides.append(self.new_guide())
-            self.task_pools.append(self.new_pool())
-            self.task_opts.append(torch.optim.Adam(self.task_guides[-1].parameters(), lr=self.cfg.guide_lr))
+            env = env_factory([task], self.cfg.task_envs, int(ln.rng.integers(2**31)))
+            cols.append(Collector(env, self.cfg.gamma, ln.act_dim))
+            self.experience.append(ln.loss_fn.new_task(ln.model))
         return cols
 
     def iterations_for(self, total_steps: int) -> int:
@@ -194,15 +206,15 @@ class MAMLPPOBE(PPOBE):
         return max(1, -(-int(total_steps) // per))
 
     def _use_task(self, i: int) -> None:
-        self.guide, self.pool, self.opt_guide = self.task_guides[i], self.task_pools[i], self.task_opts[i]
+        self.learner.loss_fn.use(self.experience[i])
 
     def iterate(self, workspace: list[Collector], env_factory=None) -> dict:
         """One meta-iteration over ``meta_batch_tasks`` sampled tasks; returns statistics."""
-        cfg = self.cfg
+        cfg, ln = self.cfg, self.learner
         k = min(cfg.meta_batch_tasks, len(workspace))
-        chosen = [int(i) for i in self.rng.choice(len(workspace), size=k, replace=False)]
+        chosen = [int(i) for i in ln.rng.choice(len(workspace), size=k, replace=False)]
         results = []
-        phi = dict(self.model.named_parameters())
+        phi = dict(ln.model.named_parameters())
         test_cache: dict[int, object] = {}
         batches: list = []
 
@@ -210,24 +222,23 @@ class MAMLPPOBE(PPOBE):
             self._use_task(i)
             if cfg.fresh_train_zones:
                 workspace[i].restart()
-            buf, res = self.collect(workspace[i], cfg.task_samples // cfg.task_envs)
+            buf, res = ln.collect(workspace[i], cfg.task_samples // cfg.task_envs)
             results.append((i, res))
             train_batch = buf.batch()
+            batches.append(train_batch)
 
             def inner(params: dict) -> torch.Tensor:
                 self._use_task(i)
-                return self.loss(train_batch, params)[0]
-
-            batches.append(train_batch)
+                return ln.loss(train_batch, params)[0]
 
             def outer(params: dict) -> torch.Tensor:
                 self._use_task(i)
                 if i not in test_cache:  # D_test is sampled once, by the first adapted policy
                     test_params = {key: v.detach() for key, v in params.items()}
-                    buf_t, res_t = self.collect(workspace[i], cfg.test_samples // cfg.task_envs, test_params)
+                    buf_t, res_t = ln.collect(workspace[i], cfg.test_samples // cfg.task_envs, test_params)
                     results.append((i, res_t))
                     test_cache[i] = buf_t.batch()
-                return self.loss(test_cache[i], params)[0]
+                return ln.loss(test_cache[i], params)[0]
 
             return inner, outer
 
@@ -238,14 +249,15 @@ class MAMLPPOBE(PPOBE):
                 phi, fns, cfg.inner_lr, cfg.inner_steps, cfg.second_order, cfg.max_grad_norm
             )
             self.opt_meta.zero_grad()
-            for key, p in self.model.named_parameters():
+            for key, p in ln.model.named_parameters():
                 p.grad = None if (key.startswith("critic") and not cfg.meta_critic) else grads[key].clone()
             # clip actor and critic separately, so that large value errors do not mute the policy
-            torch.nn.utils.clip_grad_norm_(self.model.actor_parameters(), cfg.max_grad_norm)
-            torch.nn.utils.clip_grad_norm_(self.model.critic.parameters(), cfg.max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(ln.model.actor_parameters(), cfg.max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(ln.model.critic.parameters(), cfg.max_grad_norm)
             self.opt_meta.step()
+        stats: dict = {}
         if not cfg.meta_critic:
-            stats_v = self.fit_critic(batches + list(test_cache.values()))
+            stats["losses/value"] = self.fit_critic(batches + list(test_cache.values()))
         merged = RolloutResult()
         per_task: dict[int, RolloutResult] = {}
         for i, r in results:  # D_train and D_test of a task, in collection order
@@ -254,66 +266,51 @@ class MAMLPPOBE(PPOBE):
             both.episodes += r.episodes
         for i, r in per_task.items():  # Table 1 order: networks first, then P_BE admission and one O(phi) fit
             self._use_task(i)
-            self.after_rollout(r)
+            ln.after_rollout(r)
             merged.trajectories += r.trajectories
             merged.episodes += r.episodes
-        self.iteration += 1
-        stats = episode_stats(merged)
+        ln.iteration += 1
+        stats.update(episode_stats(merged))
         stats["losses/meta_outer"] = float(np.mean(outer_losses))
-        if not cfg.meta_critic:
-            stats["losses/value"] = stats_v
-        stats["charts/std"] = torch.exp(self.model.log_std).mean().item()
+        stats.update(ln.std_stats())
         return stats
 
     def fit_critic(self, batches: list) -> float:
         """Fit the shared critic on all of a meta-iteration's data by Eq. 9 (n_epochs, Adam)."""
+        ln, c = self.learner, self.cfg
         data = Batch(*(torch.cat(cols) for cols in zip(*batches)))
         losses = []
-        for _ in range(self.cfg.n_epochs):
-            perm = torch.randperm(len(data), generator=self.gen)
-            for start in range(0, len(data), self.cfg.batch_size):
-                mb = data.select(perm[start : start + self.cfg.batch_size])
+        for _ in range(c.n_epochs):
+            perm = torch.randperm(len(data), generator=ln.gen)
+            for start in range(0, len(data), c.batch_size):
+                mb = data.select(perm[start : start + c.batch_size])
                 vl = value_loss(
-                    self.model.value(mb.obs),
-                    mb.values,
-                    mb.returns,
-                    self.cfg.clip_eps,
-                    self.cfg.clip_value,
-                    self.cfg.vf_clip_reduce,
+                    ln.model.value(mb.obs), mb.values, mb.returns, c.clip_eps, c.clip_value, c.vf_clip_reduce
                 )
-                self.opt_critic.zero_grad()
+                ln.opt_critic.zero_grad()
                 vl.backward()
-                torch.nn.utils.clip_grad_norm_(self.model.critic.parameters(), self.cfg.max_grad_norm)
-                self.opt_critic.step()
+                torch.nn.utils.clip_grad_norm_(ln.model.critic.parameters(), c.max_grad_norm)
+                ln.opt_critic.step()
                 losses.append(vl.item())
         return float(np.mean(losses))
 
-    def adapt(self, env, max_samples: int | None = None, steps: int | None = None) -> dict:
-        """Few-shot adaptation with a fresh pool and an O(phi) starting at the meta-policy mean."""
-        self.guide = self.new_guide()
-        self.opt_guide = torch.optim.Adam(self.guide.parameters(), lr=self.cfg.guide_lr)
-        return super().adapt(env, max_samples, steps)
-
-    def state_dict(self) -> dict:
-        """PPO-BE's state plus the meta optimiser and the per-task pools and O(phi)."""
-        state = super().state_dict()
-        state.update(
-            opt_meta=self.opt_meta.state_dict(),
-            task_guides=[g.state_dict() for g in self.task_guides],
-            task_opts=[o.state_dict() for o in self.task_opts],
-            task_pools=self.task_pools,
-        )
-        return state
+    def state_dict(self, experience: bool = True) -> dict:
+        """The learner's state, the meta optimiser and (with ``experience``) every training task's experience."""
+        loss = self.learner.loss_fn
+        tasks = [loss.task_state(t) for t in self.experience] if experience else []
+        return {"learner": self.learner.state_dict(experience), "opt_meta": self.opt_meta.state_dict(), "tasks": tasks}
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore ``state_dict()`` output, building the per-task O(phi) networks if needed."""
-        super().load_state_dict(state)
+        """Restore ``state_dict()`` output, building the training tasks' experiences if needed."""
+        ln = self.learner
+        ln.load_state_dict(state["learner"])
         self.opt_meta.load_state_dict(state["opt_meta"])
-        while len(self.task_guides) < len(state["task_guides"]):
-            self.task_guides.append(self.new_guide())
-            self.task_opts.append(torch.optim.Adam(self.task_guides[-1].parameters(), lr=self.cfg.guide_lr))
-        for g, s in zip(self.task_guides, state["task_guides"]):
-            g.load_state_dict(s)
-        for o, s in zip(self.task_opts, state["task_opts"]):
-            o.load_state_dict(s)
-        self.task_pools = list(state["task_pools"])
+        while len(self.experience) < len(state["tasks"]):
+            self.experience.append(ln.loss_fn.new_task(ln.model))
+        self.experience = [ln.loss_fn.load_task(t, s) for t, s in zip(self.experience, state["tasks"])]
+
+
+def make_maml_ppo_be(config: MAMLPPOBEConfig | None = None, seed: int = 0, obs_dim=None, act_dim=3) -> MAML:
+    """MAML-PPO-BE: the meta wrapper around the on-policy learner with PPO-BE's loss."""
+    cfg = config if config is not None else MAMLPPOBEConfig()
+    return MAML(OnPolicyLearner("maml-ppo-be", PPOBELoss(cfg), cfg, seed, obs_dim, act_dim), cfg)

@@ -1,8 +1,9 @@
-"""Conventional MAML-RL (Finn et al., ICML 2017): MAML over a vanilla policy-gradient inner loop.
+"""Conventional MAML-RL (Finn et al., ICML 2017): the MAML meta wrapper around the learner with a REINFORCE loss.
 
-The meta machinery is MAML-PPO-BE's (policy.maml_ppo_be: per-task D_train / D_test, inner SGD
-steps of Eqs. 10-11, first- or second-order meta-gradient of Eq. 13, few-shot ``adapt``); only
-the loss and the experience handling differ. The loss is REINFORCE with a learned baseline:
+The meta machinery is MAML-PPO-BE's (policy.maml_ppo_be.MAML: per-task D_train / D_test, inner
+SGD steps of Eqs. 10-11, first- or second-order meta-gradient of Eq. 13, few-shot ``adapt``)
+and the learner is policy.learner's; only the loss differs, and it keeps no experience. The
+loss is REINFORCE with a learned baseline:
 ``L = -mean(rho * A) + c1 * mean((V(s) - G)^2) - c2 * H``, with ``A = G - V(s)`` the
 Monte-Carlo return G minus the critic's baseline (GAE with lambda = 1, bootstrapped only at
 truncation), and ``rho = pi_theta(a|s) / pi_old(a|s)`` the likelihood ratio to the sampling
@@ -18,56 +19,54 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import torch
-
 from policy.buffers import Batch
-from policy.losses import evaluate
-from policy.maml_ppo_be import MAMLPPOBE, MAMLPPOBEConfig
-from policy.rollout import RolloutResult
+from policy.learner import OnPolicyConfig, OnPolicyLearner
+from policy.losses import approx_kl, evaluate, normalised
+from policy.maml_ppo_be import MAML, MetaConfig
+from policy.ppo import PPOLoss
 
 
 @dataclass
-class MAMLVPGConfig(MAMLPPOBEConfig):
+class MAMLVPGConfig(OnPolicyConfig, MetaConfig):
     """Hyperparameters of MAML with a REINFORCE-with-baseline inner loop."""
 
+    total_steps: int = 960_000
+    """Environment steps of meta-training (MAML-PPO-BE's budget)."""
     gae_lambda: float = 1.0
     """GAE lambda; 1 gives the Monte-Carlo return minus the baseline (REINFORCE)."""
     ent_coef: float = 0.0
     """Entropy coefficient c2 (conventional MAML-RL has none)."""
     meta_epochs: int = 1
     """Outer steps per meta-iteration (one: the loss has no trust region)."""
-    beta: float = 0.0
-    """Unused: no better-experience guidance (kept 0 so the PPO-BE ratio is never formed)."""
+    adapt_steps: int = 1
+    """Gradient steps of the few-shot adaptation to a new task."""
+    log_std_init: float = -2.0
+    """Initial log std of the policy [normalised action] (MAML-PPO-BE's)."""
+    clip_eps: float = 0.2
+    """Value clip of the shared critic's Eq. 9 fit (the meta wrapper's baseline)."""
+    clip_value: bool = True
+    """Clip the shared critic against its rollout-time value (Eq. 8)."""
+    vf_clip_reduce: str = "min"
+    """Combine clipped/unclipped value errors by 'max' or 'min' when clipping."""
 
 
-class MAMLVPG(MAMLPPOBE):
-    """MAML meta-learned initialisation with vanilla policy-gradient inner steps.
+class VPGLoss(PPOLoss):
+    """REINFORCE with a learned baseline (module docstring); no ratio clip and no experience kept."""
 
-    Args:
-        config: Hyperparameters.
-        seed: Seed of initialisation, task sampling, action sampling and shuffles.
-        obs_dim: Observation width.
-        act_dim: Action width.
-    """
+    def __call__(self, model, batch: Batch, params: dict | None = None):
+        """``(loss, stats)`` of ``batch`` under ``model`` (or its substituted ``params``)."""
+        c = self.cfg
+        ev = evaluate(model, batch.obs, batch.actions, params)
+        adv = normalised(batch.advantages, c.normalize_advantage)
+        log_ratio = ev.log_prob - batch.log_probs
+        pg = -(log_ratio.exp() * adv).mean()
+        vl = ((ev.value - batch.returns) ** 2).mean()
+        ent = ev.entropy.mean()
+        loss = pg + c.vf_coef * vl - c.ent_coef * ent
+        return loss, {"policy": pg.item(), "value": vl.item(), "entropy": ent.item(), "approx_kl": approx_kl(log_ratio)}
 
-    name = "maml-vpg"
-    Config = MAMLVPGConfig
 
-    def loss(self, batch: Batch, params: dict | None = None):
-        """REINFORCE-with-baseline loss (module docstring), with diagnostic statistics."""
-        log_prob, entropy, values, _, _ = evaluate(self.model, batch.obs, batch.actions, params)
-        adv = batch.advantages
-        if self.cfg.normalize_advantage and adv.numel() > 1:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        log_ratio = log_prob - batch.log_probs
-        pg = -(torch.exp(log_ratio) * adv).mean()
-        vl = ((values - batch.returns) ** 2).mean()
-        ent = entropy.mean()
-        loss = pg + self.cfg.vf_coef * vl - self.cfg.ent_coef * ent
-        with torch.no_grad():
-            kl = ((torch.exp(log_ratio) - 1) - log_ratio).mean()
-        return loss, {"policy": pg.item(), "value": vl.item(), "entropy": ent.item(), "approx_kl": kl.item()}
-
-    def after_rollout(self, result: RolloutResult) -> dict:
-        """No better-experience pool: nothing to do after a rollout."""
-        return {}
+def make_maml_vpg(config: MAMLVPGConfig | None = None, seed: int = 0, obs_dim=None, act_dim=3) -> MAML:
+    """MAML (VPG): the meta wrapper around the on-policy learner with ``VPGLoss``."""
+    cfg = config if config is not None else MAMLVPGConfig()
+    return MAML(OnPolicyLearner("maml-vpg", VPGLoss(cfg), cfg, seed, obs_dim, act_dim), cfg)

@@ -7,26 +7,36 @@ measurements. It never reads a task's hidden ``k_factor`` or ``wear_factor``.
 Model. A pass with process x = (F, Rs, Ms) removes ``m * D(x) / D(x_ref)`` [mm], where D is the
 zone-average Preston stroke integral per unit coefficient (models.zone_pass, the function the
 MDP itself uses) and m the removal per pass at the reference point x_ref. A Kalman filter per
-zone tracks ``(log m, b)``, b the per-pass drift of log m as the paper wears and loads:
-``log m_{k+1} = log m_k + b u_k + w``, ``b_{k+1} = rho b_k + w_b``, with u_k the wear dose of pass k,
-F Rs / Ms relative to the reference point (abrasion work per pass is proportional to it), and
-rho < 1 letting the drift fade as break-in wear does (innovations of a constant drift were
-biased: -0.5 sigma on the second pass, +0.5..0.9 sigma on the next ones; rho = 0.5 took the
-24 training tasks from 71.2% to 75.1% of points in band and 1.25% to 0.28% of zones
-over-ground, seed 1, 60 zones each). The measured removal gives
-``y = log(removed / (D(x) / D(x_ref)))`` with ``var(y) = cv^2 + (sigma_diff / removed)^2``
-(pass-to-pass variation and gauge noise of two zone means). Each task's first-pass log m and
-its drift are remembered across zones (same coating, grit and starting paper), so the next
-zone starts from what was learned; the very first prior is the catalogue nominal Ma.
+zone tracks ``(log m, b)``: between passes ``log m`` moves by what the catalogue's paper model
+predicts of the paper's wear and loading over the pass just made, Delta = log cap(after) -
+log cap(before) (models.sandpaper at the task's nominal factors, from the paper's usage, the
+pass's abrasion work and the measured removed volume), times (1 + b), b the relative error of
+that prediction (the task's hidden wear factor): ``log m_{k+1} = log m_k + (1 + b) Delta_k +
+w``, ``b_{k+1} = b_k + w_b``. The measured removal gives ``y = log(removed / (D(x) /
+D(x_ref)))`` with ``var(y) = cv^2 + (sigma_diff / removed)^2`` (pass-to-pass variation and
+gauge noise of two zone means). What each task's first pass removed, relative to the
+catalogue nominal Ma the zone starts from, and its b are remembered across zones (same
+coating and grit), so the next zone starts from what was learned.
 
-Decision. With measured allowance R = Ha - H [mm] and aim A inside the band, the planned
-removal is ``d = min(R - S, R exp(-z s))``, ``s^2 = P + q + cv^2``, z the (1 - p_over) normal
-quantile: the chance that the pass removes more than R (over-grinding) is at most p_over.
-S = A when one safe pass can reach the aim (R <= A / (1 - exp(-z s))); otherwise S is that
-largest directly finishable allowance, so the approach ends with one precise pass instead of
-stopping wherever a large pass happens to land in the band (the MDP stops in band). The
-action is found by inverting D: the grid candidate closest in log D, with the feed refined
-continuously (D scales as 1 / Ms), ties going to the fastest feed.
+Decision on the gauge's state (``obs="gauge"``, the default). The zone is finished when its
+lowest gauge point is safe, not its mean: with L = R + low the lowest point's allowance (R =
+Ha - H the measured mean allowance, low the filter's lowest offset), a pass of planned depth d
+lands that point at L - d with a spread ``sqrt(d^2 e^2 + c^2)``, e^2 = P + q + cv^2 + cv_point^2
+(the pass's relative error) and c^2 = low_sd^2 + sigma^2 / P (how well the gauge knows the
+point and the mean). The finishing depth is the largest d with ``L - d >= z sqrt(d^2 e^2 +
+c^2)`` (z the (1 - p_over) normal quantile), so the zone mean lands where its own lowest point
+allows, not at one aim for every zone. If that landing would lie above ``finish_max_mm``, a
+staging pass first takes the zone to ``stage_fraction`` of the largest allowance from which a
+finishing pass lands at or below it: the approach ends with one precise pass.
+
+Decision on the paper's state (``obs="paper"``). With measured allowance R = Ha - H [mm] and aim A
+inside the band, the planned removal is ``d = min(R - S, R exp(-z s))``, ``s^2 = P + q + cv^2``:
+the chance that the pass removes more than R (over-grinding) is at most p_over. S = A when one
+safe pass can reach the aim (R <= A / (1 - exp(-z s))); otherwise S is that largest directly
+finishable allowance times ``stage_fraction``.
+
+In both, the action is found by inverting D: the grid candidate closest in log D, with the feed
+refined continuously (D scales as 1 / Ms), ties going to the fastest feed.
 """
 
 from __future__ import annotations
@@ -38,11 +48,10 @@ import numpy as np
 
 from models.catalogue import default_catalogue
 from models.errors import ConfigError
+from models.sandpaper import TYPICAL_RATE_MM3_S, capability, work_for_usage_kj
 from models.zone_pass import ZonePassModel
-from policy.zone_dynamics import REFERENCE_ACTION, action_to_process, process_to_action
-
-DOSE_REF = REFERENCE_ACTION[0] * REFERENCE_ACTION[1] / REFERENCE_ACTION[2]
-"""Wear dose F Rs / Ms of a pass at the reference point [N rpm s/mm]."""
+from policy.zone_dynamics import REFERENCE_ACTION, action_to_process, pass_dose, process_to_action
+from policy.zone_state import OFFSET0_MM, USAGE0_S
 
 
 @dataclass
@@ -50,7 +59,13 @@ class ModelBasedConfig:
     """Settings of the model-based controller."""
 
     aim_mm: float = 0.025
-    """Aimed residual above target [mm] (the band's middle)."""
+    """Aimed mean residual above target on the paper's state [mm] (the band's middle)."""
+    finish_max_mm: float = 0.022
+    """Gauge state: highest mean residual a finishing pass may land at before staging is preferred [mm]."""
+    finish_slack_mm: float = 0.004
+    """Gauge state: a finishing pass may land this far above the lowest landing the zone allows [mm]."""
+    point_cv: float = 0.01
+    """Gauge state: per-point removal variation of a pass [-]."""
     p_over: float = 0.002
     """Bound on the probability that one pass over-grinds [-]."""
     prior_sigma: float = 0.25
@@ -58,15 +73,13 @@ class ModelBasedConfig:
     pass_cv: float = 0.08
     """Pass-to-pass removal variation the cell has measured [-]."""
     drift_sigma: float = 0.03
-    """Random-walk std of log m per pass (paper wear and loading) [-]."""
+    """Random-walk std of log m per pass beyond the paper model's prediction [-]."""
     between_sigma: float = 0.05
-    """Random-walk std of a task's first-pass log m and drift between zones [-]."""
-    drift_prior: float = 0.1
-    """Prior std of the per-pass drift of log m (wear, loading) before any zone [-]."""
-    drift_walk: float = 0.01
-    """Random-walk std of the drift per pass [-]."""
-    drift_decay: float = 0.5
-    """Factor on the drift per pass: < 1 lets it fade, as break-in wear does [-]."""
+    """Random-walk std of a task's first-pass log m and drift error between zones [-]."""
+    drift_prior: float = 0.3
+    """Prior std of b, the relative error of the paper model's predicted wear and loading [-]."""
+    drift_walk: float = 0.02
+    """Random-walk std of b per pass [-]."""
     stage_fraction: float = 0.85
     """Approach passes leave this fraction of the largest directly finishable allowance [-]."""
 
@@ -93,6 +106,9 @@ class ModelBasedController:
         """Attach to a batched zone env: read its public task list, geometry and normalisers."""
         cfg = env.config
         self._env = env
+        self.gauge_obs = getattr(cfg, "obs", "paper") == "gauge"
+        self.aim_mm = None if self.gauge_obs else self.cfg.aim_mm
+        self.sigma_mean = cfg.gauge_sigma_mm / np.sqrt(cfg.n_points)
         self.tasks = list(env.tasks)
         self.n = int(env.num_envs)
         self.task_index = np.arange(self.n) % len(self.tasks)
@@ -100,6 +116,9 @@ class ModelBasedController:
         self.sigma_diff = np.sqrt(2.0 / cfg.n_points) * cfg.gauge_sigma_mm
         cat = default_catalogue()
         self.exponent = np.array([cat.pressure_exponent(t.coating, t.grit) for t in self.tasks])
+        self.paper_model = [(cat.sandpaper(t.grit), cat.coating(t.coating)) for t in self.tasks]
+        self.geometry = (cfg.n_lines, cfg.zone_length_mm)
+        self.zone_area = cfg.zone_length_mm * cfg.n_lines * cfg.line_spacing_mm
         self.model = ZonePassModel(cfg.line_spacing_mm)
         axes = [np.linspace(-1, 1, 5), np.linspace(-1, 1, 11), np.linspace(-1, 1, 9)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
@@ -110,19 +129,38 @@ class ModelBasedController:
         self.C = np.zeros((self.n, 2, 2))
         self.first = np.ones(self.n, bool)
         self.last_meas = np.zeros(self.n)
+        self.paper = np.zeros((3, self.n))  # usage [s], work [kJ], loaded volume [mm^3], as the cell tracks them
+        self.nominal = np.zeros(self.n)  # log of the nominal Ma each zone started from
+
+    def _log_capability(self, paper: np.ndarray) -> np.ndarray:
+        """log of the catalogue's capability of each env's paper at nominal factors [-], (N,)."""
+        out = np.empty(self.n)
+        for t, (sandpaper, coating) in enumerate(self.paper_model):
+            m = self.task_index == t
+            out[m] = np.log(np.maximum(capability(sandpaper, coating, *paper[:, m]), 1e-6))
+        return out
+
+    def _usage(self, obs: np.ndarray) -> np.ndarray:
+        """Paper usage [s] per env: from a gauge observation, else each task's starting usage."""
+        if self.gauge_obs:
+            return obs[:, 7] * USAGE0_S
+        return np.array([self.tasks[t].usage_s for t in self.task_index], dtype=float)
 
     def _shape(self, process: np.ndarray, exponent) -> np.ndarray:
         return self.model.depth_mm(1.0, process[..., 0], process[..., 1], process[..., 2], exponent)
 
     def _start_zone(self, envs: np.ndarray, obs: np.ndarray) -> None:
+        """Priors of zones ``envs`` from the task's memory, relative to the nominal Ma they start at."""
         c = self.cfg
+        usage = self._usage(obs)[envs]
+        self.paper[:, envs] = (usage, work_for_usage_kj(usage), usage * TYPICAL_RATE_MM3_S)
         for i in envs:
             name = self.tasks[self.task_index[i]].name
             if name not in self.memory:
-                m_nom = max(float(obs[i, 2]) * self.m0, 1e-6)
-                self.memory[name] = (float(np.log(m_nom)), c.prior_sigma**2, 0.0, c.drift_prior**2)
-            l0, p0, b, pb = self.memory[name]
-            self.x[i] = (l0, b)
+                self.memory[name] = (0.0, c.prior_sigma**2, 0.0, c.drift_prior**2)
+            r0, p0, b, pb = self.memory[name]
+            self.nominal[i] = np.log(max(float(obs[i, 2]) * self.m0, 1e-6))
+            self.x[i] = (self.nominal[i] + r0, b)
             self.C[i] = np.diag([p0, pb])
         self.first[envs] = True
 
@@ -130,7 +168,7 @@ class ModelBasedController:
         """Normalised actions (N, 3) in [-1, 1] for the observations (N, 3)."""
         if self._env is None:
             raise ConfigError("model-based controller is not bound to an env; call bind(env) first")
-        obs = np.asarray(obs, dtype=float).reshape(self.n, 3)
+        obs = np.asarray(obs, dtype=float).reshape(self.n, -1)
         new = np.flatnonzero(np.isnan(self.x[:, 0]))
         if new.size:
             self._start_zone(new, obs)
@@ -138,10 +176,50 @@ class ModelBasedController:
         self.last_meas = meas
         allowance = meas - h
         s = np.sqrt(self.C[:, 0, 0] + self.cfg.pass_cv**2)
+        if self.gauge_obs:
+            plan = self._point_plan(allowance, obs[:, 3] * OFFSET0_MM, obs[:, 5] * OFFSET0_MM, s)
+        else:
+            plan = self._mean_plan(allowance, s)
+        self.last_plan = np.maximum(plan, 1e-5)
+        return self._action_for(self.last_plan)
+
+    def _mean_plan(self, allowance: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Planned removal on the paper's state [mm] (module docstring)."""
         safe = np.exp(-self.z * s)
         direct = self.cfg.aim_mm / (1.0 - safe)  # largest allowance one safe pass can finish
         stage = np.where(allowance <= direct, self.cfg.aim_mm, self.cfg.stage_fraction * direct)
-        plan = np.maximum(np.minimum(allowance - stage, allowance * safe), 1e-5)
+        return np.minimum(allowance - stage, allowance * safe)
+
+    def _point_plan(self, allowance, low, low_sd, s) -> np.ndarray:
+        """Planned removal on the gauge's state [mm]: safe for the zone's lowest point (module docstring).
+
+        Args:
+            allowance: Measured mean allowance R = Ha - H [mm], (N,).
+            low: Lowest estimated point offset from the mean [mm], (N,).
+            low_sd: Its standard deviation [mm], (N,).
+            s: Relative std of the pass's removal about the plan [-], (N,).
+        """
+        z = self.z
+        over = np.expm1(z * np.sqrt(s**2 + self.cfg.point_cv**2))  # removal's excess at the quantile, per mm planned
+        known = z * np.sqrt(low_sd**2 + self.sigma_mean**2)  # what the gauge does not know of the point [mm]
+        lowest = allowance + low
+        # largest d with lowest - d >= sqrt((d over)^2 + known^2); the left side falls, the right rises
+        lo, hi = np.zeros_like(lowest), np.maximum(lowest, 0.0)
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            ok = lowest - mid >= np.hypot(mid * over, known)
+            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        finish = lo
+        # the lowest landing any finishing pass allows is known - low (d -> 0); aim for finish_max
+        # or a little above that floor, and stage first when this pass would finish higher
+        goal = np.maximum(self.cfg.finish_max_mm, known - low + self.cfg.finish_slack_mm)
+        reach = np.sqrt(np.maximum((goal + low) ** 2 - known**2, 0.0)) / over
+        direct = goal + reach  # largest allowance a finishing pass takes to the goal
+        stage = allowance - self.cfg.stage_fraction * direct
+        return np.where(allowance - finish <= goal, finish, np.minimum(stage, finish))
+
+    def _action_for(self, plan: np.ndarray) -> np.ndarray:
+        """The grid action whose predicted removal is nearest ``plan`` [mm], feed refined."""
         need_logd = np.log(plan) - self.x[:, 0] + np.log(self.ref_d[self.task_index])
         logd = self.grid_logd[self.task_index]
         err = np.abs(logd - need_logd[:, None])
@@ -165,26 +243,28 @@ class ModelBasedController:
         ok = removed > 2.0 * self.sigma_diff
         y = np.log(np.where(ok, removed, 1.0) / ratio)
         r = c.pass_cv**2 + (self.sigma_diff / np.where(ok, removed, 1.0)) ** 2
-        for i in np.flatnonzero(ok & self.first):  # a task's first-pass removal, kept across zones
+        for i in np.flatnonzero(ok & self.first):  # a task's first-pass removal over the nominal, kept across zones
             name = self.tasks[self.task_index[i]].name
-            l0, p0, b, pb = self.memory[name]
+            r0, p0, b, pb = self.memory[name]
             p0 = p0 + c.between_sigma**2
             g0 = p0 / (p0 + r[i])
-            self.memory[name] = (l0 + g0 * (y[i] - l0), (1.0 - g0) * p0, b, pb)
+            self.memory[name] = (r0 + g0 * (y[i] - self.nominal[i] - r0), (1.0 - g0) * p0, b, pb)
         gain = np.where(ok[:, None], self.C[:, :, 0] / (self.C[:, 0, 0] + r)[:, None], 0.0)
         self.x = self.x + gain * (y - self.x[:, 0])[:, None]
         self.C = self.C - gain[:, :, None] * self.C[:, 0, None, :]
-        for i in np.flatnonzero(done):  # the zone's drift estimate becomes the task's prior
+        for i in np.flatnonzero(done):  # the zone's drift error becomes the task's prior
             name = self.tasks[self.task_index[i]].name
-            l0, p0, _, _ = self.memory[name]
-            self.memory[name] = (l0, p0, float(self.x[i, 1]), float(self.C[i, 1, 1]) + c.between_sigma**2)
-        # predict the next pass: log m += b * dose of the pass just made, plus random walks
-        dose = proc[:, 0] * proc[:, 1] / proc[:, 2] / DOSE_REF
+            r0, p0, _, _ = self.memory[name]
+            self.memory[name] = (r0, p0, float(self.x[i, 1]), float(self.C[i, 1, 1]) + c.between_sigma**2)
+        # predict the next pass: log m moves by (1 + b) times the paper model's predicted change
+        before = self._log_capability(self.paper)
+        contact, work = pass_dose(proc, *self.geometry, self.model.disc.radius_mm)
+        self.paper = self.paper + np.stack([contact, work, np.maximum(removed, 0.0) * self.zone_area])
+        delta = self._log_capability(self.paper) - before
         F = np.zeros((self.n, 2, 2))
-        F[:, 0, 0] = 1.0
-        F[:, 1, 1] = c.drift_decay
-        F[:, 0, 1] = dose
-        self.x = np.einsum("nij,nj->ni", F, self.x)
+        F[:, 0, 0] = F[:, 1, 1] = 1.0
+        F[:, 0, 1] = delta
+        self.x[:, 0] = self.x[:, 0] + (1.0 + self.x[:, 1]) * delta
         self.C = F @ self.C @ F.transpose(0, 2, 1) + np.diag([c.drift_sigma**2, c.drift_walk**2])
         self.first[:] = False
         if done.any():

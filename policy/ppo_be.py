@@ -1,4 +1,4 @@
-"""PPO-BE: PPO guided by the better-experience optimizing function O(phi) (paper Eqs. 3-9).
+"""PPO-BE: PPO guided by the better-experience optimizing function O(phi) (paper Eqs. 3-9), as a loss.
 
 The guided ratio of Eq. 5 is ``r = (pi_theta(a|s) + beta (O(phi) - pi_theta(a|s))) / pi_old(a|s)``.
 O(phi) is a deterministic action, not a probability, so it has to become one. The default,
@@ -7,6 +7,9 @@ onto the guiding action, ``p_O(a|s) = N(a; O(phi)(s), sigma_theta)``, which make
 target policy the mixture ``(1 - beta) pi_theta + beta p_O`` (computed in log space). The
 alternative one flag away, ``guide_mode="mean_shift"``, moves the Gaussian's mean instead:
 ``N(a; mu + beta (O(phi)(s) - mu), sigma_theta)``. Both give exactly PPO's ratio at beta = 0.
+With a mixture policy head (policy.networks) O(phi) guides the process parameters a; the
+choice of component k keeps its own probability: ``pi(k|s) [(1 - beta) N(a; mu_k, sigma_k) +
+beta N(a; O(phi), sigma_k)]``.
 
 Caveat, measured and derived: with either literal reading the ratio already differs from 1 at
 theta = theta_old, larger for actions towards O(phi); PPO's clip then stops the gradient of
@@ -19,7 +22,6 @@ importance weight (1 at theta_old), so the better experience steers exploration.
 O(phi) is fitted by Eq. 4 on the pool of Eq. 3 after every update (Table 1: the networks are
 updated with the O(phi) that guided the rollout, then the pool and O(phi)) and enters the
 actor loss without gradient. The critic loss is Eq. 9 with the paper's minimum (``vf_clip_reduce="min"``).
-Rollouts sample from pi_old, whose probabilities the denominator of Eq. 5 holds.
 """
 
 from __future__ import annotations
@@ -32,10 +34,9 @@ import torch
 from models.errors import ConfigError
 from policy.better_experience import BetterExperiencePool, fit_guide
 from policy.buffers import Batch
-from policy.losses import evaluate
-from policy.networks import GuideNet, gaussian_log_prob
-from policy.ppo import PPO, PPOConfig
-from policy.rollout import RolloutResult
+from policy.learner import OnPolicyLearner
+from policy.networks import GuideNet, PolicyEval, draw, gaussian_log_prob, judge
+from policy.ppo import PPOConfig, PPOLoss
 
 GUIDE_MODES = ("mixture", "mean_shift", "behaviour")
 """Allowed readings of O(phi) in Eq. 5 (see the module docstring)."""
@@ -65,126 +66,135 @@ class PPOBEConfig(PPOConfig):
     """Combine clipped/unclipped value errors by 'max' (PPO2) or 'min' (paper Eq. 9)."""
 
 
-def guided_log_prob(
-    log_prob: torch.Tensor,
-    mean: torch.Tensor,
-    log_std: torch.Tensor,
-    guide_action: torch.Tensor,
-    actions: torch.Tensor,
-    beta: float,
-    mode: str = "mixture",
-) -> torch.Tensor:
-    """Log of the numerator of Eq. 5, ``log(pi + beta (O - pi))``.
+def guided_log_prob(ev: PolicyEval, guide_action, actions, beta: float, mode: str = "mixture") -> torch.Tensor:
+    """Log of the numerator of Eq. 5, ``log(pi + beta (O - pi))``, for stored actions.
 
     Args:
-        log_prob: log pi_theta(a|s), shape (B,).
-        mean: Policy mean, shape (B, A).
-        log_std: Policy log std, shape (A,).
+        ev: The policy's evaluation of ``actions``.
         guide_action: O(phi)(s), shape (B, A), without gradient.
-        actions: Sampled actions a, shape (B, A).
+        actions: Stored actions (B, A [+1]); the process parameters are the first A columns.
         beta: Optimization factor in [0, 1).
         mode: One of ``GUIDE_MODES``.
 
     Returns:
-        The guided log-probability, shape (B,); equal to ``log_prob`` when beta is 0.
+        The guided log-probability, shape (B,); equal to ``ev.log_prob`` when beta is 0.
     """
     if beta == 0.0:
-        return log_prob
+        return ev.log_prob
+    a = actions[:, : guide_action.shape[1]]
     if mode in ("mixture", "behaviour"):
-        log_guide = gaussian_log_prob(actions, guide_action, log_std)
-        return torch.logaddexp(math.log1p(-beta) + log_prob, math.log(beta) + log_guide)
-    return gaussian_log_prob(actions, mean + beta * (guide_action - mean), log_std)
+        own = ev.log_prob - ev.log_pk
+        log_guide = gaussian_log_prob(a, guide_action, ev.log_std)
+        return ev.log_pk + torch.logaddexp(math.log1p(-beta) + own, math.log(beta) + log_guide)
+    return ev.log_pk + gaussian_log_prob(a, ev.mean + beta * (guide_action - ev.mean), ev.log_std)
 
 
-class PPOBE(PPO):
-    """PPO with better experience (Fig. 2): pool P_BE, optimizing function O(phi), guided ratio.
+@dataclass
+class BetterExperience:
+    """What PPO-BE keeps of one task's experience: the pool P_BE and the O(phi) fitted on it."""
+
+    guide: GuideNet
+    opt: torch.optim.Optimizer
+    pool: BetterExperiencePool
+
+
+class PPOBELoss(PPOLoss):
+    """PPO's loss with the guided ratio of Eq. 5, and the pool and O(phi) that guide it (Fig. 2).
 
     Args:
-        config: Hyperparameters.
-        seed: Seed of initialisation, sampling and shuffles.
-        obs_dim: Observation width.
-        act_dim: Action width.
+        config: Hyperparameters (``PPOBEConfig`` or an extension of it).
     """
 
-    name = "ppo-be"
-    Config = PPOBEConfig
+    def __init__(self, config: PPOBEConfig) -> None:
+        super().__init__(config)
+        if not 0.0 <= config.beta < 1.0:
+            raise ConfigError(f"beta = {config.beta!r} is out of range; allowed [0, 1)")
+        if config.guide_mode not in GUIDE_MODES:
+            raise ConfigError(f"guide_mode {config.guide_mode!r} is unknown; known: {', '.join(GUIDE_MODES)}")
+        self.task: BetterExperience | None = None
 
-    def __init__(self, config: PPOBEConfig | None = None, seed: int = 0, obs_dim=3, act_dim=3):
-        super().__init__(config, seed, obs_dim, act_dim)
-        cfg = self.cfg
-        if not 0.0 <= cfg.beta < 1.0:
-            raise ConfigError(f"beta = {cfg.beta!r} is out of range; allowed [0, 1)")
-        if cfg.guide_mode not in GUIDE_MODES:
-            raise ConfigError(f"guide_mode {cfg.guide_mode!r} is unknown; known: {', '.join(GUIDE_MODES)}")
-        self.opt_guide = torch.optim.Adam(self.guide.parameters(), lr=cfg.guide_lr)
-        self.pool = self.new_pool()
+    @property
+    def guide(self) -> GuideNet:
+        """The current task's O(phi)."""
+        return self.task.guide
 
-    def _build_extra(self) -> None:
-        self.guide = self.new_guide()
+    @property
+    def pool(self) -> BetterExperiencePool:
+        """The current task's pool P_BE."""
+        return self.task.pool
 
-    def new_guide(self) -> GuideNet:
-        """An O(phi) network that starts as the current policy mean (same shape as the actor)."""
-        guide = GuideNet(self.obs_dim, self.act_dim, output=self.cfg.actor_output, features=self.cfg.features)
-        guide.body.load_state_dict(self.model.actor.state_dict())
-        return guide
+    def bind(self, model, obs_dim: int, act_dim: int, gen: torch.Generator) -> None:
+        """Build the first O(phi) (under the learner's seeded RNG) and an empty pool."""
+        self.dims = (obs_dim, act_dim)
+        self.task = self.new_task(model)
 
-    def new_pool(self) -> BetterExperiencePool:
-        """An empty better-experience pool with the configured size."""
-        return BetterExperiencePool(self.cfg.pool_m, self.cfg.pool_transitions, self.cfg.pool_evict)
+    def new_task(self, model) -> BetterExperience:
+        """A fresh experience: an empty pool and an O(phi) that starts as the policy's mean."""
+        c = self.cfg
+        guide = GuideNet(*self.dims, output=c.actor_output, features=c.features).start_from(model)
+        pool = BetterExperiencePool(c.pool_m, c.pool_transitions, c.pool_evict)
+        return BetterExperience(guide, torch.optim.Adam(guide.parameters(), lr=c.guide_lr), pool)
 
-    def loss_log_prob(self, out, batch: Batch) -> torch.Tensor:
+    def use(self, task: BetterExperience | None) -> None:
+        """Switch to another task's experience (MAML keeps one per training task)."""
+        if task is not None:
+            self.task = task
+
+    def ratio_log_prob(self, ev: PolicyEval, batch: Batch) -> torch.Tensor:
         """The guided log-probability of Eq. 5 for the ratio of Eqs. 6-7."""
-        log_prob, _, _, mean, log_std = out
         if self.cfg.beta == 0.0:
-            return log_prob
+            return ev.log_prob
         with torch.no_grad():
             guide_action = self.guide(batch.obs)
-        return guided_log_prob(log_prob, mean, log_std, guide_action, batch.actions, self.cfg.beta, self.cfg.guide_mode)
+        return guided_log_prob(ev, guide_action, batch.actions, self.cfg.beta, self.cfg.guide_mode)
 
     @torch.no_grad()
-    def policy_step(self, obs: torch.Tensor, params: dict | None = None):
-        """Sample actions; in ``behaviour`` mode from the guided mixture, storing its log density."""
+    def behaviour(self, model, obs, heads, params, gen):
+        """In ``behaviour`` mode, draw from the guided mixture and store its log density."""
         if self.cfg.guide_mode != "behaviour" or self.cfg.beta == 0.0:
-            return super().policy_step(obs, params)
-        _, _, value, mean, log_std = evaluate(self.model, obs, obs.new_zeros(obs.shape[0], 3), params)
+            return None
         guide_action = self.guide(obs)
-        pick = torch.rand(obs.shape[0], 1, generator=self.gen) < self.cfg.beta
-        centre = torch.where(pick, guide_action, mean)
-        actions = centre + torch.exp(log_std) * torch.randn(mean.shape, generator=self.gen)
-        log_prob = gaussian_log_prob(actions, mean, log_std)
-        mix = guided_log_prob(log_prob, mean, log_std, guide_action, actions, self.cfg.beta, "mixture")
-        return actions, mix, value
+        actions = draw(heads, gen, guide_action, self.cfg.beta)
+        mix = guided_log_prob(judge(heads, actions), guide_action, actions, self.cfg.beta, "mixture")
+        return actions, mix, heads.value
 
-    def after_rollout(self, result: RolloutResult) -> dict:
+    def after_rollout(self, result, gen) -> dict:
         """Offer finished trajectories to P_BE (Eq. 3) and refit O(phi) on it (Eq. 4)."""
         admitted = sum(self.pool.offer(t) for t in result.trajectories)
         stats = {"charts/pool_size": float(len(self.pool)), "charts/pool_admitted": float(admitted)}
         if len(self.pool):
+            c = self.cfg
             stats["charts/pool_mean_return"] = self.pool.mean_return
             stats["losses/guide"] = fit_guide(
-                self.guide,
-                self.opt_guide,
-                self.pool,
-                self.cfg.guide_epochs,
-                self.cfg.guide_batch_size,
-                self.gen,
+                self.guide, self.task.opt, self.pool, c.guide_epochs, c.guide_batch_size, gen
             )
         return stats
 
-    def adapt(self, env, max_samples: int | None = None, steps: int | None = None) -> dict:
-        """Few-shot adaptation (see ``PPO.adapt``) with a fresh pool for the new task."""
-        self.pool = self.new_pool()
-        return super().adapt(env, max_samples, steps)
+    def task_state(self, task: BetterExperience, experience: bool = True) -> dict:
+        """A task's experience as plain state (the pool only when ``experience``)."""
+        out = {"guide": task.guide.state_dict(), "opt": task.opt.state_dict()}
+        if experience:
+            out["pool"] = task.pool
+        return out
 
-    def state_dict(self) -> dict:
-        """PPO's state plus O(phi), its optimiser and the pool."""
-        state = super().state_dict()
-        state.update(guide=self.guide.state_dict(), opt_guide=self.opt_guide.state_dict(), pool=self.pool)
-        return state
+    def load_task(self, task: BetterExperience, state: dict) -> BetterExperience:
+        """Restore ``task_state`` output into ``task``."""
+        task.guide.load_state_dict(state["guide"])
+        task.opt.load_state_dict(state["opt"])
+        if "pool" in state:
+            task.pool = state["pool"]
+        return task
+
+    def state_dict(self, experience: bool = True) -> dict:
+        """The current task's O(phi), its optimiser and (with ``experience``) its pool."""
+        return self.task_state(self.task, experience)
 
     def load_state_dict(self, state: dict) -> None:
         """Restore ``state_dict()`` output."""
-        super().load_state_dict(state)
-        self.guide.load_state_dict(state["guide"])
-        self.opt_guide.load_state_dict(state["opt_guide"])
-        self.pool = state["pool"]
+        self.load_task(self.task, state)
+
+
+def make_ppo_be(config: PPOBEConfig | None = None, seed: int = 0, obs_dim=None, act_dim=3) -> OnPolicyLearner:
+    """A PPO-BE learner: the on-policy learner with ``PPOBELoss``."""
+    cfg = config if config is not None else PPOBEConfig()
+    return OnPolicyLearner("ppo-be", PPOBELoss(cfg), cfg, seed, obs_dim, act_dim)

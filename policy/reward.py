@@ -15,7 +15,13 @@ Made finite and safe here:
   * ``mode="difference"`` pays phi(d_new) - phi(d_old) (potential-based shaping, Ng et al.,
     ICML 1999: same optimal policies, no gain from creeping towards the band in tiny
     passes); ``mode="per_step"`` pays phi(d_new) every pass as the paper literally does;
-  * ``pass`` = -1 per pass, weighted by ``pass_cost``, so that fewer passes are preferred.
+  * ``pass`` = -1 per pass, weighted by ``pass_cost``, so that fewer passes are preferred;
+  * ``score="points"`` (default) scores a zone by its lowest gauge point, as the filter of the
+    gauge's readings estimates it (policy.zone_state: zone mean plus that point's offset), so
+    that over-grinding any point is penalised the way Eq. 14 penalises the mean, and the
+    potential rises until the lowest point is 10 um above the target; ``score="mean"`` scores
+    the measured zone mean as the paper does (``RewardConfig(score="mean", mode="per_step",
+    potential="eq14")`` is the paper's literal reward).
 """
 
 from __future__ import annotations
@@ -25,6 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from models.errors import ConfigError
+
+SCORES = ("points", "mean")
+"""What a zone's reward may be scored on (module docstring)."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +46,8 @@ class RewardConfig:
         kappa_per_mm: Cap of the exponent 1/d [1/mm]; 1 / (10 um) by default.
         overgrind_weight: Weight of the over-grinding term.
         pass_cost: Weight of the per-pass term.
+        score: What a zone is scored on: ``"points"`` (its lowest estimated gauge point) or
+            ``"mean"`` (its measured mean, the paper's).
     """
 
     potential: str = "log_eq14"
@@ -44,8 +55,11 @@ class RewardConfig:
     kappa_per_mm: float = 100.0
     overgrind_weight: float = 1.0
     pass_cost: float = 0.02
+    score: str = "points"
 
     def __post_init__(self) -> None:
+        if self.score not in SCORES:
+            raise ConfigError(f"reward.score = {self.score!r}; allowed: {', '.join(SCORES)}")
         if self.potential not in ("log_eq14", "eq14"):
             raise ConfigError(f"reward.potential = {self.potential!r}; allowed: eq14, log_eq14")
         if self.mode not in ("difference", "per_step"):
@@ -90,3 +104,16 @@ def reward_terms(d_old_mm, d_new_mm, band_mm: float, cfg: RewardConfig) -> dict[
 def total_reward(terms: dict[str, np.ndarray], cfg: RewardConfig) -> np.ndarray:
     """Weighted sum of the terms."""
     return terms["eq14"] + cfg.overgrind_weight * terms["overgrind"] + cfg.pass_cost * terms["pass"]
+
+
+def scored_deviation(mean_dev_mm, point_dev_mm, cfg: RewardConfig) -> np.ndarray:
+    """The deviation a zone is scored on [mm], (N,): its measured mean's or its lowest point's.
+
+    Args:
+        mean_dev_mm: Measured zone-mean deviation Ha - H [mm], (N,).
+        point_dev_mm: Estimated deviation of every gauge point [mm], (N, P).
+        cfg: Reward settings (``score``).
+    """
+    if cfg.score == "mean":
+        return np.asarray(mean_dev_mm, dtype=float)
+    return np.asarray(point_dev_mm, dtype=float).min(axis=1)

@@ -12,11 +12,12 @@ import torch
 from policy.buffers import RolloutBuffer
 
 PolicyStep = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
-"""obs (N, 3) -> (unclipped actions (N, 3), log_prob (N,), value (N,)), evaluated without grad."""
+"""obs (N, D) -> (stored actions (N, W), log_prob (N,), value (N,)), evaluated without grad.
+
+The stored actions' first ``act_dim`` columns are the unclipped process parameters; a mixture
+policy appends the index of the component that drew them (policy.networks)."""
 ValueFn = Callable[[torch.Tensor], torch.Tensor]
-"""obs (B, 3) -> value (B,), evaluated without grad."""
-RewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-"""(obs before (N, 3), obs after the pass (N, 3), env reward (N,)) -> reward learned from (N,)."""
+"""obs (B, D) -> value (B,), evaluated without grad."""
 
 
 @dataclass
@@ -77,11 +78,13 @@ class Collector:
     Args:
         env: A batched env with the CONTRACT.md interface (``num_envs`` attribute optional).
         gamma: Discount used to fold a truncated episode's bootstrap value into its reward.
+        act_dim: Width of the env's actions (the first columns of the stored actions).
     """
 
-    def __init__(self, env, gamma: float) -> None:
+    def __init__(self, env, gamma: float, act_dim: int = 3) -> None:
         self.env = env
         self.gamma = float(gamma)
+        self.act_dim = int(act_dim)
         self.obs = reset_obs(env)
         self.n_envs = int(self.obs.shape[0])
         self._open: list[list[tuple[np.ndarray, np.ndarray, float]]] = [[] for _ in range(self.n_envs)]
@@ -91,9 +94,7 @@ class Collector:
         self.obs = reset_obs(self.env)
         self._open = [[] for _ in range(self.n_envs)]
 
-    def collect(
-        self, policy_step: PolicyStep, value_fn: ValueFn, n_steps: int, lam: float, reward_fn: RewardFn | None = None
-    ):
+    def collect(self, policy_step: PolicyStep, value_fn: ValueFn, n_steps: int, lam: float):
         """Run ``n_steps`` steps of every env into a new buffer with GAE computed.
 
         Args:
@@ -101,30 +102,24 @@ class Collector:
             value_fn: Critic for bootstrapping truncated episodes and the last step.
             n_steps: Steps per env.
             lam: GAE lambda.
-            reward_fn: The learner's reward from the observations before and after each pass
-                (the episode's last observation for finished envs, ``info["final_obs"]``);
-                the env's reward when None. Buffer and trajectories hold this reward.
 
         Returns:
             ``(buffer, RolloutResult)``.
         """
-        buf = RolloutBuffer(n_steps, self.n_envs, self.obs.shape[1])
+        buf: RolloutBuffer | None = None
         result = RolloutResult()
         for _ in range(n_steps):
             obs_t = torch.as_tensor(self.obs)
             raw, logp, value = policy_step(obs_t)
             raw_np = raw.numpy().astype(np.float32)
-            act = np.clip(raw_np, -1.0, 1.0)
+            if buf is None:
+                buf = RolloutBuffer(n_steps, self.n_envs, self.obs.shape[1], raw_np.shape[1])
+            act = np.clip(raw_np[:, : self.act_dim], -1.0, 1.0)
             next_obs, reward, terminated, truncated, info = self.env.step(act)
             env_reward = np.asarray(reward, dtype=np.float64)
             terminated = np.asarray(terminated, dtype=bool)
             truncated = np.asarray(truncated, dtype=bool)
             done = terminated | truncated
-            if reward_fn is not None:
-                post = np.asarray(next_obs, dtype=np.float32)
-                if done.any() and "final_obs" in info:
-                    post = np.where(done[:, None], np.asarray(info["final_obs"], dtype=np.float32), post)
-                env_reward = np.asarray(reward_fn(self.obs, post, env_reward), dtype=np.float64)
             reward = env_reward.copy()
             boot = truncated & ~terminated
             if boot.any():

@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from models.errors import ConfigError
+from policy.env import OBS_BOUND
 from policy.sb3_vecenv import ZoneVecEnv
 
 
@@ -184,10 +185,10 @@ class SB3DecisionMaker:
         """No per-zone state."""
 
     def act(self, obs, info=None) -> np.ndarray:
-        """Deterministic normalised actions (N, 3) for observations (N, 3)."""
+        """Deterministic normalised actions (N, 3) for observations (N, D)."""
         if self.model is None:
             self.model = self._load()
-        obs = np.clip(np.atleast_2d(np.asarray(obs, np.float32)), 0.0, 10.0)
+        obs = np.clip(np.atleast_2d(np.asarray(obs, np.float32)), -OBS_BOUND, OBS_BOUND)
         action, _ = self.model.predict(obs, deterministic=True)
         return np.clip(np.asarray(action, np.float32), -1.0, 1.0)
 

@@ -6,9 +6,11 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
+from policy.env import OBS_BOUND
+
 
 class ZoneVecEnv(VecEnv):
-    """An SB3 VecEnv over a batched zone env (reset / step of (N, 3) arrays, auto-reset).
+    """An SB3 VecEnv over a batched zone env (reset / step of (N, D) arrays, auto-reset).
 
     Args:
         env: Batched env with ``num_envs``, ``reset()`` and ``step(actions)`` (policy.env).
@@ -17,15 +19,15 @@ class ZoneVecEnv(VecEnv):
     def __init__(self, env) -> None:
         self.env = env
         n = int(env.num_envs)
-        obs_space = spaces.Box(0.0, 10.0, (3,), np.float32)
+        obs_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (int(getattr(env, "observation_dim", 3)),), np.float32)
         super().__init__(n, obs_space, spaces.Box(-1.0, 1.0, (3,), np.float32))
         self._actions = np.zeros((n, 3), np.float32)
         self._ret, self._len = np.zeros(n), np.zeros(n, np.int64)
 
     def reset(self) -> np.ndarray:
-        """Observations (N, 3) of fresh zones."""
+        """Observations (N, D) of fresh zones."""
         self._ret[:], self._len[:] = 0.0, 0
-        return np.clip(np.asarray(self.env.reset(), np.float32), 0.0, 10.0)
+        return np.clip(np.asarray(self.env.reset(), np.float32), -OBS_BOUND, OBS_BOUND)
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions of the next ``step_wait``."""
@@ -34,7 +36,7 @@ class ZoneVecEnv(VecEnv):
     def step_wait(self):
         """One pass of every zone; SB3's (obs, rewards, dones, infos) with terminal observations."""
         obs, rew, term, trunc, info = self.env.step(self._actions)
-        obs = np.clip(np.asarray(obs, np.float32), 0.0, 10.0)
+        obs = np.clip(np.asarray(obs, np.float32), -OBS_BOUND, OBS_BOUND)
         rew = np.asarray(rew, np.float64)
         term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
         done = term | trunc
@@ -42,7 +44,7 @@ class ZoneVecEnv(VecEnv):
         self._len += 1
         infos: list[dict] = [{} for _ in range(self.num_envs)]
         if done.any():
-            final = np.clip(np.asarray(info["final_obs"], np.float32), 0.0, 10.0)
+            final = np.clip(np.asarray(info["final_obs"], np.float32), -OBS_BOUND, OBS_BOUND)
             for i in np.flatnonzero(done):
                 infos[i] = {
                     "terminal_observation": final[i],

@@ -19,6 +19,8 @@ from models.catalogue import Catalogue, default_catalogue
 from models.errors import ConfigError, check_range
 from models.process import TARGET_RANGE_MM, THICKNESS_RANGE_MM
 
+TASK_DIR = Path(__file__).resolve().parent.parent / "assets" / "tasks"
+"""Shipped task files; ``grindcell evaluate --tasks NAME`` reads ``TASK_DIR / NAME.toml``."""
 K_FACTOR_RANGE = (0.7, 1.3)
 """Default range of the hidden removal-coefficient factor (DESIGN.md realism floor)."""
 WEAR_FACTOR_RANGE = (0.8, 1.25)

@@ -13,7 +13,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from models.errors import ConfigError
+from models.errors import CheckpointError, ConfigError
 from policy.checkpoint import (
     capture_rng,
     check_same_run,
@@ -22,12 +22,27 @@ from policy.checkpoint import (
     restore_rng,
     save_checkpoint,
 )
-from policy.maml_ppo_be import MAMLPPOBE
-from policy.maml_vpg import MAMLVPG
-from policy.ppo import PPO
-from policy.ppo_be import PPOBE
+from policy.maml_ppo_be import MAMLPPOBEConfig, make_maml_ppo_be
+from policy.maml_vpg import MAMLVPGConfig, make_maml_vpg
+from policy.ppo import PPOConfig, make_ppo
+from policy.ppo_be import PPOBEConfig, make_ppo_be
 
-ALGORITHMS: dict[str, type[PPO]] = {"ppo": PPO, "ppo-be": PPOBE, "maml-ppo-be": MAMLPPOBE, MAMLVPG.name: MAMLVPG}
+
+@dataclass(frozen=True)
+class Algorithm:
+    """A learner by name: its config dataclass, its builder and a one-line description."""
+
+    Config: type
+    build: Callable[..., Any]
+    help: str
+
+
+ALGORITHMS: dict[str, Algorithm] = {
+    "ppo": Algorithm(PPOConfig, make_ppo, "PPO (Eqs. 1-2) on the zone MDP"),
+    "ppo-be": Algorithm(PPOBEConfig, make_ppo_be, "PPO-BE: PPO guided by better experience (Eqs. 3-9)"),
+    "maml-ppo-be": Algorithm(MAMLPPOBEConfig, make_maml_ppo_be, "MAML-PPO-BE: meta-learned PPO-BE (Table 1)"),
+    "maml-vpg": Algorithm(MAMLVPGConfig, make_maml_vpg, "MAML with a REINFORCE inner loop (Finn et al. 2017)"),
+}
 """Learners by CLI name."""
 GROUPS = ("charts", "losses", "process")
 """Curve groups; each is written to ``<run>/<group>.csv``."""
@@ -37,19 +52,30 @@ EnvFactory = Callable[[Sequence[Any], int, int], Any]
 """(tasks, num_envs, seed) -> batched env with the CONTRACT.md interface."""
 
 
-def make_learner(algo: str, config=None, seed: int = 0) -> PPO:
+def make_learner(algo: str, config=None, seed: int = 0):
     """Instantiate a learner by name with its config dataclass (defaults if None)."""
     if algo not in ALGORITHMS:
         raise ConfigError(f"unknown algorithm {algo!r}; known: {', '.join(sorted(ALGORITHMS))}")
-    return ALGORITHMS[algo](config, seed=seed)
+    return ALGORITHMS[algo].build(config, seed)
 
 
-def zone_env_factory(env_config=None) -> EnvFactory:
-    """Factory of the lead's ``policy.env.BatchedZoneEnv`` with an optional env config."""
-    from policy.env import BatchedZoneEnv
+def zone_env_factory(env_config=None, obs: str | None = None) -> EnvFactory:
+    """Factory of ``policy.env.BatchedZoneEnv`` with an optional env config and observation mode.
+
+    Args:
+        env_config: Zone MDP settings; ``policy.env.default_config()`` when None.
+        obs: Observation mode that replaces the config's (a learner's ``obs``), or None.
+    """
+    from dataclasses import replace
+
+    from policy.env import BatchedZoneEnv, default_config
+
+    cfg = env_config or default_config()
+    if obs is not None:
+        cfg = replace(cfg, obs=obs)
 
     def factory(tasks, num_envs, seed):
-        return BatchedZoneEnv(list(tasks), num_envs, env_config, seed=seed)
+        return BatchedZoneEnv(list(tasks), num_envs, cfg, seed=seed)
 
     return factory
 
@@ -94,7 +120,7 @@ class CurveLogger:
 class RunResult:
     """What a training run produced."""
 
-    learner: PPO
+    learner: Any
     out_dir: Path
     checkpoint: Path
     iterations: int
@@ -121,7 +147,7 @@ def train(
         out_dir: Run folder for the checkpoint, the curves and ``run.json``.
         seed: Seed of everything the run draws.
         tasks: Training tasks; the 24 of ``policy.tasks.training_tasks`` if None.
-        env_factory: Batched-env factory; ``zone_env_factory()`` if None.
+        env_factory: Batched-env factory; the zone MDP with the learner's ``obs`` if None.
         resume: Continue from ``out_dir``'s checkpoint if there is one (same algo, seed, config).
         checkpoint_every: Iterations between checkpoints (the last one is always written).
         stop_after: Stop after this many iterations of this call (for tests and time limits).
@@ -137,7 +163,7 @@ def train(
         from policy.tasks import training_tasks
 
         tasks = training_tasks(seed)
-    env_factory = env_factory or zone_env_factory()
+    env_factory = env_factory or zone_env_factory(obs=learner.cfg.obs)
     ckpt_path = out / CHECKPOINT_NAME
     if resume and ckpt_path.exists():
         saved = load_checkpoint(ckpt_path)
@@ -189,22 +215,28 @@ def train(
     return RunResult(learner, out, ckpt_path, learner.iteration, learner.iteration >= n_iter)
 
 
-LEGACY_DEFAULTS = {"features": "raw"}
-"""Config values of settings older checkpoints predate: what the code did before the setting came."""
-
-
-def load_learner(path: str | Path) -> PPO:
+def load_learner(path: str | Path):
     """The learner of a checkpoint (for evaluation), with its saved config and seed."""
     saved = load_checkpoint(path)
     algo = saved.get("algo")
     if algo not in ALGORITHMS:
         raise ConfigError(f"checkpoint algorithm {algo!r} is unknown; known: {', '.join(sorted(ALGORITHMS))}")
-    cls = ALGORITHMS[algo]
-    known = {f.name for f in fields(cls.Config)}
-    legacy = {k: v for k, v in LEGACY_DEFAULTS.items() if k in known}
-    learner = cls(cls.Config(**{**legacy, **saved["config"]}), seed=saved["seed"])
+    spec = ALGORITHMS[algo]
+    known = {f.name for f in fields(spec.Config)}
+    unknown = sorted(set(saved["config"]) - known)
+    if unknown or "loss" not in _learner_state(saved["learner"]):
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} was written by an older grindcell (settings {unknown or 'of another layout'});"
+            " train it again with `grindcell train`"
+        )
+    learner = spec.build(spec.Config(**saved["config"]), saved["seed"])
     learner.load_state_dict(saved["learner"])
     return learner
+
+
+def _learner_state(state: dict) -> dict:
+    """The on-policy learner's part of a saved state (a meta wrapper nests it under ``learner``)."""
+    return state.get("learner", state)
 
 
 def export_policy(src: str | Path, dst: str | Path) -> Path:
@@ -222,11 +254,5 @@ def export_policy(src: str | Path, dst: str | Path) -> Path:
     """
     saved = load_checkpoint(src)
     learner = load_learner(src)
-    state = learner.state_dict()
-    if "pool" in state:
-        state["pool"] = learner.new_pool()
-    for key in ("task_pools", "task_guides", "task_opts"):  # training tasks' experience only
-        if key in state:
-            state[key] = []
     payload = {k: saved[k] for k in ("algo", "seed", "config", "iteration")}
-    return save_checkpoint(dst, {**payload, "learner": state, "exported_from": str(src)})
+    return save_checkpoint(dst, {**payload, "learner": learner.state_dict(experience=False), "exported_from": str(src)})

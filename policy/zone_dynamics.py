@@ -9,7 +9,8 @@ k_factor the task's hidden factor and e, e_i standard normal draws. The paper th
 by the pass's contact time, abrasion work and removed volume (models.sandpaper, rates scaled
 by the hidden wear_factor). The gauge reads every point with noise; the observation's
 removal rate Ma is what the cell can infer: measured removal / D(action) * D(reference),
-smoothed exponentially, i.e. [mm per pass at the reference parameters].
+smoothed exponentially, i.e. [mm per pass at the reference parameters]. The readings of every
+point are kept (``readings``) for the observation's per-point filter (policy.zone_state).
 """
 
 from __future__ import annotations
@@ -44,6 +45,18 @@ def action_to_process(actions) -> np.ndarray:
 def process_to_action(process) -> np.ndarray:
     """Inverse of action_to_process."""
     return (np.asarray(process, dtype=float) - MID) / HALF
+
+
+def pass_dose(process, n_lines: int, zone_length_mm: float, disc_radius_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Contact time [s] and abrasion work [kJ] a raster pass with ``process`` (..., 3) puts on the paper.
+
+    The contact lasts the raster's length over the feed; the work is friction times force times
+    the disc's mean sliding speed times that time.
+    """
+    p = np.asarray(process, dtype=float)
+    contact = n_lines * zone_length_mm / p[..., 2]
+    slide = 2.0 * np.pi * p[..., 1] / 60.0 * MEAN_SLIDE_RADIUS * disc_radius_mm
+    return contact, FRICTION * p[..., 0] * slide * contact * 1e-6
 
 
 def update_rate(ma, removed_mm, d_action, d_ref, smoothing: float):
@@ -134,6 +147,7 @@ class ZoneDynamics:
         self.zone_area = cfg.zone_length_mm * cfg.n_lines * cfg.line_spacing_mm
         n, p = self.n, cfg.n_points
         self.true = np.zeros((n, p))
+        self.readings = np.zeros((n, p))
         self.meas = np.zeros(n)
         self.ma = np.zeros(n)
         self.usage = np.zeros(n)
@@ -172,13 +186,14 @@ class ZoneDynamics:
         self.substrate[idx] = False
 
     def _gauge(self, idx) -> np.ndarray:
+        """Read the gauge points of zones ``idx`` (kept in ``readings``); returns their means [mm]."""
         noise = self.rng.normal(0.0, self.cfg.gauge_sigma_mm, (idx.size, self.cfg.n_points))
-        return np.maximum(self.true[idx] + noise, 0.0).mean(axis=1)
+        self.readings[idx] = np.maximum(self.true[idx] + noise, 0.0)
+        return self.readings[idx].mean(axis=1)
 
     def grind(self, process: np.ndarray) -> np.ndarray:
         """Run one pass with ``process`` (N, 3) in every env; returns the old measurement (N,)."""
         cfg, a, ti, n = self.cfg, self.arr, self.task_index, self.n
-        f, rs, ms = process[:, 0], process[:, 1], process[:, 2]
         cap = a.capability(ti, self.usage, self.work, self.loaded)
         d_unit = self.shape(ti, process)
         depth = a.k_nom[ti] * a.k_factor[ti] * cap * d_unit
@@ -188,10 +203,9 @@ class ZoneDynamics:
         self.substrate |= (new < 0).any(axis=1)
         removed = (self.true - np.maximum(new, 0.0)).mean(axis=1)
         self.true = np.maximum(new, 0.0)
-        contact = cfg.n_lines * cfg.zone_length_mm / ms
-        slide = 2.0 * np.pi * rs / 60.0 * MEAN_SLIDE_RADIUS * self.model.disc.radius_mm
+        contact, work = pass_dose(process, cfg.n_lines, cfg.zone_length_mm, self.model.disc.radius_mm)
         self.usage = self.usage + contact
-        self.work = self.work + FRICTION * f * slide * contact * 1e-6
+        self.work = self.work + work
         self.loaded = self.loaded + removed * self.zone_area
         self.time_s = self.time_s + contact
         self.passes += 1

@@ -9,7 +9,7 @@ import torch
 from policy.buffers import Batch
 from policy.evaluate import evaluate
 from policy.fuzzy import RULE_TABLE, FuzzyController, planned_removal, rules_text
-from policy.maml_vpg import MAMLVPG, MAMLVPGConfig
+from policy.maml_vpg import MAMLVPGConfig, make_maml_vpg
 from policy.sb3_baselines import SACConfig, TRPOConfig, train_sb3
 from policy.stats import bootstrap_ci
 from policy.tasks import test_tasks, training_tasks
@@ -33,7 +33,7 @@ def test_sb3_baseline_trains_adapts_and_evaluates_without_nan(algo, tmp_path):
     rows = evaluate(dm, test_tasks(3)[:1], zones=4, seed=3, adapt_samples=50)
     assert finite_metrics(rows) and rows[0].zones == 4
     again, reused_env = train_sb3(algo, TINY_SB3[algo], tmp_path, seed=3, tasks=training_tasks(3)[:2])
-    obs = np.array([[1.0, 1.2, 1.0], [0.5, 0.9, 0.8]], np.float32)
+    obs = zone_env_factory()(test_tasks(3)[:1], 2, 4).reset()
     assert reused_env is None
     np.testing.assert_array_equal(again.act(obs), dm.act(obs))
 
@@ -49,23 +49,25 @@ def test_maml_vpg_trains_resumes_and_evaluates_without_nan(tmp_path):
     run = train("maml-vpg", cfg, tmp_path, seed=2, tasks=training_tasks(2)[:3], progress=False)
     assert run.finished and all(torch.isfinite(p).all() for p in run.learner.model.parameters())
     learner = load_learner(run.checkpoint)
-    assert isinstance(learner, MAMLVPG)
+    assert learner.name == "maml-vpg"
+    assert learner.experience == [None] * 3 and not hasattr(learner.loss_fn, "guide")  # no pool, no O(phi)
     rows = evaluate(learner, test_tasks(2)[:1], zones=4, seed=2, adapt_samples=40)
     assert finite_metrics(rows)
 
 
 def test_maml_vpg_policy_gradient_is_reinforce_at_the_sampling_policy():
-    learner = MAMLVPG(MAMLVPGConfig(normalize_advantage=False, vf_coef=0.0), seed=0)
+    learner = make_maml_vpg(MAMLVPGConfig(normalize_advantage=False, vf_coef=0.0), seed=0)
     gen = torch.Generator().manual_seed(0)
-    obs = torch.rand(16, 3, generator=gen) + 0.5
+    obs = torch.rand(16, learner.obs_dim, generator=gen) + 0.5
     actions, log_probs, values = learner.policy_step(obs)
     adv = torch.randn(16, generator=gen)
     batch = Batch(obs, actions, log_probs, values, adv, adv + values)
     params = dict(learner.model.named_parameters())
     loss, _ = learner.loss(batch, params)
-    grads = torch.autograd.grad(loss, [params["log_std"]])
-    logp = learner.model(obs, actions)[0]
-    (expected,) = torch.autograd.grad(-(logp * adv).mean(), [learner.model.log_std])
+    wrt = "actor.4.bias"  # the policy head's output layer
+    grads = torch.autograd.grad(loss, [params[wrt]])
+    logp = learner.model(obs, actions).log_prob
+    (expected,) = torch.autograd.grad(-(logp * adv).mean(), [dict(learner.model.named_parameters())[wrt]])
     torch.testing.assert_close(grads[0], expected)
 
 

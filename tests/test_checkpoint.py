@@ -1,5 +1,6 @@
 """Checkpoints: atomic files, run identity, and kill-and-resume equality with an uninterrupted run."""
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -60,7 +61,7 @@ CHILD = textwrap.dedent(
     from conftest import SlowToyEnv
     from policy.ppo_be import PPOBEConfig
     from policy.train import train
-    cfg = PPOBEConfig(n_envs=2, n_steps=10, batch_size=10, n_epochs=2, guide_epochs=1, total_steps=400)
+    cfg = PPOBEConfig(n_envs=2, n_steps=10, batch_size=10, n_epochs=2, guide_epochs=1, total_steps=400, obs="paper")
     train("ppo-be", cfg, {out!r}, seed=5, tasks=["a"], progress=False,
           env_factory=lambda t, n, s: SlowToyEnv(t, n, s, delay_s=0.02))
     """
@@ -86,7 +87,7 @@ def test_run_killed_with_sigkill_resumes_to_the_uninterrupted_result(tmp_path):
         child.wait()
     assert child.returncode == -signal.SIGKILL
     assert load_checkpoint(ckpt)["iteration"] < 20
-    cfg = PPOBEConfig(n_envs=2, n_steps=10, batch_size=10, n_epochs=2, guide_epochs=1, total_steps=400)
+    cfg = PPOBEConfig(n_envs=2, n_steps=10, batch_size=10, n_epochs=2, guide_epochs=1, total_steps=400, obs="paper")
     kw = {"seed": 5, "tasks": ["a"], "progress": False, "env_factory": lambda t, n, s: SlowToyEnv(t, n, s, delay_s=0.0)}
     resumed = train("ppo-be", cfg, out, **kw)
     full = train("ppo-be", cfg, tmp_path / "full", **kw)
@@ -95,9 +96,10 @@ def test_run_killed_with_sigkill_resumes_to_the_uninterrupted_result(tmp_path):
 
 def test_checkpoint_of_another_seed_is_refused(tmp_path, env_factory):
     kw = {"tasks": ["a"], "env_factory": env_factory, "progress": False}
-    train("ppo-be", BE, tmp_path, seed=1, stop_after=1, **kw)
+    cfg = dataclasses.replace(BE, obs="paper")
+    train("ppo-be", cfg, tmp_path, seed=1, stop_after=1, **kw)
     with pytest.raises(CheckpointError, match="checkpoint has seed 1; requested 2"):
-        train("ppo-be", BE, tmp_path, seed=2, **kw)
+        train("ppo-be", cfg, tmp_path, seed=2, **kw)
 
 
 def test_checkpoint_holds_config_seed_and_code_version(tmp_path):
@@ -125,5 +127,29 @@ def test_exported_policy_is_small_and_acts_like_its_checkpoint(tmp_path, zone_fa
     )
     small = export_policy(run.checkpoint, tmp_path / "policy.pt")
     assert small.stat().st_size < run.checkpoint.stat().st_size
-    obs = np.array([[1.2, 1.0, 0.9], [0.5, 0.6, 1.1]], np.float32)
+    obs = zone_factory(few_tasks, 4, 9).reset()
     np.testing.assert_array_equal(load_learner(small).act(obs), run.learner.act(obs))
+
+
+def test_checkpoint_of_the_older_layout_is_refused_with_what_to_do(tmp_path):
+    old = save_checkpoint(tmp_path / "old.pt", {"algo": "ppo", "seed": 0, "config": {"reward_margin_mm": 0.015}})
+    from policy.train import load_learner
+
+    with pytest.raises(CheckpointError, match=r"older grindcell .*train it again with `grindcell train`"):
+        load_learner(old)
+
+
+def test_paper_state_still_trains_resumes_and_evaluates(tmp_path, zone_factory, few_tasks):
+    """``--obs paper``: the learner's networks take the paper's three columns and the env builds them."""
+    from policy.evaluate import evaluate
+    from policy.tasks import test_tasks
+    from policy.train import load_learner
+
+    cfg = dataclasses.replace(MAML, obs="paper")
+    part = train("maml-ppo-be", cfg, tmp_path, seed=2, tasks=few_tasks, stop_after=2, progress=False)
+    assert part.learner.obs_dim == 3 and not part.finished
+    run = train("maml-ppo-be", cfg, tmp_path, seed=2, tasks=few_tasks, progress=False)
+    assert run.finished
+    learner = load_learner(run.checkpoint)
+    rows = evaluate(learner, test_tasks()[:1], zones=4, seed=1, adapt_samples=20)
+    assert rows[0].zones == 4 and 0.0 <= rows[0].points_in_band <= 1.0

@@ -10,6 +10,7 @@ from policy.env import BatchedZoneEnv, ZoneEnv, default_config
 from policy.reward import RewardConfig, potential, reward_terms
 from policy.tasks import test_tasks, training_tasks
 from policy.zone_dynamics import action_to_process, process_to_action
+from policy.zone_state import GAUGE_FEATURES
 
 
 def test_single_env_passes_gymnasium_checker():
@@ -43,7 +44,9 @@ def test_hidden_task_parameters_never_reach_the_observation():
     a = BatchedZoneEnv([dataclasses.replace(t, k_factor=0.7) for t in test_tasks()], 5, seed=1).reset()
     b = BatchedZoneEnv([dataclasses.replace(t, k_factor=1.3) for t in test_tasks()], 5, seed=1).reset()
     np.testing.assert_array_equal(a, b)
-    assert obs.shape == (5, 3)
+    assert obs.shape == (5, len(GAUGE_FEATURES))
+    paper = BatchedZoneEnv(test_tasks(), 5, config=default_config(obs="paper"), seed=0).reset()
+    np.testing.assert_array_equal(paper, obs[:, :3])  # --obs paper: the paper's (H, Ha, Ma) alone
 
 
 def test_gentle_passes_end_in_band_and_aggressive_ones_overgrind():
@@ -57,7 +60,8 @@ def test_gentle_passes_end_in_band_and_aggressive_ones_overgrind():
             break
     ends = info["episode"]
     assert ends["success"].all() and not ends["overground"].any()
-    assert np.all((ends["mean_deviation_mm"] > 0.03) & (ends["mean_deviation_mm"] < 0.06))  # stops at the top
+    # the cell's rule stops at the first pass with every reading in band: near the band's top
+    assert np.all((ends["mean_deviation_mm"] > 0.025) & (ends["mean_deviation_mm"] < 0.05))
     env = BatchedZoneEnv(task, 256, seed=0)
     env.reset()
     hard = np.tile([1.0, 1.0, -1.0], (256, 1))
@@ -72,9 +76,45 @@ def test_overgrinding_stops_the_episode_with_a_penalty():
     env = BatchedZoneEnv(training_tasks()[:1], 1, seed=0)
     env.reset()
     env.dyn.true[:] = env.dyn.arr.target[0] + 0.01
-    env.dyn.meas[:] = env.dyn.arr.target[0] + 0.3
     _, r, term, _, info = env.step([[1.0, 1.0, -1.0]])
     assert term[0] and info["episode"]["overground"][0] and r[0] < -1.0
+
+
+def test_zone_ends_by_the_cells_rule_every_reading_in_band_or_one_below_target():
+    env = BatchedZoneEnv(training_tasks()[:1], 3, config=default_config(gauge_sigma_mm=1e-6, point_cv=0.0), seed=0)
+    env.reset()
+    h = env.dyn.arr.target[0]
+    env.dyn.true[:] = h + 0.2
+    env.dyn.true[0, :] = h + 0.01 + np.linspace(0.0, 0.035, 10)  # every point in band (after a tiny pass)
+    env.dyn.true[1, 0] = h + 0.0005  # one point just above the target: a pass takes it below
+    env.dyn.true[2, 0] = h + 0.01  # the other points stay above the band
+    gentle = np.tile([-1.0, -1.0, 1.0], (3, 1))  # about 1-2 um
+    _, _, term, _, info = env.step(gentle)
+    assert term.tolist() == [True, True, False]
+    assert info["episode"]["success"].tolist() == [True, False]
+    assert info["episode"]["overground"].tolist() == [False, True]
+    paper = BatchedZoneEnv(training_tasks()[:1], 1, config=default_config(stop_rule="mean"), seed=0)
+    paper.reset()
+    paper.dyn.true[:] = h + 0.03 + np.linspace(-0.03, 0.03, 10)  # mean in band, points on both sides
+    assert paper.step(gentle[:1])[2][0]  # the paper's rule: the measured mean in band ends the zone
+
+
+def test_reward_scores_the_zones_lowest_estimated_point():
+    env = BatchedZoneEnv(training_tasks()[:1], 1, config=default_config(gauge_sigma_mm=1e-4), seed=0)
+    env.reset()
+    h = env.dyn.arr.target[0]
+    env.dyn.true[:] = h + 0.2 + np.linspace(-0.02, 0.02, 10)
+    env.state.start(env.dyn.true)
+    d = env.state.point_deviation(np.array([h]))
+    np.testing.assert_allclose(d[0], env.dyn.true[0] - h, atol=2e-4)
+    lowest = env._scored(np.array([h]))
+    assert lowest[0] == pytest.approx(0.18, abs=2e-4)
+    cfg = dataclasses.replace(env.config, reward=RewardConfig(score="mean"))
+    mean = BatchedZoneEnv(training_tasks()[:1], 1, config=cfg, seed=0)
+    mean.reset()
+    mean.dyn.true[:] = env.dyn.true
+    mean.state.start(env.dyn.true)
+    assert mean._scored(np.array([h]))[0] == pytest.approx(0.2, abs=2e-4)
 
 
 def test_eq14_potential_is_finite_and_capped_in_band():

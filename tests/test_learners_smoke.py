@@ -11,7 +11,8 @@ from policy.ppo import PPOConfig
 from policy.ppo_be import PPOBEConfig
 from policy.train import load_learner, train
 
-SMALL = {"n_envs": 4, "n_steps": 50, "batch_size": 50, "n_epochs": 2, "total_steps": 400}
+SMALL = {"n_envs": 4, "n_steps": 50, "batch_size": 50, "n_epochs": 2, "total_steps": 400, "obs": "paper"}
+"""Tiny budgets on the stand-in env, whose observation is the paper's three columns."""
 CONFIGS = {
     "ppo": PPOConfig(**SMALL),
     "ppo-be": PPOBEConfig(**SMALL, guide_epochs=2),
@@ -42,16 +43,20 @@ def test_learner_trains_a_few_hundred_steps_without_nan(algo, tmp_path, env_fact
 
 
 @pytest.mark.parametrize("algo", sorted(CONFIGS))
-def test_learner_adapts_from_at_most_fifty_samples(algo, zone_factory):
-    from policy.tasks import test_tasks
-    from policy.train import make_learner
+def test_learner_adapts_from_at_most_fifty_samples(algo):
+    from dataclasses import replace
 
-    learner = make_learner(algo, CONFIGS[algo], seed=2)
-    before = learner.act(np.array([[1.2, 1.0, 1.0]], np.float32))
-    stats = learner.adapt(zone_factory([test_tasks()[0]], 10, 5), max_samples=50, steps=2)
+    from policy.tasks import test_tasks
+    from policy.train import make_learner, zone_env_factory
+
+    learner = make_learner(algo, replace(CONFIGS[algo], obs="gauge"), seed=2)
+    env = zone_env_factory()([test_tasks()[0]], 10, 5)
+    obs = env.reset()[:1]
+    before = learner.act(obs)
+    stats = learner.adapt(env, max_samples=50, steps=2)
     assert stats["samples"] <= 50 and math.isfinite(stats["loss"])
     assert finite_params(learner)
-    assert not np.array_equal(before, learner.act(np.array([[1.2, 1.0, 1.0]], np.float32)))
+    assert not np.array_equal(before, learner.act(obs))
 
 
 def test_allowance_features_come_from_the_observation_alone():
@@ -66,18 +71,30 @@ def test_allowance_features_come_from_the_observation_alone():
     assert torch.equal(obs_features(obs, "raw"), obs)
 
 
-def test_learned_reward_is_the_env_reward_at_zero_margin_and_penalises_landing_below_the_margin():
-    from policy.ppo import PPO
-    from policy.reward import RewardConfig, reward_terms, total_reward
+def test_gauge_features_add_the_lowest_points_allowance():
+    from policy.networks import feature_dim, obs_features
 
-    before = np.array([[1.0, 0.56, 1.0], [1.0, 0.56, 1.0]], np.float32)  # 120 um above a 1 mm target
-    after = np.array([[1.0, 0.5100, 1.0], [1.0, 0.5040, 1.0]], np.float32)  # lands at 20 um and at 8 um
-    env_reward = np.array([0.3, 0.7])
-    plain = PPO(PPOConfig(reward_margin_mm=0.0))
-    np.testing.assert_array_equal(plain.learned_reward(before, after, env_reward), env_reward)
-    safe = PPO(PPOConfig(reward_margin_mm=0.015))
-    r = safe.learned_reward(before, after, env_reward)
-    d_old = before[:, 1].astype(float) * 2 - 1 - 0.015
-    d_new = after[:, 1].astype(float) * 2 - 1 - 0.015
-    np.testing.assert_allclose(r, total_reward(reward_terms(d_old, d_new, 0.05, RewardConfig()), RewardConfig()))
-    assert r[0] > 0.5 > 0.0 > r[1]
+    obs = torch.tensor([[1.0, 0.56, 0.5, -1.2, 0.9, 0.3, 0.3, 0.2, 0.3]])  # 120 um above target, low -12 um
+    f = obs_features(obs, "allowance")
+    assert f.shape == (1, feature_dim(9, "allowance")) == (1, 12)
+    torch.testing.assert_close(f[0, 11], torch.log(torch.tensor(0.108 / 0.1)))
+
+
+@pytest.mark.parametrize(("head", "std"), [("mixture", "state"), ("gaussian", "param"), ("mixture", "param")])
+def test_policy_head_log_prob_is_the_component_choice_times_its_gaussian(head, std):
+    from policy.networks import ActorCritic, gaussian_log_prob
+
+    torch.manual_seed(0)
+    model = ActorCritic(9, 3, head=head, std=std, log_std_init=-1.5)
+    obs = torch.rand(64, 9) + 0.5
+    actions = model.sample(obs, torch.Generator().manual_seed(1))
+    assert actions.shape == (64, model.action_width)
+    ev = model(obs, actions)
+    h = model(obs)
+    k = actions[:, 3].long() if head == "mixture" else torch.zeros(64, dtype=torch.long)
+    rows = torch.arange(64)
+    expected = h.log_w[rows, k] + gaussian_log_prob(actions[:, :3], h.means[rows, k], h.log_std[rows, k])
+    torch.testing.assert_close(ev.log_prob, expected)
+    assert torch.allclose(torch.exp(h.log_w).sum(-1), torch.ones(64))
+    best = h.means[rows, torch.argmax(h.log_w, -1)]
+    torch.testing.assert_close(model.mean(obs), best)  # acting takes the most probable component's mean

@@ -10,6 +10,7 @@ from policy.env import BatchedZoneEnv
 from policy.evaluate import evaluate, run_zones
 from policy.model_based import ModelBasedController
 from policy.tasks import test_tasks
+from policy.zone_state import GAUGE_FEATURES
 
 HIDDEN = ("k_factor", "wear_factor")
 
@@ -51,7 +52,7 @@ def test_observations_at_reset_do_not_depend_on_hidden_parameters():
     other = dataclasses.replace(base, k_factor=0.7, wear_factor=1.5)
     o1 = BatchedZoneEnv([base], 16, seed=4).reset()
     o2 = BatchedZoneEnv([other], 16, seed=4).reset()
-    assert o1.shape == (16, 3)
+    assert o1.shape == (16, len(GAUGE_FEATURES))
     np.testing.assert_array_equal(o1, o2)
 
 
@@ -80,7 +81,8 @@ def test_first_zone_finishes_within_the_pass_limit_on_a_coarse_paper():
     env = BatchedZoneEnv([test_tasks()[4]], 50, seed=9)
     zones = run_zones(ModelBasedController(), env)
     assert len(zones) == 50
-    assert np.mean([z["success"] for z in zones]) >= 0.95
+    assert max(z["passes"] for z in zones) < env.config.max_passes  # every zone stopped by the rule
+    assert np.mean([z["points_in_band"] for z in zones]) >= 0.97 and not any(z["overground"] for z in zones)
 
 
 def test_unbound_controller_says_what_to_do():

@@ -1,0 +1,141 @@
+"""The decision maker's state of a zone, built from what the cell measures: one code for MDP and cell.
+
+``obs="paper"`` is the paper's literal state (H/H0, Ha/Ha0, Ma/M0): target, measured zone-mean
+thickness and the removal rate observed so far. ``obs="gauge"`` (the default) appends what the
+gauge has read of the zone's points, filtered over the passes (models.point_filter), and what
+the cell knows of its paper and its rate estimate:
+    low/O0, high/O0      lowest and highest estimated point offset from the zone mean
+    low_sd/O0, high_sd/O0  their standard deviations (how well the gauge knows them)
+    usage/U0             the paper's usage time
+    passes/P0            passes since the rate estimate Ma started (its reliability)
+with O0 = 10 um, U0 = 300 s, P0 = 10. A zone's lowest gauge point lies about 10 um below its
+mean at the end of a zone, and the cell's stop rule judges every point, so the mean alone
+cannot tell a finishing pass how far it may go. The zone MDP (policy.env) and the cell's
+decision bridge (cell.decision_bridge) both build their observations with ``ZoneState``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from models.errors import ConfigError
+from models.point_filter import PointFilter, PointFilterConfig
+
+OBS_MODES = ("gauge", "paper")
+"""Allowed observation modes (module docstring)."""
+GAUGE_FEATURES = ("H/H0", "Ha/Ha0", "Ma/M0", "low/O0", "high/O0", "low_sd/O0", "high_sd/O0", "usage/U0", "passes/P0")
+"""Columns of a ``gauge`` observation; a ``paper`` observation is the first three."""
+OFFSET0_MM = 0.01
+"""Normaliser O0 of the point offsets and their standard deviations [mm]."""
+USAGE0_S = 300.0
+"""Normaliser U0 of the paper's usage time [s]."""
+PASSES0 = 10.0
+"""Normaliser P0 of the passes since the rate estimate started."""
+
+
+def obs_dim(mode: str) -> int:
+    """Width of an observation of ``mode``."""
+    if mode not in OBS_MODES:
+        raise ConfigError(f"obs = {mode!r} is unknown; known: {', '.join(OBS_MODES)}")
+    return 3 if mode == "paper" else len(GAUGE_FEATURES)
+
+
+@dataclass(frozen=True)
+class ZoneStateConfig:
+    """How observations are built and normalised.
+
+    Attributes:
+        obs: Observation mode, one of ``OBS_MODES``.
+        h0_mm: Normaliser of the target H [mm].
+        ha0_mm: Normaliser of the measured thickness Ha [mm].
+        point_filter: Settings of the per-point filter.
+    """
+
+    obs: str = "gauge"
+    h0_mm: float = 1.0
+    ha0_mm: float = 2.0
+    point_filter: PointFilterConfig = field(default_factory=PointFilterConfig)
+
+    def __post_init__(self) -> None:
+        obs_dim(self.obs)
+
+
+class ZoneState:
+    """Observations of N zones of P gauge points each, from their readings after every pass.
+
+    Args:
+        num_zones: Zones N.
+        num_points: Gauge points P per zone.
+        config: Observation settings.
+        m0_mm: Normaliser M0 of the removal rate Ma [mm per pass at the reference point].
+    """
+
+    def __init__(self, num_zones: int, num_points: int, config: ZoneStateConfig, m0_mm: float) -> None:
+        self.cfg = config
+        self.dim = obs_dim(config.obs)
+        self.m0 = float(m0_mm)
+        self.filter = PointFilter(num_zones, num_points, config.point_filter)
+        self.meas = np.zeros(num_zones)
+        """Measured zone-mean thickness: the mean of the latest readings [mm], (N,)."""
+        self.passes = np.zeros(num_zones)
+        """Passes since each zone's rate estimate started, (N,)."""
+
+    def start(self, readings, rows=None) -> None:
+        """Begin zones from their first readings (N', P) [mm] (all zones if ``rows`` is None)."""
+        idx = self._idx(rows)
+        r = np.asarray(readings, dtype=float).reshape(idx.size, self.filter.p)
+        self.filter.start(r, idx)
+        self.meas[idx] = r.mean(axis=1)
+        self.passes[idx] = 0.0
+
+    def after_pass(self, readings, planned=None, rows=None) -> np.ndarray:
+        """Take the readings (N', P) [mm] made after a pass; returns the measured removal (N',) [mm].
+
+        Args:
+            readings: Gauge readings after the pass [mm].
+            planned: Planned removal per point relative to the pass's mean depth (N', P); None
+                for a uniform pass (models.point_filter).
+            rows: Zones the pass was made on (all if None).
+        """
+        idx = self._idx(rows)
+        r = np.asarray(readings, dtype=float).reshape(idx.size, self.filter.p)
+        removed = self.meas[idx] - r.mean(axis=1)
+        self.filter.after_pass(r, removed, planned, idx)
+        self.meas[idx] = r.mean(axis=1)
+        self.passes[idx] += 1.0
+        return removed
+
+    def restart_rate(self, rows=None) -> None:
+        """The rate estimate of zones ``rows`` starts again (a new paper): their pass count is reset."""
+        self.passes[self._idx(rows)] = 0.0
+
+    def _idx(self, rows) -> np.ndarray:
+        return np.arange(self.meas.size) if rows is None else np.atleast_1d(np.asarray(rows, dtype=np.intp))
+
+    def point_deviation(self, target_mm) -> np.ndarray:
+        """Estimated deviation of every gauge point from the target [mm], (N, P): mean + offset - H."""
+        return (self.meas - np.asarray(target_mm, dtype=float))[:, None] + self.filter.offset
+
+    def observe(self, target_mm, ma_mm, usage_s) -> np.ndarray:
+        """Observations (N, dim) float32.
+
+        Args:
+            target_mm: Target H of each zone [mm], (N,).
+            ma_mm: Observed removal rate Ma [mm per pass at the reference point], (N,).
+            usage_s: Usage time of each zone's paper [s], (N,).
+        """
+        c = self.cfg
+        n = self.meas.size
+        cols = [
+            np.broadcast_to(np.asarray(target_mm, dtype=float), (n,)) / c.h0_mm,
+            self.meas / c.ha0_mm,
+            np.broadcast_to(np.asarray(ma_mm, dtype=float), (n,)) / self.m0,
+        ]
+        if c.obs == "gauge":
+            low, low_sd, high, high_sd = self.filter.extremes()
+            usage = np.broadcast_to(np.asarray(usage_s, dtype=float), (n,))
+            cols += [low / OFFSET0_MM, high / OFFSET0_MM, low_sd / OFFSET0_MM, high_sd / OFFSET0_MM]
+            cols += [usage / USAGE0_S, self.passes / PASSES0]
+        return np.stack(cols, axis=1).astype(np.float32)
