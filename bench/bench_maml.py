@@ -1,17 +1,42 @@
-"""Wall time of MAML-PPO-BE meta-training on the 24 training tasks and of few-shot adaptation."""
+"""Wall time of MAML-PPO-BE meta-training on the 24 training tasks, of few-shot adaptation, and of a cold load.
+
+The cold load is a fresh Python process that imports grindcell, loads the shipped checkpoint
+(``--decision maml-ppo-be``, assets/policies/) and acts on one observation; its wall time is
+the ``shipped_cold_load_act_s`` key (issue 14's bound: 1 s).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import torch
 
 from policy.maml_ppo_be import MAMLPPOBEConfig
 from policy.tasks import test_tasks, training_tasks
-from policy.train import load_learner, train, zone_env_factory
+from policy.train import learner_env_config, load_learner, train, zone_env_factory
+
+COLD = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from policy.decision import load_decision_maker
+dm = load_decision_maker("maml-ppo-be")
+dm.act(np.ones((1, dm.obs_dim), np.float32))
+print(time.perf_counter() - t0)
+"""
+
+
+def cold_load_s() -> float:
+    """Wall time of import, load and one action of the shipped checkpoint in a fresh process [s]."""
+    root = Path(__file__).resolve().parent.parent
+    out = subprocess.run([sys.executable, "-c", COLD], capture_output=True, text=True, cwd=root, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -30,13 +55,14 @@ def main(argv: list[str] | None = None) -> dict:
     )
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
-    factory = zone_env_factory()
     meta_s, iterations = float("nan"), 0
     if args.checkpoint:
         learner = load_learner(args.checkpoint)
         cfg = learner.cfg
     else:
         cfg = MAMLPPOBEConfig(total_steps=args.total_steps)
+    factory = zone_env_factory(learner_env_config(cfg))
+    if not args.checkpoint:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             run = train(
@@ -67,6 +93,7 @@ def main(argv: list[str] | None = None) -> dict:
         "adapt_wall_s_max": round(max(adapt_s), 4),
         "adapt_wall_s_mean": round(sum(adapt_s) / len(adapt_s), 4),
         "adapt_samples": cfg.adapt_samples,
+        "shipped_cold_load_act_s": round(cold_load_s(), 3),
         "meta_train_goal_s": 900,
         "adapt_goal_s": 5,
         "torch_threads": args.threads,

@@ -4,12 +4,13 @@ A decision maker is written against the batched zone env (policy.env). In the ce
 per coated region, to a one-zone context with the env's public fields (its task list with
 catalogue facts only, config, Ma normaliser), and fed observations built exactly as the MDP
 builds them: by ``policy.zone_state.ZoneState`` from the zone's gauge readings after every
-pass (the per-point filter of each point's offset from the zone mean, models.point_filter),
-the removal rate Ma (starting at the catalogue nominal of the fitted paper, updated from the
-measured removal of each pass by policy.zone_dynamics.update_rate) and the paper's usage.
-A pass whose feed is shaped along the lines (position-resolved dwell) hands its planned
-per-point removal, relative to the pass's mean depth, to ``ZoneView.after_pass``; a uniform
-pass hands nothing.
+pass (the per-point filter of each point's offset from the zone mean, models.point_filter,
+and the rate filter, models.rate_filter), the removal rate Ma (starting at the catalogue
+nominal of the fitted paper, updated from the measured removal of each pass by
+policy.zone_dynamics.update_rate) and the paper's usage.
+``ZoneView`` carries one zone's state through its passes; a pass whose feed is shaped along the
+lines (position-resolved dwell) hands its planned per-point removal, relative to the pass's
+mean depth, to ``ZoneView.after_pass``; a uniform pass hands nothing.
 """
 
 from __future__ import annotations
@@ -45,37 +46,49 @@ def region_task(r: RegionSpec) -> Task:
 
 
 class ZoneView:
-    """The state of one zone as its passes go by: observations for the decision maker.
+    """The state of one zone as its passes go by: the decision maker's observations, Ma included.
 
     Args:
+        bridge: The bridge (catalogue, zone model, normalisers).
         region: The zone's region.
         readings: The zone's first gauge readings [mm], (P,).
         state: A one-zone ``ZoneState`` of P points.
+        ma: The removal rate Ma the zone starts from [mm/pass at the reference process].
     """
 
-    def __init__(self, region: RegionSpec, readings, state: ZoneState) -> None:
-        self.region = region
-        self.state = state
-        state.start(np.asarray(readings, dtype=float)[None])
+    def __init__(self, bridge: DecisionBridge, region: RegionSpec, readings, state: ZoneState, ma: float) -> None:
+        self.bridge, self.region, self.state = bridge, region, state
+        self.ma = float(ma)
+        """The paper's observed removal rate Ma [mm/pass at the reference process]."""
+        state.start(np.asarray(readings, dtype=float)[None], [self.ma])
 
-    def observe(self, ma_mm: float, usage_s: float) -> np.ndarray:
-        """The observation (1, obs_dim) float32 at removal rate ``ma_mm`` and paper usage ``usage_s`` [s]."""
-        return self.state.observe([self.region.target_mm], [ma_mm], [usage_s])
+    def observe(self, usage_s: float) -> np.ndarray:
+        """The observation (1, obs_dim) float32 with the fitted paper used ``usage_s`` [s]."""
+        return self.state.observe([self.region.target_mm], [self.ma], [usage_s])
 
-    def after_pass(self, readings, planned=None) -> float:
-        """Take the readings after a pass (P,) [mm]; returns the measured removal [mm].
+    def after_pass(self, readings, process, paper_before, paper_after, planned=None) -> float:
+        """Take the readings after a pass (P,) [mm]; update Ma; returns the measured removal [mm].
 
         Args:
             readings: Gauge readings after the pass [mm].
+            process: The pass's (F [N], Rs [rpm], Ms [mm/s]).
+            paper_before: The paper as the pass began.
+            paper_after: The paper as it ended.
             planned: The pass's planned removal at each gauge point relative to its mean depth
                 (P,) [-]; None for a uniform feed.
         """
+        b, r = self.bridge, self.region
+        ratio = b.predicted_depth(r, 1.0, process)
+        delta = np.log(b.nominal_rate(r, paper_after) / b.nominal_rate(r, paper_before))
         p = None if planned is None else np.asarray(planned, dtype=float)[None]
-        return float(self.state.after_pass(np.asarray(readings, dtype=float)[None], p)[0])
+        removed = float(self.state.after_pass(np.asarray(readings, dtype=float)[None], [ratio], [delta], p)[0])
+        self.ma = b.updated_rate(r, self.ma, removed, process)
+        return removed
 
-    def restart_rate(self) -> None:
-        """A new paper: the rate estimate starts again (its pass count is reset)."""
-        self.state.restart_rate()
+    def new_paper(self, paper) -> None:
+        """A new paper is fitted: Ma and the rate filter start again at its nominal rate."""
+        self.ma = self.bridge.nominal_rate(self.region, paper)
+        self.state.restart_rate([self.ma])
 
 
 class DecisionBridge:
@@ -110,12 +123,20 @@ class DecisionBridge:
             self._makers[region.name], self._config[region.name] = dm, cfg
         return self._makers[region.name]
 
-    def start_zone(self, region: RegionSpec, readings) -> ZoneView:
-        """Begin a zone from its first gauge readings (P,) [mm]; binds the region's decision maker."""
+    def start_zone(self, region: RegionSpec, readings, paper: SandpaperState | None = None, ma=None) -> ZoneView:
+        """Begin a zone from its first gauge readings (P,) [mm]; binds the region's decision maker.
+
+        Args:
+            region: The zone's region.
+            readings: Its first gauge readings [mm].
+            paper: The fitted paper; Ma starts at its catalogue nominal.
+            ma: Or the rate Ma to start from [mm/pass at the reference process].
+        """
         readings = np.asarray(readings, dtype=float).ravel()
         self.maker(region, readings.size)
         cfg = self._config[region.name]
-        return ZoneView(region, readings, ZoneState(1, readings.size, cfg.state_config(), self.m0))
+        ma = self.nominal_rate(region, paper) if ma is None else ma
+        return ZoneView(self, region, readings, ZoneState(1, readings.size, cfg.state_config(), self.m0), ma)
 
     def _unit_depth(self, region: RegionSpec, process) -> float:
         a = self.catalogue.pressure_exponent(region.coating, region.grit)
@@ -148,8 +169,8 @@ class DecisionBridge:
             region: The zone's region.
             readings: Its gauge readings (P,) [mm], or only their mean (a scalar; the gauge's
                 columns then read as a zone whose points all lie at the mean).
-            ma: Removal rate [mm/pass at the reference point].
+            ma: Removal rate Ma [mm/pass at the reference process] (the fitted paper's nominal).
             usage_s: The fitted paper's usage [s].
         """
         r = np.asarray(readings, dtype=float).ravel()
-        return self.start_zone(region, np.repeat(r, 2) if r.size == 1 else r).observe(ma, usage_s)
+        return self.start_zone(region, np.repeat(r, 2) if r.size == 1 else r, ma=ma).observe(usage_s)

@@ -133,9 +133,9 @@ class Episode:
         coating, sandpaper = cat.coating(region.coating), cat.sandpaper(region.grit)
         k_nom, exponent = cat.preston_k(region.coating, region.grit), cat.pressure_exponent(region.coating, region.grit)
         meas = self.gauge(z)
-        view = bridge.start_zone(region, self.last_readings)
+        view = bridge.start_zone(region, self.last_readings, self.paper)
         dm = bridge.maker(region)
-        ma = bridge.nominal_rate(region, self.paper)
+        ma = view.ma
         # position of the gauge points along the raster's progression (forward passes start low)
         across = self.field.vertices_mm[z.gauge] @ np.asarray(RasterConfig().cross_direction, dtype=float)
         across = across - across.mean()
@@ -144,9 +144,10 @@ class Episode:
         for k in range(cfg.max_passes):
             if self.paper.usage_s > cfg.paper_usage_limit_s:
                 self._change_paper(z, f"usage limit {cfg.paper_usage_limit_s:g} s")
-                ma = bridge.nominal_rate(region, self.paper)
-                view.restart_rate()
-            action = dm.act(view.observe(ma, self.paper.usage_s))
+                view.new_paper(self.paper)
+                ma = view.ma
+            paper_before = self.paper
+            action = dm.act(view.observe(self.paper.usage_s))
             process = action_to_process(action)[0]
             f, rs, ms = (float(x) for x in process)
             noise = max(1.0 + cfg.pass_cv * self.rng.standard_normal(), 0.05)
@@ -188,9 +189,9 @@ class Episode:
             removed = readings_before - self.last_readings
             slope += float(across @ (removed - removed.mean()) / max(across @ across, 1e-9))
             ripple += (before - meas) * ripple_per_mm * _phasors(phase)
-            view.after_pass(self.last_readings)
-            ma = bridge.updated_rate(region, ma, before - meas, process)
-            final_obs = next_obs = view.observe(ma, self.paper.usage_s)
+            view.after_pass(self.last_readings, process, paper_before, self.paper)
+            ma = view.ma
+            final_obs = next_obs = view.observe(self.paper.usage_s)
             dev = meas - region.target_mm
             done_band, over = self.finished(region, meas)
             # a paper change before the next pass ends the decision maker's episode (its rate
@@ -198,8 +199,8 @@ class Episode:
             change = self.paper.usage_s > cfg.paper_usage_limit_s
             if change:  # the next episode's first observation: the new paper's nominal rate
                 fresh = self._fresh_paper(region.grit)
-                view.restart_rate()
-                next_obs = view.observe(bridge.nominal_rate(region, fresh), fresh.usage_s)
+                view.new_paper(fresh)
+                next_obs = view.observe(fresh.usage_s)
             last = k == cfg.max_passes - 1 or change
             dm.observe(action, next_obs, np.array([done_band or over]), np.array([last]), {"final_obs": final_obs})
             self._record(z, k, process, before, meas, tp, log, sandpaper, coating)

@@ -134,7 +134,7 @@ class BatchedZoneEnv:
         if seed is not None:
             self.dyn.rng = np.random.default_rng(seed)
         self.dyn.reset(np.ones(self.num_envs, dtype=bool))
-        self.state.start(self.dyn.readings)
+        self.state.start(self.dyn.readings, self.dyn.ma)
         self.episode_return[:] = 0.0
         return self.observe()
 
@@ -166,7 +166,7 @@ class BatchedZoneEnv:
         target = d.arr.target[d.task_index]
         score_old = self._scored(target)
         d.grind(process)
-        self.state.after_pass(d.readings)
+        self.state.after_pass(d.readings, d.ratio, d.delta_log_cap)
         terms = reward_terms(score_old, self._scored(target), c.band_mm, c.reward)
         reward = total_reward(terms, c.reward)
         self.episode_return += reward
@@ -186,7 +186,7 @@ class BatchedZoneEnv:
             info["episode"] = self._episode_info(done, in_band)
             self.episode_return[done] = 0.0
             d.reset(done)
-            self.state.start(d.readings[done], np.flatnonzero(done))
+            self.state.start(d.readings[done], d.ma[done], np.flatnonzero(done))
         return self.observe(), reward, terminated, truncated, info
 
     def _episode_info(self, done: np.ndarray, in_band: np.ndarray) -> dict[str, np.ndarray]:

@@ -74,12 +74,20 @@ class OnPolicyConfig:
     """Network inputs: 'allowance' (observation plus log allowances and log rate) or 'raw' (networks.py)."""
     obs: str = "gauge"
     """State: 'gauge' (the paper's plus the gauge's filtered points) or 'paper' (H, Ha, Ma; zone_state.py)."""
+    reward: str = "points"
+    """Reward learned from: 'points' (Eq. 14 on the lowest estimated point) or 'paper' (Eq. 14 per pass on the mean)."""
+    overgrind_weight: float = 1.0
+    """Weight of the over-grinding term of the reward learned from (policy.reward)."""
+    pass_cost: float = 0.02
+    """Weight of the per-pass term of the reward learned from (policy.reward)."""
     head: str = "mixture"
     """Policy head: 'mixture' (a discrete choice of Gaussians) or 'gaussian' (networks.py)."""
     components: int = 2
     """Gaussians of a mixture head."""
     std: str = "state"
     """Policy std: 'state' (an actor output) or 'param' (a learned constant; networks.py)."""
+    mean_reach: float = 1.1
+    """Largest |mean| of the policy [normalised action]; > 1 lets it reach the box's edge (networks.py)."""
     adapt_samples: int = 50
     """Most transitions a few-shot adaptation to a new task may collect."""
     adapt_steps: int = 3
@@ -118,6 +126,7 @@ class OnPolicyLearner:
                 head=config.head,
                 components=config.components,
                 std=config.std,
+                mean_reach=config.mean_reach,
             )
             self.gen = torch.Generator().manual_seed(self.seed + 1)
             loss.bind(self.model, self.obs_dim, self.act_dim, self.gen)

@@ -3,8 +3,11 @@
 Actor output. The paper's actor ends in a "Softmax function" over the action-space dimension.
 For three independent continuous process parameters (F, Rs, Ms) a softmax would tie them to a
 simplex (the three outputs would sum to one), so the default output is an element-wise
-``tanh`` that bounds each mean in the normalised action box [-1, 1]; the literal reading is
-one flag away: ``output="softmax"`` maps the softmax probabilities p to means ``2 p - 1``.
+``tanh`` that bounds each mean in the normalised action box; the literal reading is one flag
+away: ``output="softmax"`` maps the softmax probabilities p to means ``2 p - 1``. The means
+reach a little beyond the box (``mean_reach`` = 1.1, the env clips), since a tanh reaches its
+bound only at infinity and the approach passes of a thick zone want the full force, speed and
+slowest feed (a policy held at 0.97 of each lost 5-10 % of every such pass's depth).
 The critic ends in one linear unit, as in Table 3.
 
 Policy head (``head``). ``"gaussian"`` is a diagonal Gaussian about the actor's mean.
@@ -24,8 +27,8 @@ remove the measured allowance R = Ha - H less a margin, so the action is set by 
 R / Ma, which a ReLU MLP of the normalised observation can only approximate piecewise over a
 decade of allowances (0.05-2 mm) and rates. The networks therefore also see log(R / 0.1 mm)
 and log(Ma/M0), and on the gauge's state log((R + low) / 0.1 mm), the lowest point's
-allowance, all computed from the observation alone (the env's public normalisers), so that
-the needed removal power is nearly linear in the inputs. ``features="raw"`` feeds the
+allowance, and the log of the filtered rate, all computed from the observation alone (the
+env's public normalisers), so that the needed removal power is nearly linear in the inputs. ``features="raw"`` feeds the
 observation only (Table 3 literally).
 """
 
@@ -40,7 +43,10 @@ from torch import nn
 
 from models.errors import ConfigError
 from policy.env import ZoneEnvConfig
-from policy.zone_state import OFFSET0_MM
+from policy.zone_state import GAUGE_FEATURES, OFFSET0_MM
+
+RATE_COLUMN = GAUGE_FEATURES.index("rate/M0")
+"""Column of the filtered removal rate in a gauge observation."""
 
 OUTPUTS = ("tanh", "softmax")
 """Allowed actor output activations (see the module docstring)."""
@@ -64,7 +70,7 @@ def feature_dim(obs_dim: int, features: str) -> int:
         raise ConfigError(f"features {features!r} is unknown; known: {', '.join(FEATURES)}")
     if features == "raw":
         return obs_dim
-    return obs_dim + (3 if obs_dim > 3 else 2)
+    return obs_dim + (4 if obs_dim > RATE_COLUMN else 2)
 
 
 def obs_features(obs: torch.Tensor, features: str) -> torch.Tensor:
@@ -72,15 +78,17 @@ def obs_features(obs: torch.Tensor, features: str) -> torch.Tensor:
 
     ``allowance`` appends log(R / 0.1 mm), R = Ha - H the measured allowance [mm] (floored at
     1 um), log(Ma/M0) (floored at 1e-3) and, for a gauge observation, log((R + low) / 0.1 mm)
-    with low the lowest point's offset (floored at 1 um); ``raw`` returns ``obs`` unchanged.
+    with low the lowest point's offset (floored at 1 um) and log(rate/M0) of the filtered rate;
+    ``raw`` returns ``obs`` unchanged.
     """
     if features == "raw":
         return obs
     allowance = obs[..., 1:2] * HA0_MM - obs[..., 0:1] * H0_MM
     cols = [obs, torch.log(torch.clamp(allowance, min=1e-3) / 0.1), torch.log(torch.clamp(obs[..., 2:3], min=1e-3))]
-    if obs.shape[-1] > 3:
+    if obs.shape[-1] > RATE_COLUMN:
         lowest = allowance + obs[..., 3:4] * OFFSET0_MM
-        cols.append(torch.log(torch.clamp(lowest, min=1e-3) / 0.1))
+        rate = obs[..., RATE_COLUMN : RATE_COLUMN + 1]
+        cols += [torch.log(torch.clamp(lowest, min=1e-3) / 0.1), torch.log(torch.clamp(rate, min=1e-3))]
     return torch.cat(cols, dim=-1)
 
 
@@ -111,11 +119,11 @@ def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], out_gain: float = 1.0)
     return nn.Sequential(*layers)
 
 
-def squash(z: torch.Tensor, output: str) -> torch.Tensor:
-    """Map raw network outputs to normalised actions in [-1, 1] by the chosen output layer."""
+def squash(z: torch.Tensor, output: str, reach: float = 1.0) -> torch.Tensor:
+    """Map raw network outputs to normalised actions in [-reach, reach] by the chosen output layer."""
     if output == "tanh":
-        return torch.tanh(z)
-    return 2.0 * torch.softmax(z, dim=-1) - 1.0
+        return reach * torch.tanh(z)
+    return reach * (2.0 * torch.softmax(z, dim=-1) - 1.0)
 
 
 def gaussian_log_prob(actions: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor):
@@ -215,6 +223,7 @@ class ActorCritic(nn.Module):
         head: Policy head, one of ``HEADS``.
         components: Gaussians of a mixture head.
         std: Standard-deviation parametrisation, one of ``STDS``.
+        mean_reach: Largest |mean| of a component [normalised action] (module docstring).
     """
 
     def __init__(
@@ -228,6 +237,7 @@ class ActorCritic(nn.Module):
         head: str = "gaussian",
         components: int = 2,
         std: str = "param",
+        mean_reach: float = 1.0,
     ) -> None:
         super().__init__()
         for kind, value, allowed in (("actor output", output, OUTPUTS), ("head", head, HEADS), ("std", std, STDS)):
@@ -240,6 +250,7 @@ class ActorCritic(nn.Module):
             raise ConfigError(f"components = {components!r} must be >= 1")
         self.action_width = self.act_dim + (1 if self.k > 1 else 0)
         self.log_std_init = float(log_std_init)
+        self.mean_reach = float(mean_reach)
         in_dim = feature_dim(obs_dim, features)
         n_std = self.k * self.act_dim if std == "state" else 0
         self.n_out = self.k * self.act_dim + (self.k if self.k > 1 else 0) + n_std
@@ -258,7 +269,7 @@ class ActorCritic(nn.Module):
         out = self.actor(x)
         lead = out.shape[:-1]
         ka = self.k * self.act_dim
-        means = squash(out[..., :ka].reshape(*lead, self.k, self.act_dim), self.output)
+        means = squash(out[..., :ka].reshape(*lead, self.k, self.act_dim), self.output, self.mean_reach)
         log_w = torch.log_softmax(out[..., ka : ka + self.k], dim=-1) if self.k > 1 else out.new_zeros(*lead, 1)
         if self.std_mode == "state":
             raw = out[..., ka + (self.k if self.k > 1 else 0) :].reshape(*lead, self.k, self.act_dim)
@@ -320,10 +331,12 @@ class GuideNet(nn.Module):
         self.output = output
         self.features = features
         self.act_dim = int(act_dim)
+        self.reach = 1.0
         self.body = mlp(feature_dim(obs_dim, features), act_dim, hidden, out_gain=0.01)
 
     def start_from(self, model: ActorCritic) -> GuideNet:
-        """Copy the actor's hidden layers and its first component's mean layer (O(phi) starts at it)."""
+        """Copy the actor's hidden layers, its first component's mean layer and its reach (O(phi) starts at it)."""
+        self.reach = model.mean_reach
         with torch.no_grad():
             for mine, theirs in zip(self.body[:-1], model.actor[:-1]):
                 mine.load_state_dict(theirs.state_dict())
@@ -332,5 +345,5 @@ class GuideNet(nn.Module):
         return self
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """Guiding action O(phi)(s) in [-1, 1], shape (B, A)."""
-        return squash(self.body(obs_features(obs, self.features)), self.output)
+        """Guiding action O(phi)(s) in [-reach, reach], shape (B, A)."""
+        return squash(self.body(obs_features(obs, self.features)), self.output, self.reach)

@@ -59,6 +59,29 @@ def make_learner(algo: str, config=None, seed: int = 0):
     return ALGORITHMS[algo].build(config, seed)
 
 
+REWARDS = ("points", "paper")
+"""Rewards a learner may learn from (``OnPolicyConfig.reward``)."""
+
+
+def learner_env_config(cfg):
+    """The zone MDP a learner with config ``cfg`` trains on: its state, its reward, the cell's stop rule.
+
+    ``reward="points"`` is policy.reward's default (Eq. 14 made finite, shaped, scored on the
+    zone's lowest estimated point); ``"paper"`` is Eq. 14 per pass on the measured mean.
+    """
+    from policy.env import default_config
+    from policy.reward import RewardConfig
+
+    if cfg.reward not in REWARDS:
+        raise ConfigError(f"reward = {cfg.reward!r} is unknown; known: {', '.join(REWARDS)}")
+    weights = {"overgrind_weight": cfg.overgrind_weight, "pass_cost": cfg.pass_cost}
+    if cfg.reward == "paper":
+        rew = RewardConfig(score="mean", mode="per_step", potential="eq14", **weights)
+    else:
+        rew = RewardConfig(**weights)
+    return default_config(obs=cfg.obs, reward=rew)
+
+
 def zone_env_factory(env_config=None, obs: str | None = None) -> EnvFactory:
     """Factory of ``policy.env.BatchedZoneEnv`` with an optional env config and observation mode.
 
@@ -147,7 +170,7 @@ def train(
         out_dir: Run folder for the checkpoint, the curves and ``run.json``.
         seed: Seed of everything the run draws.
         tasks: Training tasks; the 24 of ``policy.tasks.training_tasks`` if None.
-        env_factory: Batched-env factory; the zone MDP with the learner's ``obs`` if None.
+        env_factory: Batched-env factory; the zone MDP of ``learner_env_config`` if None.
         resume: Continue from ``out_dir``'s checkpoint if there is one (same algo, seed, config).
         checkpoint_every: Iterations between checkpoints (the last one is always written).
         stop_after: Stop after this many iterations of this call (for tests and time limits).
@@ -163,7 +186,7 @@ def train(
         from policy.tasks import training_tasks
 
         tasks = training_tasks(seed)
-    env_factory = env_factory or zone_env_factory(obs=learner.cfg.obs)
+    env_factory = env_factory or zone_env_factory(learner_env_config(learner.cfg))
     ckpt_path = out / CHECKPOINT_NAME
     if resume and ckpt_path.exists():
         saved = load_checkpoint(ckpt_path)

@@ -192,9 +192,15 @@ class ZoneDynamics:
         return self.readings[idx].mean(axis=1)
 
     def grind(self, process: np.ndarray) -> np.ndarray:
-        """Run one pass with ``process`` (N, 3) in every env; returns the old measurement (N,)."""
+        """Run one pass with ``process`` (N, 3) in every env; returns the old measurement (N,).
+
+        Also keeps what the cell knows of the pass for the rate filter (policy.zone_state):
+        ``ratio`` = D(x) / D(x_ref) and ``delta_log_cap``, the catalogue's predicted change of
+        the paper's log capability over the pass (nominal factors, the paper's state).
+        """
         cfg, a, ti, n = self.cfg, self.arr, self.task_index, self.n
         cap = a.capability(ti, self.usage, self.work, self.loaded)
+        nominal_before = self.nominal_rate(ti, self.usage, self.work, self.loaded)
         d_unit = self.shape(ti, process)
         depth = a.k_nom[ti] * a.k_factor[ti] * cap * d_unit
         depth = depth * np.maximum(1.0 + cfg.pass_cv * self.rng.standard_normal(n), 0.0)
@@ -212,5 +218,8 @@ class ZoneDynamics:
         old = self.meas
         self.meas = self._gauge(np.arange(n))
         ref = np.broadcast_to(REFERENCE_ACTION, (n, 3))
-        self.ma = update_rate(self.ma, old - self.meas, d_unit, self.shape(ti, ref), cfg.ma_smoothing)
+        d_ref = self.shape(ti, ref)
+        self.ma = update_rate(self.ma, old - self.meas, d_unit, d_ref, cfg.ma_smoothing)
+        self.ratio = d_unit / d_ref
+        self.delta_log_cap = np.log(self.nominal_rate(ti, self.usage, self.work, self.loaded) / nominal_before)
         return old

@@ -153,3 +153,20 @@ def test_paper_state_still_trains_resumes_and_evaluates(tmp_path, zone_factory, 
     learner = load_learner(run.checkpoint)
     rows = evaluate(learner, test_tasks()[:1], zones=4, seed=1, adapt_samples=20)
     assert rows[0].zones == 4 and 0.0 <= rows[0].points_in_band <= 1.0
+
+
+def test_shipped_checkpoint_loads_by_name_and_acts():
+    """``--decision maml-ppo-be`` names the checkpoint in assets/policies (at most 5 MB); it acts on the gauge state."""
+    import numpy as np
+
+    from policy.decision import SHIPPED, load_decision_maker
+    from policy.tasks import test_tasks
+    from policy.train import zone_env_factory
+
+    path = SHIPPED["maml-ppo-be"]
+    assert path.is_file() and path.stat().st_size <= 5 * 2**20
+    dm = load_decision_maker("maml-ppo-be")
+    assert dm.name == "maml-ppo-be" and load_checkpoint(path)["algo"] == "maml-ppo-be"
+    obs = zone_env_factory(obs=dm.cfg.obs)(test_tasks()[:1], 8, 0).reset()
+    a = dm.act(obs)
+    assert a.shape == (8, 3) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)

@@ -20,7 +20,7 @@ def record_zone(task, seed: int = 4) -> dict:
     dm.bind(env)
     obs = env.reset()
     rec = {"obs": [obs[0]], "readings": [env.dyn.readings[0].copy()], "ma": [env.dyn.ma[0]], "process": []}
-    rec["usage"] = [env.dyn.usage[0]]
+    rec["paper"] = [paper_of(env, task)]
     for _ in range(env.config.max_passes):
         a = dm.act(obs)
         obs, _, term, trunc, info = env.step(a)
@@ -32,8 +32,14 @@ def record_zone(task, seed: int = 4) -> dict:
             break
         rec["readings"].append(env.dyn.readings[0].copy())
         rec["ma"].append(env.dyn.ma[0])
-        rec["usage"].append(env.dyn.usage[0])
+        rec["paper"].append(paper_of(env, task))
     return rec
+
+
+def paper_of(env, task) -> SandpaperState:
+    """The MDP zone's paper as the cell tracks it (usage, abrasion work, removed volume)."""
+    d = env.dyn
+    return SandpaperState(task.grit, float(d.usage[0]), float(d.work[0]), float(d.loaded[0]))
 
 
 def test_bridge_state_equals_the_mdp_state_on_a_recorded_zone():
@@ -43,15 +49,14 @@ def test_bridge_state_equals_the_mdp_state_on_a_recorded_zone():
     env = BatchedZoneEnv([task], 1, seed=0)
     region = RegionSpec("A", task.coating, task.target_mm, task.grit, task.thickness_mm, (0, 100), (0, 100))
     bridge = DecisionBridge("model-based", env.dyn.model, env.config.gauge_sigma_mm)
-    view = bridge.start_zone(region, rec["readings"][0])
-    ma = bridge.nominal_rate(region, SandpaperState.used(task.grit, task.usage_s))
-    assert ma == pytest.approx(rec["ma"][0], rel=1e-9)
-    np.testing.assert_allclose(view.observe(ma, rec["usage"][0])[0], rec["obs"][0], rtol=1e-6)
+    papers = rec["paper"]
+    view = bridge.start_zone(region, rec["readings"][0], SandpaperState.used(task.grit, task.usage_s))
+    assert view.ma == pytest.approx(rec["ma"][0], rel=1e-9)
+    np.testing.assert_allclose(view.observe(papers[0].usage_s)[0], rec["obs"][0], rtol=1e-6)
     for k in range(1, len(rec["readings"])):
-        removed = view.after_pass(rec["readings"][k])
-        ma = bridge.updated_rate(region, ma, removed, rec["process"][k - 1])
-        assert ma == pytest.approx(rec["ma"][k], rel=1e-9)
-        np.testing.assert_allclose(view.observe(ma, rec["usage"][k])[0], rec["obs"][k], rtol=1e-6)
+        view.after_pass(rec["readings"][k], rec["process"][k - 1], papers[k - 1], papers[k])
+        assert view.ma == pytest.approx(rec["ma"][k], rel=1e-9)
+        np.testing.assert_allclose(view.observe(papers[k].usage_s)[0], rec["obs"][k], rtol=1e-6)
 
 
 def test_point_filter_knows_a_persistent_offset_better_than_one_reading():

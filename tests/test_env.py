@@ -104,7 +104,7 @@ def test_reward_scores_the_zones_lowest_estimated_point():
     env.reset()
     h = env.dyn.arr.target[0]
     env.dyn.true[:] = h + 0.2 + np.linspace(-0.02, 0.02, 10)
-    env.state.start(env.dyn.true)
+    env.state.start(env.dyn.true, env.dyn.ma)
     d = env.state.point_deviation(np.array([h]))
     np.testing.assert_allclose(d[0], env.dyn.true[0] - h, atol=2e-4)
     lowest = env._scored(np.array([h]))
@@ -113,7 +113,7 @@ def test_reward_scores_the_zones_lowest_estimated_point():
     mean = BatchedZoneEnv(training_tasks()[:1], 1, config=cfg, seed=0)
     mean.reset()
     mean.dyn.true[:] = env.dyn.true
-    mean.state.start(env.dyn.true)
+    mean.state.start(env.dyn.true, mean.dyn.ma)
     assert mean._scored(np.array([h]))[0] == pytest.approx(0.2, abs=2e-4)
 
 

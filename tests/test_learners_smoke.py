@@ -74,10 +74,11 @@ def test_allowance_features_come_from_the_observation_alone():
 def test_gauge_features_add_the_lowest_points_allowance():
     from policy.networks import feature_dim, obs_features
 
-    obs = torch.tensor([[1.0, 0.56, 0.5, -1.2, 0.9, 0.3, 0.3, 0.2, 0.3]])  # 120 um above target, low -12 um
+    obs = torch.tensor([[1.0, 0.56, 0.5, -1.2, 0.9, 0.3, 0.3, 0.2, 0.3, 0.45, 0.6]])  # 120 um above, low -12 um
     f = obs_features(obs, "allowance")
-    assert f.shape == (1, feature_dim(9, "allowance")) == (1, 12)
-    torch.testing.assert_close(f[0, 11], torch.log(torch.tensor(0.108 / 0.1)))
+    assert f.shape == (1, feature_dim(11, "allowance")) == (1, 15)
+    torch.testing.assert_close(f[0, 13], torch.log(torch.tensor(0.108 / 0.1)))
+    torch.testing.assert_close(f[0, 14], torch.log(torch.tensor(0.45)))
 
 
 @pytest.mark.parametrize(("head", "std"), [("mixture", "state"), ("gaussian", "param"), ("mixture", "param")])
@@ -85,8 +86,8 @@ def test_policy_head_log_prob_is_the_component_choice_times_its_gaussian(head, s
     from policy.networks import ActorCritic, gaussian_log_prob
 
     torch.manual_seed(0)
-    model = ActorCritic(9, 3, head=head, std=std, log_std_init=-1.5)
-    obs = torch.rand(64, 9) + 0.5
+    model = ActorCritic(11, 3, head=head, std=std, log_std_init=-1.5)
+    obs = torch.rand(64, 11) + 0.5
     actions = model.sample(obs, torch.Generator().manual_seed(1))
     assert actions.shape == (64, model.action_width)
     ev = model(obs, actions)

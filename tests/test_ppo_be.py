@@ -90,7 +90,7 @@ def test_behaviour_mode_samples_the_guided_mixture_and_its_ratio_starts_at_one()
     torch.testing.assert_close(ratio, torch.ones(2000), rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.parametrize("obs_dim", [3, 6, 9])
+@pytest.mark.parametrize("obs_dim", [3, 6, 11])
 def test_guide_takes_the_learners_observation_and_action_widths(obs_dim):
     """O(phi) starts as a copy of the actor's mean for any observation width, not only the zone MDP's."""
     learner = make_ppo_be(PPOBEConfig(head="gaussian"), seed=0, obs_dim=obs_dim, act_dim=3)
