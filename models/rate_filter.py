@@ -3,9 +3,9 @@
 The paper's state Ma (an exponential average of the measured removal, starting at the
 catalogue nominal) lags what the paper can do: it starts at a nominal that a task's hidden
 factor puts off by up to 30 %, and every heavy pass dulls the paper by several per cent that
-the average only follows a pass or more late (on the test tasks its error at the finishing
-passes is +9 to +13 % on average). This filter tracks the log of the removal per pass at the
-reference process, m, per zone:
+the average only follows a pass or more late (on the test tasks it is 7-13 % too high on
+average at the 5th to 8th passes, where zones finish; this filter within 1 %, rms 4 %). It
+tracks the log of the removal per pass at the reference process, m, per zone:
     predict over a pass:  log m' = log m + Delta,           var' = var + q^2
     measure a pass:       y = log(removed / ratio),          var(y) = cv^2 + (s / removed)^2
 with Delta the change of the paper's capability over the pass that the catalogue's wear and

@@ -88,6 +88,12 @@ def _train(args: argparse.Namespace) -> int:
     )
     print(f"checkpoint: {run.checkpoint}")
     print(f"curves: {out / 'charts.csv'}, {out / 'losses.csv'}, {out / 'process.csv'}")
+    if args.export:
+        from policy.train import export_policy
+
+        if not run.finished:
+            raise ConfigError(f"--export: the run in {str(out)!r} has not finished; train it to the end first")
+        print(f"exported policy: {export_policy(run.checkpoint, args.export)}")
     return 0
 
 
@@ -136,6 +142,7 @@ def register(subparsers) -> None:
         )
         p.add_argument("--checkpoint-every", type=int, default=10, help="iterations between checkpoints")
         p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+        p.add_argument("--export", default=None, help="also write the trained policy, without its experience, here")
         add_config_options(p, learner.Config)
         p.set_defaults(func=_train)
     ev = subparsers.add_parser("evaluate", help="adapt and evaluate a decision maker on tasks")

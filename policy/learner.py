@@ -31,7 +31,11 @@ from policy.buffers import Batch
 from policy.losses import evaluate, sgd_steps
 from policy.networks import ActorCritic, draw, judge
 from policy.rollout import Collector, RolloutResult, episode_stats
+from policy.zone_dynamics import HIGH, LOW, REFERENCE_ACTION, process_to_action
 from policy.zone_state import obs_dim as obs_width
+
+FULL_POWER = np.array([HIGH[0], HIGH[1], LOW[2]])
+"""The process of the deepest pass: full force and spindle speed, slowest feed (F [N], Rs [rpm], Ms [mm/s])."""
 
 
 @dataclass
@@ -66,6 +70,8 @@ class OnPolicyConfig:
     """Gradient-norm clip per network (SB3 default; the paper gives none)."""
     reward_scale: float = 1.0
     """Factor applied to env rewards before learning."""
+    anneal_lr: bool = True
+    """Anneal the learning rates linearly to zero over the run (CleanRL's PPO default)."""
     log_std_init: float = -1.0
     """Initial log standard deviation of the Gaussian policy [normalised action]."""
     actor_output: str = "tanh"
@@ -76,10 +82,10 @@ class OnPolicyConfig:
     """State: 'gauge' (the paper's plus the gauge's filtered points) or 'paper' (H, Ha, Ma; zone_state.py)."""
     reward: str = "points"
     """Reward learned from: 'points' (Eq. 14 on the lowest estimated point) or 'paper' (Eq. 14 per pass on the mean)."""
-    overgrind_weight: float = 1.0
-    """Weight of the over-grinding term of the reward learned from (policy.reward)."""
-    pass_cost: float = 0.02
-    """Weight of the per-pass term of the reward learned from (policy.reward)."""
+    overgrind_weight: float = 30.0
+    """Weight of the over-grinding term of the reward learned from (policy.reward's default)."""
+    pass_cost: float = 0.05
+    """Weight of the per-pass term of the reward learned from (policy.reward's default)."""
     head: str = "mixture"
     """Policy head: 'mixture' (a discrete choice of Gaussians) or 'gaussian' (networks.py)."""
     components: int = 2
@@ -88,12 +94,34 @@ class OnPolicyConfig:
     """Policy std: 'state' (an actor output) or 'param' (a learned constant; networks.py)."""
     mean_reach: float = 1.1
     """Largest |mean| of the policy [normalised action]; > 1 lets it reach the box's edge (networks.py)."""
+    component_init: str = "reference-full"
+    """A 2-component head's initial means: 'reference-full' (the reference process and full power) or 'spread'."""
     adapt_samples: int = 50
     """Most transitions a few-shot adaptation to a new task may collect."""
     adapt_steps: int = 3
     """Gradient steps of a few-shot adaptation."""
     adapt_lr: float = 1e-3
     """SGD step size of a few-shot adaptation."""
+
+
+COMPONENT_INITS = ("reference-full", "spread")
+"""Allowed initialisations of a mixture head's components (``OnPolicyConfig.component_init``)."""
+
+
+def initial_means(config: OnPolicyConfig, act_dim: int):
+    """Initial component means of a mixture head [normalised action], or None to spread them.
+
+    ``reference-full`` starts one component at the reference process (40 N, 350 rpm, 6 mm/s),
+    where a finishing pass's depth is set by the feed alone, and one at full removal power
+    (65 N, 600 rpm, 2 mm/s), where the approach passes of a thick zone belong: a process
+    engineer's two starting points, which the learner moves from. It applies to a two-component
+    head on the zone MDP's three process parameters; anything else is spread.
+    """
+    if config.component_init not in COMPONENT_INITS:
+        raise ConfigError(f"component_init = {config.component_init!r}; allowed: {', '.join(COMPONENT_INITS)}")
+    if config.component_init == "spread" or config.head != "mixture" or config.components != 2 or act_dim != 3:
+        return None
+    return np.stack([process_to_action(REFERENCE_ACTION), process_to_action(FULL_POWER)])
 
 
 class OnPolicyLearner:
@@ -127,6 +155,7 @@ class OnPolicyLearner:
                 components=config.components,
                 std=config.std,
                 mean_reach=config.mean_reach,
+                init_means=initial_means(config, self.act_dim),
             )
             self.gen = torch.Generator().manual_seed(self.seed + 1)
             loss.bind(self.model, self.obs_dim, self.act_dim, self.gen)
@@ -223,8 +252,19 @@ class OnPolicyLearner:
                 stats.append(st)
         return {f"losses/{k}": float(np.mean([s[k] for s in stats])) for k in stats[0]}
 
+    def anneal(self, optimizers, rates, n_iter: int) -> None:
+        """Set each optimiser's learning rate to its base rate times the run's remaining share (``anneal_lr``)."""
+        if not self.cfg.anneal_lr:
+            return
+        left = max(0.0, 1.0 - self.iteration / max(1, n_iter))
+        for opt, lr in zip(optimizers, rates):
+            for group in opt.param_groups:
+                group["lr"] = lr * left
+
     def iterate(self, workspace: Collector, env_factory=None) -> dict:
         """One rollout and one update; returns logged statistics."""
+        c = self.cfg
+        self.anneal((self.opt_actor, self.opt_critic), (c.lr_actor, c.lr_critic), self.iterations_for(c.total_steps))
         buf, result = self.collect(workspace, self.cfg.n_steps)
         stats = self.update(buf.batch())
         stats.update(self.after_rollout(result))  # Table 1: networks first, then P_BE and O(phi)

@@ -30,6 +30,13 @@ grinds once the noise is gone: with PPO's -1 (std 0.37 per normalised parameter,
 the test zones ended 37.5 um above target on average (90.4 % of points in band); with -2
 (480k steps) 29 um (95.5 %); -2.5 was no better (960k: 94.7 %).
 
+Precision of the finishing pass. A zone's over-grinding is decided by a few per cent of the
+last pass's depth, and the policy acts deterministically but learns under its own noise: the
+std is an actor output (policy.networks, ``std="state"``), c2 = 0 (Table 2 has 0.01, which
+kept the finishing passes' std at 0.07-0.09 of the normalised range, 7 % of a pass's depth
+through the feed alone), and the meta step size anneals linearly to zero (``anneal_lr``), so
+that the run ends on a policy, not on one swing of the meta-updates between timid and bold.
+
 Choices the paper leaves open, each a config field: D_test holds ``test_samples`` (200)
 transitions, since the 50-sample limit is the few-shot budget of D_train and of ``adapt``;
 each meta-iteration takes ``meta_epochs`` ratio-clipped outer steps on the same data (a PPO-
@@ -116,6 +123,8 @@ class MAMLPPOBEConfig(PPOBEConfig, MetaConfig):
     """Initial log std of the policy (0.14) [normalised action]; -1 (PPO's) measured worse (module docstring)."""
     guide_mode: str = "behaviour"
     """How O(phi) enters Eq. 5; 'behaviour' here, see the module docstring."""
+    ent_coef: float = 0.0
+    """Entropy coefficient c2 (Table 2: 0.01); 0 lets the finishing passes' std shrink (module docstring)."""
 
 
 def meta_gradient(
@@ -211,6 +220,7 @@ class MAML:
     def iterate(self, workspace: list[Collector], env_factory=None) -> dict:
         """One meta-iteration over ``meta_batch_tasks`` sampled tasks; returns statistics."""
         cfg, ln = self.cfg, self.learner
+        ln.anneal((self.opt_meta, ln.opt_critic), (cfg.meta_lr, cfg.lr_critic), self.iterations_for(cfg.total_steps))
         k = min(cfg.meta_batch_tasks, len(workspace))
         chosen = [int(i) for i in ln.rng.choice(len(workspace), size=k, replace=False)]
         results = []

@@ -224,6 +224,8 @@ class ActorCritic(nn.Module):
         components: Gaussians of a mixture head.
         std: Standard-deviation parametrisation, one of ``STDS``.
         mean_reach: Largest |mean| of a component [normalised action] (module docstring).
+        init_means: Initial means of the components (K, A) [normalised action]; spread
+            evenly about 0 when None.
     """
 
     def __init__(
@@ -238,6 +240,7 @@ class ActorCritic(nn.Module):
         components: int = 2,
         std: str = "param",
         mean_reach: float = 1.0,
+        init_means=None,
     ) -> None:
         super().__init__()
         for kind, value, allowed in (("actor output", output, OUTPUTS), ("head", head, HEADS), ("std", std, STDS)):
@@ -255,7 +258,13 @@ class ActorCritic(nn.Module):
         n_std = self.k * self.act_dim if std == "state" else 0
         self.n_out = self.k * self.act_dim + (self.k if self.k > 1 else 0) + n_std
         self.actor = mlp(in_dim, self.n_out, hidden, out_gain=0.01)
-        if self.k > 1:  # spread the components' initial means so that they start apart
+        if init_means is not None:  # components that start where they are meant to act
+            mu = torch.as_tensor(init_means, dtype=torch.float32).reshape(self.k, self.act_dim)
+            unit = torch.clamp(mu / self.mean_reach, -0.999, 0.999)
+            raw = torch.atanh(unit) if output == "tanh" else unit  # softmax outputs: only a nudge
+            with torch.no_grad():
+                self.actor[-1].bias[: self.k * self.act_dim] = raw.reshape(-1)
+        elif self.k > 1:  # spread the components' initial means so that they start apart
             with torch.no_grad():
                 spread = torch.linspace(-0.3, 0.3, self.k).repeat_interleave(self.act_dim)
                 self.actor[-1].bias[: self.k * self.act_dim] = spread

@@ -36,7 +36,7 @@ from policy.ppo_be import PPOBEConfig
 from policy.report_recorders import Recorder, RecordingEnv
 from policy.sb3_baselines import SACConfig, TRPOConfig, train_sb3
 from policy.tasks import K_FACTOR_RANGE, WEAR_FACTOR_RANGE, Task, test_tasks, training_tasks
-from policy.train import train, zone_env_factory
+from policy.train import learner_env_config, train, zone_env_factory
 
 T5_ALGOS = ("ppo-be", "ppo", "trpo")
 T7_ALGOS = ("maml-ppo-be", "maml-vpg", "ppo-be", "sac", "flc", "ppo", "model-based")
@@ -178,7 +178,7 @@ def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False
     Returns:
         ``(decision maker, records (E, 4): transitions so far, return, abs(mean d) [mm], share in band)``.
     """
-    base = zone_env_factory()
+    base = zone_env_factory(learner_env_config(config) if algo not in ("trpo", "sac") else None)
     factory = (lambda t, n, s: RecordingEnv(base(t, n, s))) if record else base
     if algo in ("trpo", "sac"):
         dm, env = train_sb3(algo, config, out_dir, seed, tasks, factory)

@@ -14,8 +14,9 @@ the cell knows of its paper and its removal rate:
 with O0 = 10 um, U0 = 300 s, P0 = 10, S0 = 0.1. A zone's lowest gauge point lies about 10 um
 below its mean at the end of a zone, and the cell's stop rule judges every point, so the mean
 alone cannot tell a finishing pass how far it may go; and Ma, an average that starts at the
-catalogue nominal and lags the paper's wear, is 9-13 % above the paper's true rate on average
-at the finishing passes of the test tasks, the filtered rate 1 %. The zone MDP (policy.env) and
+catalogue nominal and lags the paper's wear, lies 7-13 % above the paper's true rate on
+average at the 5th to 8th passes of the test tasks (rms 10-14 %), the filtered rate within 1 %
+(rms 4 %; model-based controller's zones, 200 a task). The zone MDP (policy.env) and
 the cell's decision bridge (cell.decision_bridge) both build their observations with
 ``ZoneState``.
 """

@@ -32,10 +32,13 @@ def test_train_subcommand_writes_checkpoint_and_curves(algo, tmp_path, capsys):
     small = ["--total-steps", "200", "--n-envs", "4", "--n-steps", "25", "--batch-size", "50", "--n-epochs", "1"]
     if algo == "maml-ppo-be":
         small += ["--meta-batch-tasks", "2", "--test-samples", "50", "--meta-epochs", "1"]
-    rc = run_cli(["train", algo, "--out", str(tmp_path), "--no-progress", "--tasks", "test", *small])
+    export = tmp_path / "policy.pt"
+    argv = ["train", algo, "--out", str(tmp_path), "--no-progress", "--tasks", "test", "--export", str(export)]
+    rc = run_cli([*argv, *small])
     assert rc == 0
     out = capsys.readouterr().out
     assert f"checkpoint: {tmp_path / 'checkpoint.pt'}" in out
+    assert f"exported policy: {export}" in out and export.stat().st_size < (tmp_path / "checkpoint.pt").stat().st_size
     with open(tmp_path / "losses.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert rows and all(math.isfinite(float(v)) for r in rows for v in r.values() if v)
