@@ -160,11 +160,24 @@ class OnPolicyLearner:
             self.gen = torch.Generator().manual_seed(self.seed + 1)
             loss.bind(self.model, self.obs_dim, self.act_dim, self.gen)
         self.rng = np.random.default_rng(self.seed + 2)
-        self.opt_actor = torch.optim.Adam(self.model.actor_parameters(), lr=config.lr_actor)
-        self.opt_critic = torch.optim.Adam(self.model.critic.parameters(), lr=config.lr_critic)
+        self._opt: dict[str, torch.optim.Optimizer] = {}
         self.num_timesteps = 0
         self.iteration = 0
         self.aim_mm: float | None = None
+
+    @property
+    def opt_actor(self) -> torch.optim.Optimizer:
+        """Adam on the actor (and a parameter log std), made on first use."""
+        if "actor" not in self._opt:
+            self._opt["actor"] = torch.optim.Adam(self.model.actor_parameters(), lr=self.cfg.lr_actor)
+        return self._opt["actor"]
+
+    @property
+    def opt_critic(self) -> torch.optim.Optimizer:
+        """Adam on the critic, made on first use (a policy that only acts never makes one)."""
+        if "critic" not in self._opt:
+            self._opt["critic"] = torch.optim.Adam(self.model.critic.parameters(), lr=self.cfg.lr_critic)
+        return self._opt["critic"]
 
     # -- acting ---------------------------------------------------------------------------
     @torch.no_grad()
@@ -325,13 +338,14 @@ class OnPolicyLearner:
         """Everything needed to continue training bit-identically (networks, optimisers, RNGs, loss).
 
         Args:
-            experience: Include what the loss has kept of its experience (PPO-BE's pool); a
-                shipped policy leaves it out.
+            experience: Include the optimisers' states and what the loss has kept of its
+                experience (PPO-BE's pool); a shipped policy, which only acts and adapts by
+                SGD, leaves them out.
         """
         return {
             "model": self.model.state_dict(),
-            "opt_actor": self.opt_actor.state_dict(),
-            "opt_critic": self.opt_critic.state_dict(),
+            "opt_actor": self.opt_actor.state_dict() if experience else None,
+            "opt_critic": self.opt_critic.state_dict() if experience else None,
             "gen": self.gen.get_state(),
             "rng": copy.deepcopy(self.rng.bit_generator.state),
             "num_timesteps": self.num_timesteps,
@@ -343,8 +357,9 @@ class OnPolicyLearner:
     def load_state_dict(self, state: dict) -> None:
         """Restore ``state_dict()`` output."""
         self.model.load_state_dict(state["model"])
-        self.opt_actor.load_state_dict(state["opt_actor"])
-        self.opt_critic.load_state_dict(state["opt_critic"])
+        for name in ("opt_actor", "opt_critic"):
+            if state[name] is not None:
+                getattr(self, name).load_state_dict(state[name])
         self.gen.set_state(state["gen"])
         self.rng.bit_generator.state = state["rng"]
         self.num_timesteps = int(state["num_timesteps"])

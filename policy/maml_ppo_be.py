@@ -186,14 +186,21 @@ class MAML:
                 raise ConfigError(f"{name} = {n} must be a positive multiple of task_envs = {config.task_envs}")
         if config.task_samples > 50:
             raise ConfigError(f"task_samples = {config.task_samples} is out of range; allowed [1, 50] (few-shot)")
-        self.opt_meta = torch.optim.Adam(learner.model.parameters(), lr=config.meta_lr)
+        self._opt_meta: torch.optim.Optimizer | None = None
         self.experience: list = []
         """Each training task's own experience (PPO-BE: its pool and O(phi)), in task order."""
 
     def __getattr__(self, name: str):
-        if name == "learner":  # not set yet (unpickling): do not recurse
+        if name in ("learner", "_opt_meta"):  # not set yet (unpickling): do not recurse
             raise AttributeError(name)
         return getattr(self.learner, name)
+
+    @property
+    def opt_meta(self) -> torch.optim.Optimizer:
+        """Adam of the meta-update (Eq. 13) on all of the learner's parameters, made on first use."""
+        if self._opt_meta is None:
+            self._opt_meta = torch.optim.Adam(self.learner.model.parameters(), lr=self.cfg.meta_lr)
+        return self._opt_meta
 
     def adapt(self, env, max_samples: int | None = None, steps: int | None = None) -> dict:
         """Few-shot adaptation: the inner loop itself on the new task, at the inner step size alpha."""
@@ -308,13 +315,15 @@ class MAML:
         """The learner's state, the meta optimiser and (with ``experience``) every training task's experience."""
         loss = self.learner.loss_fn
         tasks = [loss.task_state(t) for t in self.experience] if experience else []
-        return {"learner": self.learner.state_dict(experience), "opt_meta": self.opt_meta.state_dict(), "tasks": tasks}
+        meta = self.opt_meta.state_dict() if experience else None
+        return {"learner": self.learner.state_dict(experience), "opt_meta": meta, "tasks": tasks}
 
     def load_state_dict(self, state: dict) -> None:
         """Restore ``state_dict()`` output, building the training tasks' experiences if needed."""
         ln = self.learner
         ln.load_state_dict(state["learner"])
-        self.opt_meta.load_state_dict(state["opt_meta"])
+        if state["opt_meta"] is not None:
+            self.opt_meta.load_state_dict(state["opt_meta"])
         while len(self.experience) < len(state["tasks"]):
             self.experience.append(ln.loss_fn.new_task(ln.model))
         self.experience = [ln.loss_fn.load_task(t, s) for t, s in zip(self.experience, state["tasks"])]

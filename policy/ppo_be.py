@@ -94,8 +94,16 @@ class BetterExperience:
     """What PPO-BE keeps of one task's experience: the pool P_BE and the O(phi) fitted on it."""
 
     guide: GuideNet
-    opt: torch.optim.Optimizer
     pool: BetterExperiencePool
+    lr: float
+    _opt: torch.optim.Optimizer | None = None
+
+    @property
+    def opt(self) -> torch.optim.Optimizer:
+        """Adam on O(phi), made on its first fit."""
+        if self._opt is None:
+            self._opt = torch.optim.Adam(self.guide.parameters(), lr=self.lr)
+        return self._opt
 
 
 class PPOBELoss(PPOLoss):
@@ -132,8 +140,7 @@ class PPOBELoss(PPOLoss):
         """A fresh experience: an empty pool and an O(phi) that starts as the policy's mean."""
         c = self.cfg
         guide = GuideNet(*self.dims, output=c.actor_output, features=c.features).start_from(model)
-        pool = BetterExperiencePool(c.pool_m, c.pool_transitions, c.pool_evict)
-        return BetterExperience(guide, torch.optim.Adam(guide.parameters(), lr=c.guide_lr), pool)
+        return BetterExperience(guide, BetterExperiencePool(c.pool_m, c.pool_transitions, c.pool_evict), c.guide_lr)
 
     def use(self, task: BetterExperience | None) -> None:
         """Switch to another task's experience (MAML keeps one per training task)."""
@@ -171,16 +178,17 @@ class PPOBELoss(PPOLoss):
         return stats
 
     def task_state(self, task: BetterExperience, experience: bool = True) -> dict:
-        """A task's experience as plain state (the pool only when ``experience``)."""
-        out = {"guide": task.guide.state_dict(), "opt": task.opt.state_dict()}
+        """A task's experience as plain state (O(phi); its optimiser and the pool only when ``experience``)."""
+        out = {"guide": task.guide.state_dict()}
         if experience:
-            out["pool"] = task.pool
+            out.update(opt=task.opt.state_dict(), pool=task.pool)
         return out
 
     def load_task(self, task: BetterExperience, state: dict) -> BetterExperience:
         """Restore ``task_state`` output into ``task``."""
         task.guide.load_state_dict(state["guide"])
-        task.opt.load_state_dict(state["opt"])
+        if "opt" in state:
+            task.opt.load_state_dict(state["opt"])
         if "pool" in state:
             task.pool = state["pool"]
         return task

@@ -102,3 +102,17 @@ def test_overground_event_names_what_tripped_it():
     text = Episode._overground_text(readings, 1.015 - 1.0, 1.0)
     assert text == "gauge reading 1 5.0 um below target (measured mean 15.0 um above it)"
     assert Episode._overground_text(readings, -0.002, 1.0) == "measured mean 2.0 um below target"
+
+
+def test_short_episode_runs_with_a_learned_decision_maker(tmp_path):
+    """A trained checkpoint drives the cell through the decision bridge on the gauge's state."""
+    from policy.maml_ppo_be import MAMLPPOBEConfig
+    from policy.tasks import training_tasks
+    from policy.train import train
+
+    tiny = MAMLPPOBEConfig(total_steps=120, meta_batch_tasks=1, task_samples=10, test_samples=10, task_envs=2)
+    run = train("maml-ppo-be", tiny, tmp_path / "run", seed=1, tasks=training_tasks()[:2], progress=False)
+    ep = Episode(_config(tmp_path / "ep", decision=str(run.checkpoint), max_passes=1), progress=False)
+    result = ep.run()
+    assert result.recording.is_file() and len(result.rows) == len(ep.plan.zones)
+    assert ep.bridge.maker(ep.plan.zones[0].region).name == "maml-ppo-be"
