@@ -32,10 +32,9 @@ the test zones ended 37.5 um above target on average (90.4 % of points in band);
 
 Precision of the finishing pass. A zone's over-grinding is decided by a few per cent of the
 last pass's depth, and the policy acts deterministically but learns under its own noise: the
-std is an actor output (policy.networks, ``std="state"``), c2 = 0 (Table 2 has 0.01, which
-kept the finishing passes' std at 0.07-0.09 of the normalised range, 7 % of a pass's depth
-through the feed alone), and the meta step size anneals linearly to zero (``anneal_lr``), so
-that the run ends on a policy, not on one swing of the meta-updates between timid and bold.
+std is an actor output (policy.networks, ``std="state"``), and the meta step size anneals
+linearly to zero (``anneal_lr``), so that the run ends on a policy, not on one swing of the
+meta-updates between timid and bold.
 
 Choices the paper leaves open, each a config field: D_test holds ``test_samples`` (200)
 transitions, since the 50-sample limit is the few-shot budget of D_train and of ``adapt``;
@@ -123,8 +122,6 @@ class MAMLPPOBEConfig(PPOBEConfig, MetaConfig):
     """Initial log std of the policy (0.14) [normalised action]; -1 (PPO's) measured worse (module docstring)."""
     guide_mode: str = "behaviour"
     """How O(phi) enters Eq. 5; 'behaviour' here, see the module docstring."""
-    ent_coef: float = 0.0
-    """Entropy coefficient c2 (Table 2: 0.01); 0 lets the finishing passes' std shrink (module docstring)."""
 
 
 def meta_gradient(

@@ -19,9 +19,11 @@ Made finite and safe here:
   * the weights: over-grinding is the worst outcome (DESIGN.md). A policy that lands a zone's
     lowest point at x with a Gaussian spread s earns most from this reward (Monte Carlo over
     its terms) at x* = 7-11 um with ``overgrind_weight`` w = 1, over-grinding 0.8-3.8 % of
-    zones for s = 3-6 um; at w = 10, 0.2-0.6 %; at the default w = 30, x* = 10-18 um and
-    0.07-0.17 %, the share a cell can accept. A pass costs 0.05, a tenth of what landing the
-    lowest point at 20 um instead of 10 um does.
+    zones for s = 3-6 um; at the default w = 10, x* = 9-15 um and 0.2-0.6 %; at w = 30,
+    0.07-0.17 %, but the learners trained on it settled on never finishing a zone (tiny passes
+    until the pass limit: a sure -1.5 against a chance of -31 under their own exploration
+    noise). A pass costs 0.05, a tenth of what landing the lowest point at 20 um instead of
+    10 um does.
   * ``score="points"`` (default) scores a zone by its lowest gauge point, as the filter of the
     gauge's readings estimates it (policy.zone_state: zone mean plus that point's offset), so
     that over-grinding any point is penalised the way Eq. 14 penalises the mean, and the
@@ -59,7 +61,7 @@ class RewardConfig:
     potential: str = "log_eq14"
     mode: str = "difference"
     kappa_per_mm: float = 100.0
-    overgrind_weight: float = 30.0
+    overgrind_weight: float = 10.0
     pass_cost: float = 0.05
     score: str = "points"
 
