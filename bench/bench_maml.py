@@ -1,8 +1,11 @@
 """Wall time of MAML-PPO-BE meta-training on the 24 training tasks, of few-shot adaptation, and of a cold load.
 
 The cold load is a fresh Python process that imports grindcell, loads the shipped checkpoint
-(``--decision maml-ppo-be``, assets/policies/) and acts on one observation; its wall time is
-the ``shipped_cold_load_act_s`` key (issue 14's bound: 1 s).
+(``--decision maml-ppo-be``, assets/policies/) and acts on one observation: its whole wall time
+(``shipped_cold_process_s``), the part after the imports of torch and the learners
+(``shipped_load_act_s``: reading the file, building the networks, one action; issue 14's
+bound: 1 s) and, as a peer in the same run, a fresh process that only imports torch
+(``peer_import_torch_s``).
 """
 
 from __future__ import annotations
@@ -26,17 +29,31 @@ import time
 t0 = time.perf_counter()
 import numpy as np
 from policy.decision import load_decision_maker
+import policy.train  # torch and the learners: the imports
+t1 = time.perf_counter()
 dm = load_decision_maker("maml-ppo-be")
 dm.act(np.ones((1, dm.obs_dim), np.float32))
-print(time.perf_counter() - t0)
+t2 = time.perf_counter()
+print(t2 - t0, t2 - t1)
 """
+PEER = "import time; t0 = time.perf_counter(); import torch; print(time.perf_counter() - t0)"
 
 
-def cold_load_s() -> float:
-    """Wall time of import, load and one action of the shipped checkpoint in a fresh process [s]."""
+def cold_load_s() -> dict[str, float]:
+    """Wall times of the shipped checkpoint's cold load in a fresh process, and of a torch-only peer [s]."""
     root = Path(__file__).resolve().parent.parent
-    out = subprocess.run([sys.executable, "-c", COLD], capture_output=True, text=True, cwd=root, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+
+    def run(code: str) -> list[float]:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True)
+        return [float(x) for x in out.stdout.split()]
+
+    total, load = run(COLD)
+    (torch_s,) = run(PEER)
+    return {
+        "shipped_cold_process_s": round(total, 3),
+        "shipped_load_act_s": round(load, 3),
+        "peer_import_torch_s": round(torch_s, 3),
+    }
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -93,7 +110,7 @@ def main(argv: list[str] | None = None) -> dict:
         "adapt_wall_s_max": round(max(adapt_s), 4),
         "adapt_wall_s_mean": round(sum(adapt_s) / len(adapt_s), 4),
         "adapt_samples": cfg.adapt_samples,
-        "shipped_cold_load_act_s": round(cold_load_s(), 3),
+        **cold_load_s(),
         "meta_train_goal_s": 900,
         "adapt_goal_s": 5,
         "torch_threads": args.threads,

@@ -82,9 +82,9 @@ class OnPolicyConfig:
     """State: 'gauge' (the paper's plus the gauge's filtered points) or 'paper' (H, Ha, Ma; zone_state.py)."""
     reward: str = "points"
     """Reward learned from: 'points' (Eq. 14 on the lowest estimated point) or 'paper' (Eq. 14 per pass on the mean)."""
-    overgrind_weight: float = 10.0
+    overgrind_weight: float = 20.0
     """Weight of the over-grinding term of the reward learned from (policy.reward's default)."""
-    pass_cost: float = 0.05
+    pass_cost: float = 0.03
     """Weight of the per-pass term of the reward learned from (policy.reward's default)."""
     head: str = "mixture"
     """Policy head: 'mixture' (a discrete choice of Gaussians) or 'gaussian' (networks.py)."""

@@ -19,17 +19,11 @@ Made finite and safe here:
   * the weights: over-grinding is the worst outcome (DESIGN.md). A policy that lands a zone's
     lowest point at x with a Gaussian spread s earns most from this reward (Monte Carlo over
     its terms) at x* = 7-11 um with ``overgrind_weight`` w = 1, over-grinding 0.8-3.8 % of
-    zones for s = 3-6 um; at the default w = 10, x* = 9-15 um and 0.2-0.6 %; at w = 30,
-    0.07-0.17 %, but the learners trained on it settled on never finishing a zone (tiny passes
-    until the pass limit: a sure -1.5 against a chance of -31 under their own exploration
-    noise). A pass costs 0.05, a tenth of what landing the lowest point at 20 um instead of
-    10 um does.
-  * ``score="points"`` (default) scores a zone by its lowest gauge point, as the filter of the
-    gauge's readings estimates it (policy.zone_state: zone mean plus that point's offset), so
-    that over-grinding any point is penalised the way Eq. 14 penalises the mean, and the
-    potential rises until the lowest point is 10 um above the target; ``score="mean"`` scores
-    the measured zone mean as the paper does (``RewardConfig(score="mean", mode="per_step",
-    potential="eq14")`` is the paper's literal reward).
+    zones for s = 3-6 um; at the default w = 20, x* = 9-17 um and 0.11-0.29 %; at w = 30,
+    0.07-0.17 %, but MAML-PPO-BE trained on that settled on never finishing a zone (tiny
+    passes until the pass limit: a sure -1.5 against a chance of -31 under its own
+    exploration noise). A pass costs 0.03; at 0.05 with w = 10 MAML-PPO-BE finished zones
+    from 100 um in one bold pass and over-ground 1.7 % of the test zones.
 """
 
 from __future__ import annotations
@@ -61,8 +55,8 @@ class RewardConfig:
     potential: str = "log_eq14"
     mode: str = "difference"
     kappa_per_mm: float = 100.0
-    overgrind_weight: float = 10.0
-    pass_cost: float = 0.05
+    overgrind_weight: float = 20.0
+    pass_cost: float = 0.03
     score: str = "points"
 
     def __post_init__(self) -> None:
