@@ -107,8 +107,9 @@ def evaluate(
         tasks: Tasks to evaluate on.
         zones: Zones per task.
         seed: Seed of the adaptation and evaluation envs.
-        env_factory: (tasks, num_envs, seed) -> batched env; the zone MDP (in the decision
-            maker's observation mode, if it has one) if None.
+        env_factory: (tasks, num_envs, seed) -> batched env; if None, the zone MDP a learner
+            was trained on (its state and reward; policy.train.learner_env_config), else the
+            default zone MDP.
         adapt_samples: Transition budget of the adaptation (0: no adaptation).
         adapt_steps: Gradient steps of the adaptation (learner default if None).
 
@@ -116,9 +117,13 @@ def evaluate(
         One ``TaskMetrics`` per task.
     """
     if env_factory is None:
-        from policy.train import zone_env_factory
+        from policy.train import learner_env_config, zone_env_factory
 
-        env_factory = zone_env_factory(obs=getattr(getattr(dm, "cfg", None), "obs", None))
+        cfg = getattr(dm, "cfg", None)
+        if hasattr(cfg, "reward"):  # a learner adapts on the MDP it was trained on
+            env_factory = zone_env_factory(learner_env_config(cfg))
+        else:
+            env_factory = zone_env_factory(obs=getattr(cfg, "obs", None))
     out = []
     for i, task in enumerate(tasks):
         local = copy.deepcopy(dm)

@@ -21,13 +21,17 @@ coating and grit), so the next zone starts from what was learned.
 Decision on the gauge's state (``obs="gauge"``, the default). The zone is finished when its
 lowest gauge point is safe, not its mean: with L = R + low the lowest point's allowance (R =
 Ha - H the measured mean allowance, low the filter's lowest offset), a pass of planned depth d
-lands that point at L - d with a spread ``sqrt(d^2 e^2 + c^2)``, e^2 = P + q + cv^2 + cv_point^2
+lands that point at L - d with a spread ``sqrt(d^2 e^2 + c^2)``, e^2 = P + cv^2 + cv_point^2
 (the pass's relative error) and c^2 = low_sd^2 + sigma^2 / P (how well the gauge knows the
 point and the mean). The finishing depth is the largest d with ``L - d >= z sqrt(d^2 e^2 +
 c^2)`` (z the (1 - p_over) normal quantile), so the zone mean lands where its own lowest point
-allows, not at one aim for every zone. If that landing would lie above ``finish_max_mm``, a
-staging pass first takes the zone to ``stage_fraction`` of the largest allowance from which a
-finishing pass lands at or below it: the approach ends with one precise pass.
+allows, not at one aim for every zone. The goal of a finishing pass is to land the mean at
+``finish_max_mm`` or, where the zone's lowest point does not allow that, ``finish_slack_mm``
+above the lowest landing any pass allows (``c z - low``, as d -> 0); if this pass would land
+above the goal, a staging pass first takes the zone to ``stage_fraction`` of the largest
+allowance from which a finishing pass reaches it: the approach ends with one precise pass.
+(The pass's error is taken at its quantile, ``d (exp(z e) - 1)``, added in quadrature to
+``z c``; the largest such d is found by bisection.)
 
 Decision on the paper's state (``obs="paper"``). With measured allowance R = Ha - H [mm] and aim A
 inside the band, the planned removal is ``d = min(R - S, R exp(-z s))``, ``s^2 = P + q + cv^2``:
@@ -165,7 +169,7 @@ class ModelBasedController:
         self.first[envs] = True
 
     def act(self, obs, info=None) -> np.ndarray:
-        """Normalised actions (N, 3) in [-1, 1] for the observations (N, 3)."""
+        """Normalised actions (N, 3) in [-1, 1] for the observations (N, obs_dim)."""
         if self._env is None:
             raise ConfigError("model-based controller is not bound to an env; call bind(env) first")
         obs = np.asarray(obs, dtype=float).reshape(self.n, -1)
