@@ -163,9 +163,10 @@ class Episode:
         cat = bridge.catalogue
         coating, sandpaper = cat.coating(region.coating), cat.sandpaper(region.grit)
         k_nom, exponent = cat.preston_k(region.coating, region.grit), cat.pressure_exponent(region.coating, region.grit)
-        dm = bridge.maker(region)
         meas = self.gauge(z)
-        ma = bridge.nominal_rate(region, self.paper)
+        view = bridge.start_zone(region, self.last_readings, self.paper)
+        dm = bridge.maker(region)
+        ma = view.ma
         # position of the gauge points along the raster's progression (forward passes start low)
         across = self.field.vertices_mm[z.gauge] @ np.asarray(RasterConfig().cross_direction, dtype=float)
         across = across - across.mean()
@@ -174,8 +175,10 @@ class Episode:
         for k in range(cfg.max_passes):
             if self.paper.usage_s > cfg.paper_usage_limit_s:
                 self._change_paper(z, f"usage limit {cfg.paper_usage_limit_s:g} s")
-                ma = bridge.nominal_rate(region, self.paper)
-            action = dm.act(bridge.observation(region, meas, ma))
+                view.new_paper(self.paper)
+                ma = view.ma
+            paper_before = self.paper
+            action = dm.act(view.observe(self.paper.usage_s))
             process = action_to_process(action)[0]
             f, rs, ms = (float(x) for x in process)
             noise = max(1.0 + cfg.pass_cv * self.rng.standard_normal(), 0.05)
@@ -217,14 +220,20 @@ class Episode:
             removed = readings_before - self.last_readings
             slope += float(across @ (removed - removed.mean()) / max(across @ across, 1e-9))
             ripple += (before - meas) * ripple_per_mm * _phasors(phase)
-            ma = bridge.updated_rate(region, ma, before - meas, process)
-            next_obs = bridge.observation(region, meas, ma)
+            view.after_pass(self.last_readings, process, paper_before, self.paper)
+            ma = view.ma
+            final_obs = next_obs = view.observe(self.paper.usage_s)
             dev = meas - region.target_mm
             done_band, over = self.finished(region, meas)
             # a paper change before the next pass ends the decision maker's episode (its rate
             # estimate belongs to the old paper); the next pass starts from the new one's nominal
-            last = k == cfg.max_passes - 1 or self.paper.usage_s > cfg.paper_usage_limit_s
-            dm.observe(action, next_obs, np.array([done_band or over]), np.array([last]), {"final_obs": next_obs})
+            change = self.paper.usage_s > cfg.paper_usage_limit_s
+            if change:  # the next episode's first observation: the new paper's nominal rate
+                fresh = self._fresh_paper(region.grit)
+                view.new_paper(fresh)
+                next_obs = view.observe(fresh.usage_s)
+            last = k == cfg.max_passes - 1 or change
+            dm.observe(action, next_obs, np.array([done_band or over]), np.array([last]), {"final_obs": final_obs})
             self._record(z, k, process, before, meas, tp, log, sandpaper, coating)
             self.bar.update(1)
             self.bar.set_postfix(zone=z.label, d_um=f"{1e3 * dev:.0f}")

@@ -15,6 +15,7 @@ from models.catalogue import default_catalogue
 from models.errors import ConfigError
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
 from models.schema import Count, Flag, Invalid, Name, Range, Real, Vector, check_tables, read_toml, schema, validate
+from policy.decision import SHIPPED
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 DEFAULT_EPISODE = ASSETS / "episodes" / "default.toml"
@@ -78,8 +79,9 @@ class RegionSpec:
 
 
 def _decision(value: str) -> str:
-    if value != "model-based" and not Path(value).is_file():
-        raise ValueError(f"no checkpoint file {value!r}; allowed: 'model-based' or a checkpoint from `grindcell train`")
+    if value != "model-based" and value not in SHIPPED and not Path(value).is_file():
+        names = ", ".join(repr(n) for n in ("model-based", *SHIPPED))
+        raise ValueError(f"no checkpoint file {value!r}; allowed: {names} or a checkpoint from `grindcell train`")
     return value
 
 
@@ -92,7 +94,7 @@ class EpisodeConfig:
     regions: tuple[RegionSpec, ...] = ()
     """The coated regions, one ``[[region]]`` table each (at least one)."""
     decision: Name = "model-based"
-    """``"model-based"`` or the path of a ``grindcell train`` checkpoint."""
+    """``"model-based"``, a shipped decision maker (``"maml-ppo-be"``) or a ``grindcell train`` checkpoint's path."""
     max_passes: Count[1, 200] = 12
     """Pass limit per zone."""
     stop_rule: Literal["all_points", "mean"] = "all_points"

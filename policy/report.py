@@ -12,9 +12,11 @@ are 10 fresh zones ground by the trained policy without adaptation.
 Table 7 (paper 3.2). Every learner trains on the 24 training tasks of its seed with the same
 transition budget (``t7_steps``, MAML-PPO-BE's meta-training default), then each decision
 maker adapts to each of the 5 test tasks from at most 50 transitions and grinds ``zones``
-fresh zones (policy.evaluate). PPO-BE, PPO and SAC train multi-task (one policy over the 24
-tasks) and adapt by fine-tuning; FLC and the model-based controller do not train. The 95 %
-bootstrap intervals resample the per-seed means (the seeds are the independent replications).
+fresh zones (policy.evaluate), and the same on the shipped generalisation task set
+(``assets/tasks/generalisation.toml``: tasks outside the training and test sets). PPO-BE, PPO
+and SAC train multi-task (one policy over the 24 tasks) and adapt by fine-tuning; FLC and the
+model-based controller do not train. The 95 % bootstrap intervals resample the per-seed means
+(the seeds are the independent replications).
 """
 
 from __future__ import annotations
@@ -38,8 +40,8 @@ from policy.ppo import PPOConfig
 from policy.ppo_be import PPOBEConfig
 from policy.report_recorders import Recorder, RecordingEnv
 from policy.sb3_baselines import SACConfig, TRPOConfig, train_sb3
-from policy.tasks import K_FACTOR_RANGE, WEAR_FACTOR_RANGE, Task, test_tasks, training_tasks
-from policy.train import train, zone_env_factory
+from policy.tasks import K_FACTOR_RANGE, TASK_DIR, WEAR_FACTOR_RANGE, Task, load_tasks, test_tasks, training_tasks
+from policy.train import learner_env_config, train, zone_env_factory
 
 T5_ALGOS = ("ppo-be", "ppo", "trpo")
 T7_ALGOS = ("maml-ppo-be", "maml-vpg", "ppo-be", "sac", "flc", "ppo", "model-based")
@@ -55,6 +57,8 @@ LABELS = {
 }
 GRADIENT_ALGOS = ("maml-ppo-be", "maml-vpg", "ppo-be", "sac", "ppo")
 """Decision makers whose adaptation takes gradient steps (the adaptation curves)."""
+GENERALISATION_TASKS = TASK_DIR / "generalisation.toml"
+"""The generalisation task set the Table 7 analogue evaluates beside the test tasks."""
 
 
 @dataclass
@@ -181,7 +185,7 @@ def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False
     Returns:
         ``(decision maker, records (E, 4): transitions so far, return, abs(mean d) [mm], share in band)``.
     """
-    base = zone_env_factory()
+    base = zone_env_factory(learner_env_config(config) if algo not in ("trpo", "sac") else None)
     factory = (lambda t, n, s: RecordingEnv(base(t, n, s))) if record else base
     if algo in ("trpo", "sac"):
         dm, env = train_sb3(algo, config, out_dir, seed, tasks, factory)
@@ -280,10 +284,12 @@ def run_t7_cell(cfg: ReportConfig, algo: str, seed: int, root: Path) -> dict:
         root: Folder of the training runs.
 
     Returns:
-        ``{"summary", "tasks", "zones" (raw per zone), "adapt_curve", "train_summary", "budget"}``.
+        ``{"summary", "tasks", "zones" (raw per zone), "adapt_curve", "train_summary",
+        "generalisation" (its "summary" and "tasks"), "budget"}``.
     """
     torch.set_num_threads(1)
     tests, trains = test_tasks(seed), training_tasks(seed)[:: cfg.gap_every]
+    general = load_tasks(GENERALISATION_TASKS)
     t0 = time.perf_counter()
     dm = make_decision_maker(algo, cfg, seed, root)
     budget = budget_of(algo, cfg, dm, time.perf_counter() - t0)
@@ -296,6 +302,8 @@ def run_t7_cell(cfg: ReportConfig, algo: str, seed: int, root: Path) -> dict:
             for k in range(cfg.adapt_curve_steps + 1)
         ]
     res["train_summary"] = summary(evaluate(dm, trains, cfg.curve_zones, seed + 200, None, cfg.adapt_samples))
+    rows = evaluate(dm, general, cfg.zones, seed + 300, None, cfg.adapt_samples)
+    res["generalisation"] = {"summary": summary(rows), "tasks": [asdict(r) for r in rows]}
     res["budget"] = budget
     return res
 

@@ -79,6 +79,7 @@ COMMANDS = {
     "train ppo": [],
     "train ppo-be": [],
     "train maml-ppo-be": [],
+    "train maml-vpg": [],
     "dry-run": [],
 }
 """Subcommands whose checked options are fuzzed, with the arguments each needs besides.
@@ -447,7 +448,11 @@ def test_many_fuzzed_arguments(data, folder):
         ["train", "ppo", "--n-envs", "0"],
         ["train", "ppo", "--checkpoint-every", "0"],
         ["train", "ppo", "--total-steps", "0"],
-        ["train", "ppo", "--band-mm", "-0.05"],
+        ["train", "ppo", "--pass-cost", "-0.05"],
+        ["train", "ppo", "--overgrind-weight", "nan"],
+        ["train", "maml-ppo-be", "--task-samples", "51"],
+        ["train", "ppo", "--export", ""],
+        ["evaluate", "maml-ppo-be", "--tasks", "generalisatio"],
         ["train", "ppo", "--lr-actor", "nan"],
         ["report", "--zones", "0"],
         ["calibrate", "--line-spacing", "0"],
@@ -469,5 +474,6 @@ def test_bad_argument_exits_2_naming_it_without_a_traceback(argv, capsys):
 
     assert main(argv) == 2
     err = capsys.readouterr().err
-    flag = argv[-2]
-    assert f"error: argument {flag}: {argv[-1]} " in err and "Traceback" not in err
+    flag, value = argv[-2], argv[-1]
+    named = f"error: argument {flag}: {value} " in err or f"error: argument {flag}: {value!r}" in err
+    assert named and "Traceback" not in err
