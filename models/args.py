@@ -138,7 +138,7 @@ def endpoint(text: str) -> Endpoint:
     try:
         return Endpoint(host, port(number))
     except argparse.ArgumentTypeError as exc:
-        raise argparse.ArgumentTypeError(f"{text!r}: port {exc}") from None
+        raise argparse.ArgumentTypeError(f"{text} has a bad port: {exc}") from None
 
 
 endpoint.annotation = Endpoint  # what the value is checked against (tests read it)

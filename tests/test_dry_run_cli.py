@@ -22,7 +22,10 @@ from models.outputs import prepare_out_dir
         (["--rt-priority", "120"], "--rt-priority: 120 is out of range; allowed: a whole number in [0, 99]"),
         (["--episode", "--zones", "0"], "--zones: 0 is out of range; allowed: a whole number in [1, 10000]"),
         (["--feed-mm-s", "5"], "--feed-mm-s: applies with --episode only"),
-        (["--arm", "127.0.0.1:70000"], "--arm: '127.0.0.1:70000': port 70000 is out of range; allowed: a whole"),
+        (
+            ["--arm", "127.0.0.1:70000"],
+            "--arm: 127.0.0.1:70000 has a bad port: 70000 is out of range; allowed: a whole",
+        ),
         (["--arm", "127.0.0.1"], "--arm: '127.0.0.1' is not HOST:PORT"),
         (["--arm", "127.0.0.1:502"], "--arm, --spindle, --actuator: give all three, or none"),
         (["--trajectory", "missing.npz"], "--trajectory: 'missing.npz' does not exist; allowed: a trajectory .npz"),
