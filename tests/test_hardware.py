@@ -203,6 +203,22 @@ def test_a_late_loop_is_a_host_stall_even_when_the_readback_it_then_finds_is_fre
     assert "the loop itself 18.0 ms late, the device 0.0 ms behind" in trip.detail
 
 
+def test_a_host_stall_stays_a_host_stall_while_the_device_catches_up_after_it():
+    period = 0.002
+    wd = Watchdog(("arm",), {"arm": 0.050}, period)
+    for k in range(1, 5):
+        wd.update(_readback((k - 1) * period, device="arm"), k, k * period)
+    t = 4 * period + 0.020  # the loop was stopped for 20 ms (18 ms late) after cycle 4
+    wd.update(_readback(3 * period, fresh=False, device="arm"), 5, t)
+    for k in range(6, 10):  # on time again; the arm, timed out during the stop, answers 8 ms later
+        t += period
+        wd.update(_readback(3 * period, fresh=False, device="arm"), k, t)
+    wd.update(_readback(t, device="arm"), 10, t + period)
+    late = [(e.kind, e.cause) for e in wd.events]
+    assert late == [("late", "host"), ("recovered", "host")], late  # 18 of its 30 ms were the host's
+    assert wd.events[-1].age_s == pytest.approx(0.030)
+
+
 def test_a_device_that_stops_answering_on_a_busy_host_is_still_a_device_stall():
     period = 0.002
     wd = Watchdog(("arm",), {"arm": 0.020}, period)

@@ -46,13 +46,14 @@ class Watchdog:
     state interfaces. The readback's age is ``t - answered_at`` of the newest fresh readback
     (the command it answers was sent then; the device sampled it later), so it grows alike
     when the device stops answering and when the controller's own loop stops running. The
-    age splits in two at the previous cycle, when the controller last sent a command: the
-    device's share is how far its answers lag behind that command (``t_prev - answered_at``),
-    the host's is how much later than one period after it this cycle started (the loop's own
-    lateness). A stall is a ``host`` stall when the host's share is the larger, else a
-    ``device`` stall: a loop stopped for 400 ms finds fresh answers to its last commands
-    (all host), a device that stops answering while the loop runs on time lags by the whole
-    age (all device).
+    age splits in two: the host's share is the loop's own lateness (how much later than one
+    period after the previous cycle each cycle started), summed over the cycles since that
+    readback came; the device's share is the rest, less the one period of a normal round trip
+    (a command sent at one cycle is answered by the next). A stall is a ``host`` stall when the
+    host's share is the larger, else a ``device`` stall: a loop stopped for 400 ms finds fresh
+    answers to its last commands (all host, and still mostly host in the cycles after, while
+    a device that timed out during the stop wakes up again), a device that stops answering
+    while the loop runs on time lags by the whole age (all device).
 
     A readback older than ``late_s`` starts a ``late`` episode, closed by ``recovered`` with
     its worst age and that moment's cause. A readback older than the device's stall limit is
@@ -76,6 +77,7 @@ class Watchdog:
         self._prev_t: float | None = None
         self._answered = dict.fromkeys(devices, float("nan"))  # device -> answered_at of its newest fresh readback
         self._episode = dict.fromkeys(devices)  # device -> [worst age, cause at worst, first cycle]
+        self._host_lag = dict.fromkeys(devices, 0.0)  # device -> the loop's lateness since its newest readback [s]
         self._active = dict.fromkeys(devices, "")
         self._keys = [
             (d, f"{d}/fresh", f"{d}/answered_at", f"{d}/connected", f"{d}/fault", f"{d}/status") for d in devices
@@ -95,16 +97,18 @@ class Watchdog:
         self._prev_t = t_s
         host_late = t_s - prev - self.period_s  # the loop's own lateness this cycle
         new_trip = None
-        get, answered, episode, active = state.get, self._answered, self._episode, self._active
+        get, answered, episode, active, lag = state.get, self._answered, self._episode, self._active, self._host_lag
         for d, fresh, answered_at, connected, fault, status in self._keys:
             if get(fresh, 0.0) >= 0.5:
                 sent = get(answered_at, float("nan"))
-                if sent == sent:  # not NaN: the readback answers a command
-                    answered[d] = sent
+                if sent == sent and sent != answered[d]:  # not NaN: the readback answers a newer command
+                    answered[d], lag[d] = sent, 0.0
+            lag[d] += max(host_late, 0.0)
             age = t_s - answered[d]
             if not armed or age != age:
                 continue
-            cause = HOST if host_late > prev - answered[d] else DEVICE
+            behind = max(age - self.period_s - lag[d], 0.0)  # one period of age is the normal round trip
+            cause = HOST if lag[d] > behind else DEVICE
             ep = episode[d]
             if age > self.late_s:
                 if ep is None:
@@ -125,7 +129,7 @@ class Watchdog:
                 kind, why = "stall", cause
                 detail = (
                     f"readback {1e3 * age:.1f} ms old, over the {1e3 * self.limit_s[d]:g} ms limit: the loop itself "
-                    f"{1e3 * max(host_late, 0.0):.1f} ms late, the device {1e3 * (prev - answered[d]):.1f} ms behind"
+                    f"{1e3 * lag[d]:.1f} ms late, the device {1e3 * behind:.1f} ms behind"
                 )
             if kind and active[d] != kind:
                 ev = self._log(cycle, t_s, d, kind, age, why, detail)
