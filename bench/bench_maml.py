@@ -1,17 +1,59 @@
-"""Wall time of MAML-PPO-BE meta-training on the 24 training tasks and of few-shot adaptation."""
+"""Wall time of MAML-PPO-BE meta-training on the 24 training tasks, of few-shot adaptation, and of a cold load.
+
+The cold load is a fresh Python process that imports grindcell, loads the shipped checkpoint
+(``--decision maml-ppo-be``, assets/policies/) and acts on one observation: its whole wall time
+(``shipped_cold_process_s``), the part after the imports of torch and the learners
+(``shipped_load_act_s``: reading the file, building the networks, one action; issue 14's
+bound: 1 s) and, as a peer in the same run, a fresh process that only imports torch
+(``peer_import_torch_s``).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import torch
 
 from policy.maml_ppo_be import MAMLPPOBEConfig
 from policy.tasks import test_tasks, training_tasks
-from policy.train import load_learner, train, zone_env_factory
+from policy.train import learner_env_config, load_learner, train, zone_env_factory
+
+COLD = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from policy.decision import load_decision_maker
+import policy.train  # torch and the learners: the imports
+t1 = time.perf_counter()
+dm = load_decision_maker("maml-ppo-be")
+dm.act(np.ones((1, dm.obs_dim), np.float32))
+t2 = time.perf_counter()
+print(t2 - t0, t2 - t1)
+"""
+PEER = "import time; t0 = time.perf_counter(); import torch; print(time.perf_counter() - t0)"
+
+
+def cold_load_s() -> dict[str, float]:
+    """Wall times of the shipped checkpoint's cold load in a fresh process, and of a torch-only peer [s]."""
+    root = Path(__file__).resolve().parent.parent
+
+    def run(code: str) -> list[float]:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, check=True)
+        return [float(x) for x in out.stdout.split()]
+
+    total, load = run(COLD)
+    (torch_s,) = run(PEER)
+    return {
+        "shipped_cold_process_s": round(total, 3),
+        "shipped_load_act_s": round(load, 3),
+        "peer_import_torch_s": round(torch_s, 3),
+    }
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -30,13 +72,14 @@ def main(argv: list[str] | None = None) -> dict:
     )
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
-    factory = zone_env_factory()
     meta_s, iterations = float("nan"), 0
     if args.checkpoint:
         learner = load_learner(args.checkpoint)
         cfg = learner.cfg
     else:
         cfg = MAMLPPOBEConfig(total_steps=args.total_steps)
+    factory = zone_env_factory(learner_env_config(cfg))
+    if not args.checkpoint:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             run = train(
@@ -67,6 +110,7 @@ def main(argv: list[str] | None = None) -> dict:
         "adapt_wall_s_max": round(max(adapt_s), 4),
         "adapt_wall_s_mean": round(sum(adapt_s) / len(adapt_s), 4),
         "adapt_samples": cfg.adapt_samples,
+        **cold_load_s(),
         "meta_train_goal_s": 900,
         "adapt_goal_s": 5,
         "torch_threads": args.threads,

@@ -304,10 +304,6 @@ class Episode:
         """Gauge readings at a zone's points [mm] (noisy, never below 0)."""
         return measure(self.field.thickness_mm[z.gauge], self.rng, self.cfg.gauge_sigma_mm)
 
-    def gauge(self, z: PlannedZone) -> float:
-        """Measured mean thickness of a zone at its gauge points [mm]."""
-        return float(self.read_gauge(z).mean())
-
     def finished(self, region, readings_mm: np.ndarray) -> tuple[bool, bool]:
         """(in band, over-ground) of a zone after a round, by the config's stop rule.
 

@@ -15,6 +15,7 @@ from cell.listen import check_bind
 from models import args as cli
 from models.errors import UsageError
 from models.outputs import prepare_out_dir
+from policy.cli import decision_spec
 from policy.sweep.options import add_sweep_arguments
 
 
@@ -98,7 +99,10 @@ def register(sub) -> None:
         help="A-B: one episode per seed (OUT/seedN each), fanned out, and a table over the seeds",
     )
     p.add_argument(
-        "--decision", type=cli.text, default=None, help="'model-based' or a checkpoint from `grindcell train`"
+        "--decision",
+        type=decision_spec,
+        default=None,
+        help="'model-based', 'maml-ppo-be' (shipped) or a checkpoint from `grindcell train`",
     )
     p.add_argument(
         "--out", type=cli.text, default=None, help="output folder (default: the config's out_dir); seed N in OUT/seedN/"

@@ -18,6 +18,7 @@ from models.gauge import GAUGE_GRID_MM
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
 from models.schema import Count, Flag, Invalid, Name, Range, Real, Vector, check_tables, read_toml, schema, validate
 from models.spray import PATCH_BLEND_MM, SprayModel
+from policy.decision import SHIPPED
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 DEFAULT_EPISODE = ASSETS / "episodes" / "default.toml"
@@ -108,8 +109,9 @@ class RegionSpec:
 
 
 def _decision(value: str) -> str:
-    if value != "model-based" and not Path(value).is_file():
-        raise ValueError(f"no checkpoint file {value!r}; allowed: 'model-based' or a checkpoint from `grindcell train`")
+    if value != "model-based" and value not in SHIPPED and not Path(value).is_file():
+        names = ", ".join(repr(n) for n in ("model-based", *SHIPPED))
+        raise ValueError(f"no checkpoint file {value!r}; allowed: {names} or a checkpoint from `grindcell train`")
     return value
 
 
@@ -122,7 +124,7 @@ class EpisodeConfig:
     regions: tuple[RegionSpec, ...] = ()
     """The coated regions, one ``[[region]]`` table each (at least one)."""
     decision: Name = "model-based"
-    """``"model-based"`` or the path of a ``grindcell train`` checkpoint."""
+    """``"model-based"``, a shipped decision maker (``"maml-ppo-be"``) or a ``grindcell train`` checkpoint's path."""
     max_passes: Count[1, 200] = 12
     """Pass limit per zone."""
     stop_rule: Literal["all_points", "mean"] = "all_points"

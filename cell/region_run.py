@@ -1,9 +1,11 @@
 """One coated region ground in rounds: decisions, the round's feed schedule, the gauge and the stop rule.
 
 Every zone not yet finished gets one pass per round. One decision maker acts for all of the
-region's zones at once (env i is zone i), from what the gauge read and the removal rate Ma the
-cell has observed, pooled over the region's zones (they share the coat, the paper and its
-hidden factor, so one rate scales every zone's pass in the schedule alike). The round's
+region's zones at once (env i is zone i), each zone seen in the zone MDP's state
+(cell.decision_bridge.ZoneView: its filtered gauge points, the paper's usage, the passes so
+far) and at the removal rate Ma the cell has observed, pooled over the region's zones (they
+share the coat, the paper and its hidden factor, so one rate scales every zone's pass in the
+schedule alike). The round's
 position-resolved schedule is solved for all active zones together (cell.dwell_round) on the
 region's map (models.region_map: predicted from every pass's planned removal, corrected by the
 filtered gauge readings), which also keeps the line ripple the 20 mm gauge grid cannot see:
@@ -110,8 +112,8 @@ class RegionRun:
         self.region = rp.spec
         self.zones = [episode.plan.zones[i] for i in rp.zones]
         n = len(self.zones)
-        self.exponent = episode.bridge.catalogue.pressure_exponent(self.region.coating, self.region.grit)
-        self.dm = episode.bridge.maker(self.region, n)
+        bridge = episode.bridge
+        self.exponent = bridge.catalogue.pressure_exponent(self.region.coating, self.region.grit)
         field = episode.field
         self.rows = np.full(len(field.vertices_mm), -1)
         self.rows[rp.vertices] = np.arange(len(rp.vertices))
@@ -119,6 +121,10 @@ class RegionRun:
         self.gauge_rows = [self.rows[z.gauge] for z in self.zones]
         self.readings = [episode.read_gauge(z) for z in self.zones]
         self.meas = np.array([r.mean() for r in self.readings])
+        self.dm = bridge.maker(self.region, n, min(len(r) for r in self.readings))
+        self.ma = np.full(n, bridge.nominal_rate(self.region, episode.paper))
+        self.views = [bridge.start_zone(self.region, r, ma=self.ma[i], zones=n) for i, r in enumerate(self.readings)]
+        """Each zone's decision state (cell.decision_bridge.ZoneView: the zone MDP's, from its readings)."""
         groups = np.concatenate([np.full(len(z.gauge), i) for i, z in enumerate(self.zones)])
         cfg = episode.cfg
         self.map = RegionMap(
@@ -130,7 +136,6 @@ class RegionRun:
             cfg.gauge_interpolation,
         )
         self.smooth = smoothing_operator(rp.uv_mm, RIPPLE_SIGMA * self.zones[0].path.spacing_mm)
-        self.ma = np.full(n, episode.bridge.nominal_rate(self.region, episode.paper))
         self.capability = episode.capability(self.region)
         self.done = np.zeros(n, bool)
         self.phases = [v[0] for v in self.zones[0].variants]
@@ -153,7 +158,8 @@ class RegionRun:
         capability = ep.capability(region)
         self.ma *= capability / self.capability
         self.capability = capability
-        actions = self.dm.act(ep.bridge.observation(region, self.meas, self.ma))
+        paper_before = ep.paper
+        actions = self.dm.act(self._observe())
         process = action_to_process(actions)
         active = np.flatnonzero(~self.done)
         depth = np.array([ep.bridge.predicted_depth(region, self.ma[i], process[i]) for i in range(n)])
@@ -181,14 +187,15 @@ class RegionRun:
             self.meas[i] = self.readings[i].mean()
         self.map.step(removals, {i: self.readings[i] for i in active})
         ep.flush(buffered, before, self.meas, self.zones)
-        removed = before - self.meas
-        # one removal rate for the region (one coat, one paper, one hidden factor): the zones'
-        # measured removals, each as if its pass had run at the uniform feed, pooled by gauge points
+        # each zone's state takes its readings, with the removal planned at its points relative to the
+        # pass's mean (its own pass and its neighbours') and the share of its uniform pass it got;
+        # then one removal rate for the region (one coat, one paper, one hidden factor): the zones'
+        # rates, each read as if its pass had run at the uniform feed, pooled by gauge points
+        for i in active:
+            rel = planned[self.gauge_rows[i]] / max(float(planned[self.gauge_rows[i]].mean()), 1e-12)
+            self.views[i].after_pass(self.readings[i], process[i], paper_before, ep.paper, rel, share[i])
         points = np.array([len(self.readings[i]) for i in active], dtype=float)
-        rates = [
-            ep.bridge.updated_rate(region, self.ma[i], removed[i] / max(share[i], 1e-6), process[i]) for i in active
-        ]
-        self.ma[:] = float(np.dot(points, rates) / points.sum())
+        self.ma[:] = float(np.dot(points, [self.views[i].ma for i in active]) / points.sum())
         ended = np.zeros(n, bool)
         for i in active:
             in_band, over = ep.finished(region, self.readings[i])
@@ -196,12 +203,18 @@ class RegionRun:
             if over:
                 ep.rec.event("overground", ep.t_cell, self.zones[i].label, ep.overground_text(region, self.readings[i]))
         truncated = changed or ep.paper.usage_s > cfg.paper_usage_limit_s or k == cfg.max_passes - 1
-        next_obs = ep.bridge.observation(region, self.meas, self.ma)
+        next_obs = self._observe()
         ran = process_to_action(equivalent_process(process, share)).astype(np.float32)
         self.dm.observe(ran, next_obs, ended, np.full(n, truncated) & ~self.done, {"final_obs": next_obs})
         self.done |= ended
         ep.advance_bar(len(active), region.name, int((~self.done).sum()))
         return len(active)
+
+    def _observe(self) -> np.ndarray:
+        """The decision maker's observations of the region's zones, (n, obs_dim), at the pooled Ma."""
+        for view, ma in zip(self.views, self.ma):
+            view.ma = float(ma)
+        return np.concatenate([view.observe(self.ep.paper.usage_s) for view in self.views])
 
     def _phase_and_schedule(self, active, process, depth, backwards: bool) -> list:
         """The round's passes at the raster phase whose line ripple best takes off the map's ridges.

@@ -61,26 +61,42 @@ def config_from_args(cls: type, args: argparse.Namespace):
     return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})
 
 
+TASKS_HELP = "'train', 'test', a shipped task set (assets/tasks: generalisation, ...) or a task TOML file"
+
+
+def shipped_task_sets() -> tuple[str, ...]:
+    """Names of the task files shipped in ``assets/tasks`` (``--tasks generalisation``)."""
+    from policy.tasks import TASK_DIR
+
+    return tuple(sorted(p.stem for p in TASK_DIR.glob("*.toml")))
+
+
 def tasks_spec(text: str) -> str:
-    """``--tasks``: ``train``, ``test`` or an existing .toml task file (argparse type)."""
-    if text in ("train", "test"):
+    """``--tasks``: ``train``, ``test``, a shipped task set by name or an existing .toml task file (argparse type)."""
+    if text in ("train", "test") or text in shipped_task_sets():
         return text
     if Path(text).suffix != ".toml":
-        raise argparse.ArgumentTypeError(f"{text!r} is not a task set; allowed: 'train', 'test' or a .toml task file")
+        names = ", ".join(repr(n) for n in ("train", "test", *shipped_task_sets()))
+        raise argparse.ArgumentTypeError(f"{text!r} is not a task set; allowed: {names} or a .toml task file")
     return cli.existing_file("a task TOML file")(text)
 
 
 def decision_spec(text: str) -> str:
-    """A decision maker: ``model-based`` or an existing checkpoint file (argparse type)."""
-    return text if text == "model-based" else cli.existing_file("'model-based' or a checkpoint file")(text)
+    """A decision maker: ``model-based``, a shipped name (``maml-ppo-be``) or a checkpoint file (argparse type)."""
+    from policy.decision import SHIPPED
+
+    if text == "model-based" or text in SHIPPED:
+        return text
+    names = ", ".join(repr(n) for n in ("model-based", *SHIPPED))
+    return cli.existing_file(f"{names} or a checkpoint file")(text)
 
 
 tasks_spec.annotation = decision_spec.annotation = Path  # checked argparse types (tests read it)
 
 
 def resolve_tasks(spec: str, seed: int):
-    """``train`` (24 tasks), ``test`` (5 tasks) or a TOML task file."""
-    from policy.tasks import load_tasks, test_tasks, training_tasks
+    """``train`` (24 tasks), ``test`` (5 tasks), a shipped task file by name, or a TOML task file."""
+    from policy.tasks import TASK_DIR, load_tasks, test_tasks, training_tasks
 
     if spec == "train":
         return training_tasks(seed)
@@ -88,7 +104,10 @@ def resolve_tasks(spec: str, seed: int):
         return test_tasks(seed)
     if Path(spec).suffix == ".toml":
         return load_tasks(spec)
-    raise ConfigError(f"tasks {spec!r} must be 'train', 'test' or a .toml task file")
+    shipped = shipped_task_sets()
+    if spec in shipped:
+        return load_tasks(TASK_DIR / f"{spec}.toml")
+    raise ConfigError(f"tasks {spec!r} must be 'train', 'test', one of {', '.join(shipped)} or a .toml task file")
 
 
 def _one_thread() -> None:
@@ -105,9 +124,12 @@ def _train(args: argparse.Namespace) -> int:
     cls = ALGORITHMS[args.algo].Config
     cfg = config_from_args(cls, args)
     if args.seeds is not None:
+        if args.export is not None:
+            raise UsageError("--export cannot be combined with --seeds: export one seed's run with --seed N")
         return _train_seeds(args, cfg)
     tasks = resolve_tasks(args.tasks, args.seed)
     out = prepare_out_dir(args.out or f"runs/{args.algo}-seed{args.seed}", "run folder")
+    export = export_target(args.export) if args.export is not None else None
     run = train(
         args.algo,
         cfg,
@@ -120,7 +142,22 @@ def _train(args: argparse.Namespace) -> int:
     )
     print(f"checkpoint: {run.checkpoint}")
     print(f"curves: {out / 'charts.csv'}, {out / 'losses.csv'}, {out / 'process.csv'}")
+    if export is not None:
+        from policy.train import export_policy
+
+        if not run.finished:
+            raise ConfigError(f"--export: the run in {str(out)!r} has not finished; train it to the end first")
+        print(f"exported policy: {export_policy(run.checkpoint, export)}")
     return 0
+
+
+def export_target(text: str) -> Path:
+    """The ``--export`` file, its folder created and test-written before any training (ConfigError if unusable)."""
+    path = Path(text)
+    if path.is_dir():
+        raise ConfigError(f"--export {text!r} is a folder; give the file to write the policy to")
+    prepare_out_dir(path.parent, "--export folder")
+    return path
 
 
 def _train_seeds(args: argparse.Namespace, cfg) -> int:
@@ -179,9 +216,7 @@ def register(subparsers) -> None:
     train_p = subparsers.add_parser("train", help="train a decision maker (PPO, PPO-BE, MAML-PPO-BE)")
     algos = train_p.add_subparsers(dest="algo", required=True, metavar="ALGO")
     for name, learner in ALGORITHMS.items():
-        p = algos.add_parser(
-            name, help=(learner.__doc__ or "").splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-        )
+        p = algos.add_parser(name, help=learner.help, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
         seeds = p.add_mutually_exclusive_group()
         seeds.add_argument("--seed", type=cli.seed, default=0, help="seed of the whole run")
         seeds.add_argument(
@@ -190,7 +225,7 @@ def register(subparsers) -> None:
             default=None,
             help="A-B: one run per seed, fanned out (runs/ALGO-seedN each, or OUT/seedN with --out)",
         )
-        p.add_argument("--tasks", type=tasks_spec, default="train", help="'train', 'test' or a task TOML file")
+        p.add_argument("--tasks", type=tasks_spec, default="train", help=TASKS_HELP)
         p.add_argument("--out", type=cli.text, default=None, help="run folder (default runs/ALGO-seedN)")
         p.add_argument(
             "--resume",
@@ -199,15 +234,25 @@ def register(subparsers) -> None:
             help="continue from the run folder's checkpoint",
         )
         p.add_argument(
-            "--checkpoint-every", type=CHECKPOINT_EVERY, default=1, help="iterations between checkpoints (>= 1)"
+            "--checkpoint-every", type=CHECKPOINT_EVERY, default=10, help="iterations between checkpoints (>= 1)"
         )
         p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+        p.add_argument(
+            "--export",
+            type=cli.text,
+            default=None,
+            help="also write the trained policy, without its experience, to this file (not with --seeds)",
+        )
         add_sweep_arguments(p)
         add_config_options(p, learner.Config)
         p.set_defaults(func=_train)
     ev = subparsers.add_parser("evaluate", help="adapt and evaluate a decision maker on tasks")
-    ev.add_argument("decision_maker", type=decision_spec, help="'model-based' or a checkpoint.pt of a trained learner")
-    ev.add_argument("--tasks", type=tasks_spec, default="test", help="'train', 'test' or a task TOML file")
+    ev.add_argument(
+        "decision_maker",
+        type=decision_spec,
+        help="'model-based', 'maml-ppo-be' (the shipped checkpoint) or a checkpoint.pt of a learner",
+    )
+    ev.add_argument("--tasks", type=tasks_spec, default="test", help=TASKS_HELP)
     ev.add_argument("--zones", type=cli.arg(Count[1, 1_000_000], "zones"), default=100, help="zones per task")
     ev.add_argument("--seed", type=cli.seed, default=0, help="seed of adaptation and evaluation envs")
     ev.add_argument(

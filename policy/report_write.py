@@ -104,6 +104,9 @@ def t7_aggregate(t7: list[dict], algos) -> dict:
             "signed_mean_mm": float(dev.mean()),
             "unfinished": float(np.mean([z["passes"] >= MAX_PASSES and not z["success"] for z in zones])),
             "train_band": [s[a]["train_summary"]["points_in_band"] for s in t7],
+            "general": {k: [s[a]["generalisation"]["summary"][k] for s in t7] for k, *_ in T7_METRICS}
+            if all("generalisation" in s[a] for s in t7)
+            else None,
             "curve": [[c["points_in_band"] for c in s[a]["adapt_curve"]] for s in t7]
             if "adapt_curve" in t7[0][a]
             else None,
@@ -120,6 +123,17 @@ def t7_section(agg: dict, out: Path) -> list[str]:
         cells = [ci(g["seeds"][k], f, s) for k, _, f, s in T7_METRICS]
         rows.append([LABELS[a], *cells, f"{g['signed_mean_mm'] * 1000:.1f}", f"{g['unfinished'] * 100:.1f}", paper])
     lines = _table(head, rows)
+    general = [
+        [LABELS[a], *(ci(g["general"][k], f, s) for k, _, f, s in T7_METRICS)] for a, g in agg.items() if g["general"]
+    ]
+    if general:  # results made before the generalisation set was evaluated have none
+        lines += [
+            "",
+            "The same decision makers, after the same adaptation, on the generalisation task set "
+            "(`assets/tasks/generalisation.toml`: tasks outside the training and test sets):",
+            "",
+            *_table(["algorithm", *(m[1] for m in T7_METRICS)], general),
+        ]
     fig, ax = plt.subplots(figsize=(6, 4))
     for a, g in agg.items():
         if g["curve"]:

@@ -17,6 +17,8 @@ from models.errors import CatalogueError
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
 from models.schema import Count, Invalid, Name, Range, Real, check_tables, read_toml, schema, validate
 
+TASK_DIR = Path(__file__).resolve().parent.parent / "assets" / "tasks"
+"""Shipped task files; ``grindcell evaluate --tasks NAME`` reads ``TASK_DIR / NAME.toml``."""
 K_FACTOR_RANGE = (0.7, 1.3)
 """Default range of the hidden removal-coefficient factor (DESIGN.md realism floor)."""
 WEAR_FACTOR_RANGE = (0.8, 1.25)

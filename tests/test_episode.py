@@ -123,3 +123,17 @@ def test_overground_event_names_what_tripped_it():
     text = Episode.overground_text(region, np.array([1.03, 0.995, 1.02]))
     assert text == "gauge reading 1 5.0 um below target (measured mean 15.0 um above it)"
     assert Episode.overground_text(region, np.array([0.996, 1.0])) == "measured mean 2.0 um below target"
+
+
+def test_short_episode_runs_with_a_learned_decision_maker(tmp_path):
+    """A trained checkpoint drives the cell through the decision bridge on the gauge's state."""
+    from policy.maml_ppo_be import MAMLPPOBEConfig
+    from policy.tasks import training_tasks
+    from policy.train import train
+
+    tiny = MAMLPPOBEConfig(total_steps=120, meta_batch_tasks=1, task_samples=10, test_samples=10, task_envs=2)
+    run = train("maml-ppo-be", tiny, tmp_path / "run", seed=1, tasks=training_tasks()[:2], progress=False)
+    ep = Episode(_config(tmp_path / "ep", decision=str(run.checkpoint), max_passes=1), progress=False)
+    result = ep.run()
+    assert result.recording.is_file() and len(result.rows) == len(ep.plan.zones)
+    assert [dm.name for dm in ep.bridge.bound()] == ["maml-ppo-be"] * len(ep.plan.regions)

@@ -100,10 +100,11 @@ def decision_setpoints(episode, zones: int, force_n=None, spindle_rpm=None, feed
     for z in plan.zones[:zones]:
         r = z.region
         paper = SandpaperState(r.grit)
-        meas = episode.gauge(z)
+        readings = episode.read_gauge(z)
+        meas = float(readings.mean())
         act = [float(v or 0.0) for v in fixed]
         if not flags:
-            obs = bridge.observation(r, meas, bridge.nominal_rate(r, paper))
+            obs = bridge.observation(r, readings, bridge.nominal_rate(r, paper), paper.usage_s)
             act = [float(x) for x in action_to_process(bridge.maker(r).act(obs))[0]]
             act = [a if v is None else float(v) for a, v in zip(act, fixed)]
         depth = bridge.expected_depth(r, paper, act)
