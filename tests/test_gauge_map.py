@@ -40,8 +40,10 @@ def test_the_point_filter_averages_the_gauge_noise_over_passes():
     sigma = 0.005
     f = ThicknessFilter(truth + rng.normal(0.0, sigma, 30), sigma)
     for _ in range(8):
-        truth = truth - 0.1 * (1.0 + 0.05 * rng.standard_normal())
-        est = f.step(truth + rng.normal(0.0, sigma, 30), np.full(30, 0.1))
+        truth = truth - 0.1 * (1.0 + 0.03 * rng.standard_normal(30))  # 3 % from point to point
+        f.predict(np.full(30, 0.1))
+        f.update(truth + rng.normal(0.0, sigma, 30))
+    est = f.x
     err_filter = np.sqrt(np.mean((est - truth) ** 2))
     # steady state with 3 % point-to-point variation of a 0.1 mm pass: about 0.66 sigma
     assert err_filter < 0.75 * sigma
