@@ -53,6 +53,16 @@ FINISH_USAGE_SHARE = 1.5
 """A finishing region keeps its paper up to this share of the usage limit [-]."""
 OVER_WEIGHT = 9.0
 """Extra weight of over-removed points in the round's fit at the share 1 (the last pass) [-]."""
+LAND_FLOOR_MM = 0.02
+"""Lowest mean residual above target a round plans a zone down to [mm]. The decision maker
+finishes a zone on its lowest gauge point, and may aim the mean below the band's middle to do
+so; the map between the gauge points holds vertices lower than the gauge sees (up to 10-20 um
+below the interpolation on an uneven coat), so a round's depth is capped at the zone's map
+excess down to this floor: 5 um below the band's middle. What is not removed shows as a share
+below 1 (``equivalent_process``)."""
+MIN_DEPTH_MM = 0.003
+"""Smallest depth a round plans for an active zone [mm] (one whose mean already lies at the floor
+but whose high points still lie above the band: the schedule takes those)."""
 RIPPLE_SIGMA = 0.6
 """Width of the smoothing that separates the ripple of the raster lines from the map, in line spacings."""
 
@@ -163,6 +173,7 @@ class RegionRun:
         process = action_to_process(actions)
         active = np.flatnonzero(~self.done)
         depth = np.array([ep.bridge.predicted_depth(region, self.ma[i], process[i]) for i in range(n)])
+        depth = np.minimum(depth, np.maximum(self._zone_excess() + AIM_MM - LAND_FLOOR_MM, MIN_DEPTH_MM))
         passes = self._phase_and_schedule(active, process, depth, k % 2 == 1)
         dwell = self._schedule(passes, active, process, depth)
         resolved = cfg.feed_mode == "resolved"
