@@ -138,7 +138,7 @@ class Episode:
             for rp in plan.regions:
                 z = plan.zones[rp.zones[0]]
                 if self.paper is None or self.paper.grit != rp.spec.grit:
-                    self._change_paper(z, f"P{rp.spec.grit} fitted for region {rp.spec.name}")
+                    self.change_paper(z, f"P{rp.spec.grit} fitted for region {rp.spec.name}")
                 made = RegionRun(self, rp).run()
                 self.bar.update(len(rp.zones) * cfg.max_passes - made)
         except KeyboardInterrupt as exc:
@@ -162,7 +162,8 @@ class Episode:
         result = self._write(self.rec)
         raise Interrupted(f"episode stopped by {why}", kept=(result.recording, result.summary, *result.plots)) from None
 
-    def _change_paper(self, z: PlannedZone, why: str) -> None:
+    def change_paper(self, z: PlannedZone, why: str) -> None:
+        """Fit a fresh paper before a pass on ``z``, recording why."""
         self.paper = self._fresh_paper(z.region.grit)
         self.changes += 1
         self.rec.event("sandpaper_change", self.t_cell, z.label, why)
@@ -171,7 +172,7 @@ class Episode:
         """Change the paper before a pass on ``z`` if its usage exceeds the limit; True if changed."""
         if self.paper.usage_s <= self.cfg.paper_usage_limit_s:
             return False
-        self._change_paper(z, f"usage limit {self.cfg.paper_usage_limit_s:g} s")
+        self.change_paper(z, f"usage limit {self.cfg.paper_usage_limit_s:g} s")
         return True
 
     def capability(self, region) -> float:

@@ -15,7 +15,8 @@ active zone is gauged, the map updated, Ma updated from the measured removal, an
 rule applied.
 
 Sandpaper. The paper is changed before a pass once its usage exceeds the limit, but not while a
-region is finishing (every zone's excess within FINISH_EXCESS_MM, up to 1.5 times the limit).
+region is finishing (every zone's excess within FINISH_EXCESS_MM, up to 1.5 times the limit);
+a region entering its finish on a paper that would not last it gets a fresh one first.
 Every pass of a
 round is held, by the spindle trim along it (cell.wear_trim), at the paper capability the round
 started with, so a pass later in the round, or one on a paper changed within the round, removes
@@ -51,6 +52,10 @@ FINISH_EXCESS_MM = 0.15
 before have measured instead of a fresh one's first guess [mm]."""
 FINISH_USAGE_SHARE = 1.5
 """A finishing region keeps its paper up to this share of the usage limit [-]."""
+FINISH_ROUNDS = 3
+"""Rounds a finish is expected to take: a region entering its finish on a paper that would pass
+FINISH_USAGE_SHARE of the limit within them, at the last round's usage, gets a fresh paper then,
+whose rate its first finishing round measures, instead of one within the finish."""
 OVER_WEIGHT = 9.0
 """Extra weight of over-removed points in the round's fit at the share 1 (the last pass) [-]."""
 LAND_FLOOR_MM = 0.02
@@ -148,6 +153,10 @@ class RegionRun:
         self.smooth = smoothing_operator(rp.uv_mm, RIPPLE_SIGMA * self.zones[0].path.spacing_mm)
         self.capability = episode.capability(self.region)
         self.done = np.zeros(n, bool)
+        self.finishing = False
+        """Whether the region has entered its finish (every zone's excess within FINISH_EXCESS_MM)."""
+        self.round_usage_s = 0.0
+        """Paper usage of the last round [s]."""
         self.phases = [v[0] for v in self.zones[0].variants]
 
     def run(self) -> int:
@@ -162,9 +171,16 @@ class RegionRun:
     def round(self, k: int) -> int:
         """One round: every active zone's pass, then the gauge; returns the passes made."""
         ep, cfg, region, n = self.ep, self.ep.cfg, self.region, len(self.zones)
+        first = self.zones[int(np.argmin(self.done))]
         finishing = float(self._zone_excess()[~self.done].max()) <= FINISH_EXCESS_MM
-        finishing &= ep.paper.usage_s <= FINISH_USAGE_SHARE * cfg.paper_usage_limit_s
-        changed = not finishing and ep.change_paper_if_worn(self.zones[int(np.argmin(self.done))])
+        keep = FINISH_USAGE_SHARE * cfg.paper_usage_limit_s
+        changed = False
+        if finishing and not self.finishing and ep.paper.usage_s + FINISH_ROUNDS * self.round_usage_s > keep:
+            ep.change_paper(first, "a fresh paper for the finish (the worn one would not last it)")
+            changed = True
+        self.finishing |= finishing
+        finishing &= ep.paper.usage_s <= keep
+        changed |= not finishing and ep.change_paper_if_worn(first)
         capability = ep.capability(region)
         self.ma *= capability / self.capability
         self.capability = capability
@@ -177,12 +193,14 @@ class RegionRun:
         passes = self._phase_and_schedule(active, process, depth, k % 2 == 1)
         dwell = self._schedule(passes, active, process, depth)
         resolved = cfg.feed_mode == "resolved"
-        uniform, buffered, removals = np.ones(n), [], []  # each zone's uniform pass at its points [mm]
+        uniform, buffered, removals, used = np.ones(n), [], [], 0.0  # each zone's uniform pass at its points [mm]
         for j in range(len(passes)) if k % 2 == 0 else range(len(passes) - 1, -1, -1):
             i, path, q, chords = passes[j]
             changed |= not finishing and ep.change_paper_if_worn(self.zones[i])
             shape = chord_commands(path, chords, dwell[j], process[i]) if resolved else None
+            usage = ep.paper.usage_s
             tp, log = ep.run_pass(self.zones[i], process[i], path, q, self.ma[i], chords, shape, self.capability)
+            used += ep.paper.usage_s - usage
             got = realised_dwell(chords, ep.on_chord, tp, process[i], shape[1], path) if resolved else dwell[j]
             removals.append((i, chords.columns @ got))
             uniform[i] = max(float(chords.columns[self.gauge_rows[i]].sum(axis=1).mean()), 1e-12)
@@ -207,6 +225,7 @@ class RegionRun:
             self.views[i].after_pass(self.readings[i], process[i], paper_before, ep.paper, rel, share[i])
         points = np.array([len(self.readings[i]) for i in active], dtype=float)
         self.ma[:] = float(np.dot(points, [self.views[i].ma for i in active]) / points.sum())
+        self.round_usage_s = used
         ended = np.zeros(n, bool)
         for i in active:
             in_band, over = ep.finished(region, self.readings[i])
