@@ -277,7 +277,10 @@ class CellLoop:
             if arr.shape != (len(q_ref),) or not np.all(arr > 0.0):
                 raise ConfigError(f"spindle_scale must be (N,) = ({len(q_ref)},) values > 0, got {arr.shape}")
             rpm = self.spindle.command_rad_s * 60.0 / (2.0 * np.pi)
-            self.limits.check_spindle(rpm * float(arr.max()))
+            peak, top = rpm * float(arr.max()), self.limits.spindle_rpm[1]
+            if top < peak <= top * (1.0 + 1e-9):  # a trim to the top speed, off by the rpm <-> rad/s rounding
+                arr, peak = np.minimum(arr, top / rpm), top
+            self.limits.check_spindle(peak)
             spin = (arr * self.spindle.command_rad_s).tolist()
         self.check_path(q_ref, v_ref)
         if force_n is not None:
