@@ -277,10 +277,13 @@ class CellLoop:
             if arr.shape != (len(q_ref),) or not np.all(arr > 0.0):
                 raise ConfigError(f"spindle_scale must be (N,) = ({len(q_ref)},) values > 0, got {arr.shape}")
             rpm = self.spindle.command_rad_s * 60.0 / (2.0 * np.pi)
-            peak, top = rpm * float(arr.max()), self.limits.spindle_rpm[1]
-            if top < peak <= top * (1.0 + 1e-9):  # a trim to the top speed, off by the rpm <-> rad/s rounding
-                arr, peak = np.minimum(arr, top / rpm), top
-            self.limits.check_spindle(peak)
+            speeds = rpm * arr
+            # a trim to an end of the speed range lands on it, not past it by the rpm <-> rad/s rounding
+            for end in self.limits.spindle_rpm:
+                at = np.abs(speeds - end) <= 1e-9 * end
+                speeds[at], arr = end, np.where(at, end / rpm, arr)
+            self.limits.check_spindle(float(speeds.max()))
+            self.limits.check_spindle(float(speeds.min()))
             spin = (arr * self.spindle.command_rad_s).tolist()
         self.check_path(q_ref, v_ref)
         if force_n is not None:

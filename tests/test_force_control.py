@@ -90,8 +90,8 @@ def test_spindle_command_outside_100_to_600_rpm_is_refused(cell):
         loop.spindle.set_speed(650)
 
 
-def test_a_spindle_trim_to_the_top_speed_runs_and_one_beyond_it_is_refused(cell):
-    """A trim of exactly 600 / Rs lands on the top speed (not past it by the rpm <-> rad/s rounding)."""
+def test_a_spindle_trim_to_an_end_of_the_range_runs_and_one_beyond_it_is_refused(cell):
+    """A trim of exactly 600 / Rs (100 / Rs) lands on the top (lowest) speed, not past it by a rounding."""
     plant, robot = cell
     start = np.asarray(plant.scene.config.apex_m) + np.array([-0.05, 0.0, 0.0])
     q_ref, v_ref, q0, _ = sweep_reference(plant, robot, start, [1, 0, 0], 0.001, 0.01, 20.0, Q_GUESS)
@@ -104,6 +104,11 @@ def test_a_spindle_trim_to_the_top_speed_runs_and_one_beyond_it_is_refused(cell)
     loop.force.set_force(20.0)
     loop.spindle.set_speed(rs)
     loop.run(q_ref, v_ref, spindle_scale=np.full(len(q_ref), 600.0 / rs))
+    low = next(
+        r for r in np.arange(100.5, 600.0, 0.5) if r * (2.0 * np.pi / 60.0) * 60.0 / (2.0 * np.pi) * (100.0 / r) < 100
+    )
+    loop.spindle.set_speed(low)
+    loop.run(q_ref, v_ref, spindle_scale=np.full(len(q_ref), 100.0 / low))  # and to the lowest
     loop.spindle.set_speed(rs)
     with pytest.raises(SafetyLimitError, match=r"^spindle speed command = 601\.2 rpm is outside the safety limits"):
         loop.run(q_ref, v_ref, spindle_scale=np.full(len(q_ref), 601.2 / rs))
