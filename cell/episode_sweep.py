@@ -69,10 +69,12 @@ def episode_jobs(
     out_dir = prepare_out_dir(Path(cfg.out_dir).resolve(), "output folder")
     for s in seeds:
         prepare_out_dir(out_dir / f"seed{s}", "output folder")
-    choice = cfg.decision if cfg.decision == "model-based" else str(Path(cfg.decision).resolve())
+    choice = cfg.decision
     if choice != "model-based":  # a checkpoint that does not load fails here, not in every job
-        from policy.decision import load_decision_maker
+        from policy.decision import SHIPPED, load_decision_maker
 
+        # a shipped name stands for its file (the jobs carry that file's digest); a path is made absolute
+        choice = str(SHIPPED[choice] if choice in SHIPPED else Path(choice).resolve())
         load_decision_maker(choice)
     digest = "" if choice == "model-based" else _sha256(choice)
     common = {"config": path, "config_sha256": _sha256(path), "decision": choice, "decision_sha256": digest}

@@ -122,3 +122,12 @@ def test_a_real_episode_sweep_over_two_seeds_writes_the_table(small, tmp_path, c
         own = json.loads((out / f"seed{s}" / "summary.json").read_text())
         assert data["per_seed"][str(s)]["area_in_band"] == own["area_in_band"]
         assert (out / f"seed{s}" / f"episode-seed{s}.h5").is_file()
+
+
+def test_a_shipped_decision_maker_by_name_runs_as_its_checkpoint_file(small, tmp_path):
+    """``--decision maml-ppo-be`` with ``--seeds``: the jobs get the shipped file, not a path named so."""
+    from policy.decision import SHIPPED
+
+    _, jobs = episode_sweep.episode_jobs(str(small), (0, 1), "maml-ppo-be", str(tmp_path / "out"))
+    assert {job.kwargs["decision"] for job in jobs} == {str(SHIPPED["maml-ppo-be"])}
+    assert all(job.kwargs["decision_sha256"] for job in jobs)
