@@ -17,18 +17,15 @@ at most ``adapt_samples`` (50) transitions with ``adapt_steps`` steps.
 
 D_train is collected from fresh zones (``fresh_train_zones``): ``adapt`` on a new task starts
 its envs, so its 50 samples are the first 5 passes of 10 zones; D_train collected by
-persistent collectors mid-episode instead held final passes the adaptation never sees, and the
-adaptation step then moved the finishing passes it had no data on (measured with persistent
-collectors, 480k steps: 0.8 % of test zones over-ground without adaptation, 3.6 % after it,
-``grindcell evaluate CKPT [--adapt-samples 0]``). D_test continues
+persistent collectors mid-episode would hold final passes the adaptation never sees, and the
+adaptation step would then move finishing passes it has no data on. D_test continues
 those zones, so the outer loss sees their finishing passes. ``--no-fresh-train-zones`` keeps
 the persistent collectors.
 
 Exploration noise (``log_std_init``). The deterministic mean acts at evaluation, but it is
 trained under the Gaussian's noise, and a policy that hedges against its own noise under-
-grinds once the noise is gone: with PPO's -1 (std 0.37 per normalised parameter, 240k steps)
-the test zones ended 37.5 um above target on average (90.4 % of points in band); with -2
-(480k steps) 29 um (95.5 %); -2.5 was no better (960k: 94.7 %).
+grinds once the noise is gone, so the default starts from a smaller std than PPO's -1
+(reports/maml_ppo_be_choices.md gives the measurements).
 
 Precision of the finishing pass. A zone's over-grinding is decided by a few per cent of the
 last pass's depth, and the policy acts deterministically but learns under its own noise: the
@@ -46,8 +43,7 @@ advantages, which are computed before the inner step, so adapting it buys nothin
 meta step per iteration trains it far less than a regression on all the data. ``meta_critic=
 True`` meta-learns the critic as the paper describes. O(phi) guides the rollouts
 (``guide_mode="behaviour"``, see policy.ppo_be): with the literal Eq. 5 ratio the meta-policy
-drifted to full removal power within 30 meta-iterations in every run we made (43% of zones
-over-ground on the test tasks after 400k steps), with guided sampling it did not (6%).
+drifts to full removal power, with guided sampling it does not (reports/maml_ppo_be_choices.md).
 
 First-order is the default (``second_order=False``): the meta-gradient is the gradient of the
 D_test loss at theta_i, applied to phi (FOMAML, Finn et al. 2017; Nichol et al. 2018).
@@ -121,7 +117,7 @@ class MAMLPPOBEConfig(PPOBEConfig, MetaConfig):
     adapt_steps: Count[0, 1000] = 1
     """Gradient steps of the few-shot adaptation to a new task."""
     log_std_init: Real[-10.0, 2.0] = -2.0
-    """Initial log std of the policy (0.14) [normalised action]; -1 (PPO's) measured worse (module docstring)."""
+    """Initial log std of the policy (0.14) [normalised action]; smaller than PPO's -1 (module docstring)."""
     guide_mode: Literal["mixture", "mean_shift", "behaviour"] = "behaviour"
     """How O(phi) enters Eq. 5; 'behaviour' here, see the module docstring."""
 
