@@ -20,9 +20,10 @@ from pathlib import Path
 
 import torch
 
+from policy.env import learner_env_config, zone_env_factory
 from policy.maml_ppo_be import MAMLPPOBEConfig
 from policy.tasks import test_tasks, training_tasks
-from policy.train import learner_env_config, load_learner, train, zone_env_factory
+from policy.train import load_learner, train
 
 COLD = """
 import time

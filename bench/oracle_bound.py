@@ -29,10 +29,10 @@ import time
 
 import numpy as np
 
+from policy.env import zone_env_factory
 from policy.evaluate import evaluate, summary
 from policy.model_based import ModelBasedConfig, ModelBasedController
 from policy.tasks import test_tasks
-from policy.train import zone_env_factory
 
 GOALS = {"points_in_band": 0.995, "zones_overground": 0.001, "mean_abs_dev_mm": 0.0234, "passes": 6.0}
 """Issue 14's goals on the 5 test tasks."""

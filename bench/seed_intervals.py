@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
-from policy.cli import resolve_tasks
 from policy.decision import load_decision_maker
 from policy.evaluate import evaluate, summary
 from policy.stats import bootstrap_ci
+from policy.tasks import resolve_tasks
 
 FIGURES = ("points_in_band", "zones_overground", "mean_abs_dev_mm", "passes")
 

@@ -228,13 +228,49 @@ def sample_chords(path: ZonePath, chords: Chords, tp: TimedPath) -> np.ndarray:
     return out
 
 
-def realised_dwell(chords: Chords, on_chord: np.ndarray, tp: TimedPath, process, share: np.ndarray, path) -> np.ndarray:
-    """Relative intensity each chord actually got: time on it x Ms / length x its spindle share [-]."""
+def share_chord(on_chord: np.ndarray, tp: TimedPath) -> np.ndarray:
+    """The chord whose spindle share each sample runs at, -1 off the line sections, (N,).
+
+    A sample on a chord runs at that chord's share. A line's lead-in and lead-out run at the
+    share of the line's first and last chord: their removal is counted in those chords'
+    columns (``zone_chords``), so they must get those chords' intensity. At the full speed
+    instead, the region's edges, where the leads' footprints reach in, would lose what the
+    schedule did not plan (more on the finishing passes, whose shares lie well below 1).
+    """
+    out = np.asarray(on_chord).copy()
+    for a, b in line_slices(tp).values():
+        section = out[a:b]  # a view: filled in place
+        on = np.flatnonzero(section >= 0)
+        if on.size:
+            i = np.arange(b - a)
+            after = on[np.minimum(np.searchsorted(on, i), on.size - 1)]
+            before = on[np.maximum(np.searchsorted(on, i) - 1, 0)]
+            nearest = np.where(np.abs(before - i) < np.abs(after - i), before, after)
+            off = section < 0
+            section[off] = section[nearest[off]]
+    return out
+
+
+def realised_dwell(chords: Chords, on_chord: np.ndarray, tp: TimedPath, process, intensity, path) -> np.ndarray:
+    """Relative intensity each chord actually got: its time x Ms / its length, at each sample's intensity [-].
+
+    Args:
+        chords: The pass's chords.
+        on_chord: Chord of every sample, -1 off the chords (``sample_chords``), (N,).
+        tp: The timed pass.
+        process: (F, Rs, Ms) of the pass.
+        intensity: Removal rate of every sample against the plan's at the uniform feed, (N,) or a
+            scalar: the chord's spindle share, times what the spindle trim could hold of the
+            round's paper capability (cell.episode).
+        path: The pass's path.
+    """
     _, _, ms = (float(x) for x in process)
     dt = float(tp.t_s[1] - tp.t_s[0]) if len(tp.t_s) > 1 else float(tp.t_s[0])
-    time = np.bincount(on_chord[on_chord >= 0], minlength=len(chords.segment)) * dt
+    on = on_chord >= 0
+    weight = np.broadcast_to(np.asarray(intensity, dtype=float), on_chord.shape)[on] * dt
+    time = np.bincount(on_chord[on], weights=weight, minlength=len(chords.segment))
     length = np.linalg.norm(np.diff(path.points_mm, axis=0), axis=1)[chords.segment]
-    return np.where(length > 1e-9, time * ms / np.maximum(length, 1e-9), 1.0) * share
+    return np.where(length > 1e-9, time * ms / np.maximum(length, 1e-9), 1.0)
 
 
 __all__ = [
@@ -247,5 +283,6 @@ __all__ = [
     "round_map",
     "sample_chords",
     "schedule",
+    "share_chord",
     "zone_chords",
 ]

@@ -40,7 +40,7 @@ import numpy as np
 from tqdm import tqdm
 
 from cell.decision_bridge import DecisionBridge
-from cell.dwell_round import sample_chords
+from cell.dwell_round import sample_chords, share_chord
 from cell.episode_config import EpisodeConfig
 from cell.episode_plan import PlannedZone, plan_episode
 from cell.loop import CellLoop
@@ -51,7 +51,7 @@ from cell.removal_hook import RemovalInLoop
 from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
 from cell.surface_summary import finish_recording, write_summary_json
-from cell.wear_trim import spindle_trim
+from cell.wear_trim import trim_and_capability
 from controllers.robot_model import controller_model
 from controllers.timing import TimingConfig, time_path
 from models.errors import Interrupted
@@ -230,16 +230,24 @@ class Episode:
             point_feed_mm_s=feeds,
         )
         loop.spindle.set_speed(rs)
-        trim = np.ones(len(tp.t_s))
+        trim, held = np.ones(len(tp.t_s)), np.full(len(tp.t_s), capability)
         if cfg.wear_trim:
             k_est = k_nom * ma / bridge.nominal_rate(region, self.paper)
             paper_model = (self.paper, sandpaper, coating)
             model = (k_est, exponent, self.plan.zone_model, hook.disc.radius_mm, hook.mu)
-            trim = spindle_trim(tp, process, *paper_model, *model, reference=capability)
+            trim, cap = trim_and_capability(tp, process, *paper_model, *model, reference=capability)
+            held = cap * trim
+        self.on_chord = sample_chords(path, chords, tp)
+        share = 1.0
         if shape is not None:
-            self.on_chord = sample_chords(path, chords, tp)
-            trim = trim * np.where(self.on_chord >= 0, shape[1][np.maximum(self.on_chord, 0)], 1.0)
-        trim = np.clip(trim, SPINDLE_RANGE_RPM[0] / rs, SPINDLE_RANGE_RPM[1] / rs)
+            at = share_chord(self.on_chord, tp)
+            share = np.where(at >= 0, shape[1][np.maximum(at, 0)], 1.0)
+        wanted = trim * share
+        trim = np.clip(wanted, SPINDLE_RANGE_RPM[0] / rs, SPINDLE_RANGE_RPM[1] / rs)
+        # the intensity each sample runs at against the plan's (the chord's share at the round's
+        # capability): below 1 where the top speed held the trim under the paper's dulling, or
+        # the speed range cut the share
+        self.intensity = share * (held / capability) * (trim / wanted)
         log = loop.run(tp.q, tp.dq, force_n=f, force_scale=tp.force_scale, spindle_scale=trim)
         self.paper = hook.paper
         self._pass_paper = (sandpaper, coating)

@@ -16,6 +16,7 @@ from models.catalogue import default_catalogue
 from models.errors import ConfigError
 from models.gauge import GAUGE_GRID_MM
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
+from models.realism import GAUGE_SIGMA_MM, K_FACTOR_RANGE, PASS_CV
 from models.schema import Count, Flag, Invalid, Name, Range, Real, Vector, check_tables, read_toml, schema, validate
 from models.spray import PATCH_BLEND_MM, SprayModel
 from policy.decision import SHIPPED
@@ -156,11 +157,11 @@ class EpisodeConfig:
     """Spacing of the gauge points on each region [mm] (20 in the paper)."""
     gauge_interpolation: Literal["rbf", "linear", "nearest"] = "rbf"
     """How the readings are interpolated over a region (models.gauge_map)."""
-    gauge_sigma_mm: Real[0.0, 0.05] = 0.005
+    gauge_sigma_mm: Real[0.0, 0.05] = GAUGE_SIGMA_MM
     """Gauge noise [mm]."""
-    pass_cv: Real[0.0, 0.5] = 0.08
+    pass_cv: Real[0.0, 0.5] = PASS_CV
     """Pass-to-pass variation of the removal coefficient [-]."""
-    k_factor_range: Range[0.2, 5.0] = (0.7, 1.3)
+    k_factor_range: Range[0.2, 5.0] = K_FACTOR_RANGE
     """Range of each region's hidden true/nominal removal factor [-]."""
     signal_rate_hz: Real[1.0, 1000.0] = 50.0
     """Rate the recording keeps the control signals at [Hz]."""

@@ -201,7 +201,7 @@ class RegionRun:
             usage = ep.paper.usage_s
             tp, log = ep.run_pass(self.zones[i], process[i], path, q, self.ma[i], chords, shape, self.capability)
             used += ep.paper.usage_s - usage
-            got = realised_dwell(chords, ep.on_chord, tp, process[i], shape[1], path) if resolved else dwell[j]
+            got = realised_dwell(chords, ep.on_chord, tp, process[i], ep.intensity, path)
             removals.append((i, chords.columns @ got))
             uniform[i] = max(float(chords.columns[self.gauge_rows[i]].sum(axis=1).mean()), 1e-12)
             buffered.append(ep.pass_record(self.zones[i], k, process[i], tp, log))

@@ -70,6 +70,47 @@ def spindle_trim(
     Returns:
         Multiplier of Rs per sample, (N,): 1 off contact; Rs times it never exceeds top_rpm.
     """
+    return trim_and_capability(
+        tp,
+        process,
+        paper,
+        sandpaper,
+        coating,
+        k_estimate,
+        exponent,
+        zone_model,
+        disc_radius_mm,
+        friction,
+        top_rpm,
+        rounds,
+        reference,
+    )[0]
+
+
+def trim_and_capability(
+    tp: TimedPath,
+    process: tuple[float, float, float],
+    paper: SandpaperState,
+    sandpaper: Sandpaper,
+    coating: Coating,
+    k_estimate: float,
+    exponent: float,
+    zone_model: ZonePassModel,
+    disc_radius_mm: float,
+    friction: float = 0.5,
+    top_rpm: float = SPINDLE_RANGE_RPM[1],
+    rounds: int = 2,
+    reference: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``spindle_trim``'s multiplier and the capability the paper model predicts per sample along it.
+
+    The product of the two is the removal rate the pass runs at relative to a fresh paper's at
+    Rs: constant at the reference where the spindle has headroom, lower once the top speed
+    lowers the reference (``spindle_trim``). The cell reads the pass's planned removal with it.
+
+    Returns:
+        (multiplier of Rs, (N,); predicted capability, (N,)), arguments as ``spindle_trim``.
+    """
     f, rs, _ = (float(x) for x in process)
     dt = np.diff(tp.t_s, prepend=tp.t_s[0] - (tp.t_s[1] - tp.t_s[0]))
     share = np.asarray(tp.force_scale, dtype=float)
@@ -87,8 +128,8 @@ def spindle_trim(
         cap = capability_along(sandpaper, coating, paper, dt_c, work, volume)
         c = cap[contact]
         if c.size == 0:
-            return scale
+            return scale, cap
         ref = float(c.mean()) if reference is None else float(reference)
         ref = min(ref, float(c.min()) * top_rpm / rs)
         scale = np.where(contact, ref / cap, 1.0)
-    return np.minimum(scale, top_rpm / rs)
+    return np.minimum(scale, top_rpm / rs), cap

@@ -105,16 +105,21 @@ def _sample_1d(trajectories: list[Trajectory], dt: float) -> tuple[np.ndarray, n
 
     Each profile is seven phases of constant jerk with their start state (p, v, a); between
     them p(t) = p0 + v0 t + a0 t^2 / 2 + j t^3 / 6 exactly, so sampling needs no Python call per
-    sample (a pass has some 10^5 of them). A profile with a brake pre-phase (a start state
-    beyond the limits, which the line sections never have) falls back to ``_sample``.
+    sample (a pass has some 10^5 of them). A profile may begin with up to two brake phases (a
+    start speed above a segment's feed on a segment too short to shed it within the limits,
+    as position-resolved feed gives); they are constant-jerk phases alike and come first.
     """
     starts, p0, v0, a0, jerk, t0 = [], [], [], [], [], 0.0
     for tr in trajectories:
         prof = tr.profiles[0][0]
-        if prof.brake.duration > 0.0:
-            return _sample(trajectories, dt)
-        times = t0 + np.concatenate([[0.0], np.cumsum(prof.t)[:-1]])
-        starts.append(times)
+        brake = prof.brake
+        if brake.duration > 0.0:
+            bt = [t for t in brake.t if t > 0.0]
+            starts.append(t0 + np.concatenate([[0.0], np.cumsum(bt)[:-1]]))
+            nb = len(bt)
+            p0.append(brake.p[:nb]), v0.append(brake.v[:nb]), a0.append(brake.a[:nb]), jerk.append(brake.j[:nb])
+        tb = t0 + brake.duration
+        starts.append(tb + np.concatenate([[0.0], np.cumsum(prof.t)[:-1]]))
         p0.append(prof.p[:7]), v0.append(prof.v[:7]), a0.append(prof.a[:7]), jerk.append(prof.j)
         t0 += tr.duration
     starts, p0, v0, a0, jerk = (np.concatenate(x) for x in (starts, p0, v0, a0, jerk))

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from models.errors import ConfigError
+from models.realism import GAUGE_SIGMA_MM
 
 GAUGE_GRID_MM = 20.0
 """Spacing of the gauge points inside a zone [mm] (paper section 4.2)."""
-GAUGE_SIGMA_MM = 0.005
-"""Default standard deviation of one gauge reading [mm] (5 um)."""
 
 
 def gauge_points(vertices_mm: np.ndarray, zone: np.ndarray, grid_mm: float = GAUGE_GRID_MM) -> dict:

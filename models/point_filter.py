@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from models.errors import ConfigError
+from models.realism import GAUGE_SIGMA_MM, POINT_CV
 
 
 @dataclass(frozen=True)
@@ -39,8 +40,8 @@ class PointFilterConfig:
         prior_floor_mm: Smallest prior std the empirical-Bayes prior may take [mm].
     """
 
-    gauge_sigma_mm: float = 0.005
-    point_cv: float = 0.01
+    gauge_sigma_mm: float = GAUGE_SIGMA_MM
+    point_cv: float = POINT_CV
     prior_sigma_mm: float | None = None
     prior_floor_mm: float = 0.001
 

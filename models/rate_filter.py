@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from models.errors import ConfigError
+from models.realism import PASS_CV
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class RateFilterConfig:
     """
 
     prior_sigma: float = 0.25
-    pass_cv: float = 0.08
+    pass_cv: float = PASS_CV
     drift_sigma: float = 0.03
 
     def __post_init__(self) -> None:

@@ -15,6 +15,7 @@ from models.errors import ConfigError, UsageError
 from models.outputs import prepare_out_dir
 from models.schema import Count
 from policy.sweep.options import add_sweep_arguments
+from policy.tasks import resolve_tasks, shipped_task_sets
 
 CHECKPOINT_EVERY = cli.arg(Count[1, 1_000_000], "checkpoint_every")
 """``--checkpoint-every``: iterations between checkpoints, at least 1."""
@@ -64,13 +65,6 @@ def config_from_args(cls: type, args: argparse.Namespace):
 TASKS_HELP = "'train', 'test', a shipped task set (assets/tasks: generalisation, ...) or a task TOML file"
 
 
-def shipped_task_sets() -> tuple[str, ...]:
-    """Names of the task files shipped in ``assets/tasks`` (``--tasks generalisation``)."""
-    from policy.tasks import TASK_DIR
-
-    return tuple(sorted(p.stem for p in TASK_DIR.glob("*.toml")))
-
-
 def tasks_spec(text: str) -> str:
     """``--tasks``: ``train``, ``test``, a shipped task set by name or an existing .toml task file (argparse type)."""
     if text in ("train", "test") or text in shipped_task_sets():
@@ -92,22 +86,6 @@ def decision_spec(text: str) -> str:
 
 
 tasks_spec.annotation = decision_spec.annotation = Path  # checked argparse types (tests read it)
-
-
-def resolve_tasks(spec: str, seed: int):
-    """``train`` (24 tasks), ``test`` (5 tasks), a shipped task file by name, or a TOML task file."""
-    from policy.tasks import TASK_DIR, load_tasks, test_tasks, training_tasks
-
-    if spec == "train":
-        return training_tasks(seed)
-    if spec == "test":
-        return test_tasks(seed)
-    if Path(spec).suffix == ".toml":
-        return load_tasks(spec)
-    shipped = shipped_task_sets()
-    if spec in shipped:
-        return load_tasks(TASK_DIR / f"{spec}.toml")
-    raise ConfigError(f"tasks {spec!r} must be 'train', 'test', one of {', '.join(shipped)} or a .toml task file")
 
 
 def _one_thread() -> None:

@@ -15,6 +15,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from models.errors import ConfigError
+from policy.model_based import ModelBasedController
 
 
 @runtime_checkable
@@ -58,10 +59,8 @@ def load_decision_maker(spec: str) -> DecisionMaker:
         The decision maker.
     """
     if spec == "model-based":
-        from policy.model_based import ModelBasedController
-
         return ModelBasedController()
-    from policy.train import load_learner
+    from policy.train import load_learner  # torch and the learners load only when a checkpoint is asked for
 
     path = resolve_decision(spec)
     if not Path(path).exists():

@@ -15,16 +15,19 @@ ZoneDynamics code; the batched one auto-resets. The metrics of a finished zone
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
+from models.catalogue import default_catalogue
 from models.errors import ConfigError
 from models.point_filter import PointFilterConfig
 from models.process import BAND_MM
+from models.realism import GAUGE_SIGMA_MM, PASS_CV, POINT_CV, POINT_SPREAD_MM, REFERENCE_COATING, REFERENCE_GRIT
+from models.schema import check_config
 from policy.reward import RewardConfig, reward_terms, scored_deviation, total_reward
 from policy.tasks import Task, training_tasks
 from policy.zone_dynamics import REFERENCE_ACTION, ZoneDynamics, action_to_process
@@ -64,10 +67,10 @@ class ZoneEnvConfig:
     n_lines: int = 2
     line_spacing_mm: float = 12.0
     n_points: int = 10
-    point_spread_mm: float = 0.004
-    pass_cv: float = 0.08
-    point_cv: float = 0.01
-    gauge_sigma_mm: float = 0.005
+    point_spread_mm: float = POINT_SPREAD_MM
+    pass_cv: float = PASS_CV
+    point_cv: float = POINT_CV
+    gauge_sigma_mm: float = GAUGE_SIGMA_MM
     max_passes: int = 30
     band_mm: float = BAND_MM
     ma_smoothing: float = 0.5
@@ -88,10 +91,14 @@ class ZoneEnvConfig:
         return ZoneStateConfig(obs=self.obs, h0_mm=self.h0_mm, ha0_mm=self.ha0_mm, point_filter=pf)
 
 
-def rate_normaliser(model) -> float:
-    """M0 [mm per pass]: a fresh P320 paper on TR-48 at the reference point, on ``model``'s zone."""
+def rate_normaliser(model, catalogue=None) -> float:
+    """M0 [mm per pass]: a fresh paper of the reference coating and grit (models.realism) at the
+    reference point, on ``model``'s zone, from the catalogue (the shipped one when None)."""
+    cat = catalogue or default_catalogue()
+    k = cat.preston_k(REFERENCE_COATING, REFERENCE_GRIT)
+    exponent = cat.pressure_exponent(REFERENCE_COATING, REFERENCE_GRIT)
     ref = np.broadcast_to(REFERENCE_ACTION, (1, 3))
-    return float(model.depth_mm(1.15e-4, *ref.T, 0.85)[0])
+    return float(model.depth_mm(k, *ref.T, exponent)[0])
 
 
 def default_config(**overrides: Any) -> ZoneEnvConfig:
@@ -244,3 +251,39 @@ class ZoneEnv(gym.Env):
             out["episode"] = {k: v[0] for k, v in info["episode"].items()}
             obs = info["final_obs"]
         return np.clip(obs[0], -OBS_BOUND, OBS_BOUND), float(rew[0]), bool(term[0]), bool(trunc[0]), out
+
+
+EnvFactory = Callable[[Sequence[Any], int, int], Any]
+"""(tasks, num_envs, seed) -> batched env with the CONTRACT.md interface."""
+
+
+def learner_env_config(cfg):
+    """The zone MDP a learner with config ``cfg`` trains on: its state, its reward, the cell's stop rule.
+
+    ``reward="points"`` is policy.reward's default (Eq. 14 made finite, shaped, scored on the
+    zone's lowest estimated point); ``"paper"`` is Eq. 14 per pass on the measured mean.
+    """
+    check_config(cfg)  # a learner's config (its reward among them) is checked before it is read
+    weights = {"overgrind_weight": cfg.overgrind_weight, "pass_cost": cfg.pass_cost}
+    if cfg.reward == "paper":
+        rew = RewardConfig(score="mean", mode="per_step", potential="eq14", **weights)
+    else:
+        rew = RewardConfig(**weights)
+    return default_config(obs=cfg.obs, reward=rew)
+
+
+def zone_env_factory(env_config=None, obs: str | None = None) -> EnvFactory:
+    """Factory of ``policy.env.BatchedZoneEnv`` with an optional env config and observation mode.
+
+    Args:
+        env_config: Zone MDP settings; ``policy.env.default_config()`` when None.
+        obs: Observation mode that replaces the config's (a learner's ``obs``), or None.
+    """
+    cfg = env_config or default_config()
+    if obs is not None:
+        cfg = replace(cfg, obs=obs)
+
+    def factory(tasks, num_envs, seed):
+        return BatchedZoneEnv(list(tasks), num_envs, cfg, seed=seed)
+
+    return factory

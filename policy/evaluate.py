@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from models.outputs import atomic_write
+from policy.env import learner_env_config, zone_env_factory
 
 METRICS = (
     "points_in_band",
@@ -119,8 +120,6 @@ def evaluate(
         One ``TaskMetrics`` per task.
     """
     if env_factory is None:
-        from policy.train import learner_env_config, zone_env_factory
-
         cfg = getattr(dm, "cfg", None)
         if hasattr(cfg, "reward"):  # a learner adapts on the MDP it was trained on
             env_factory = zone_env_factory(learner_env_config(cfg))

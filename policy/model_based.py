@@ -52,6 +52,7 @@ import numpy as np
 
 from models.catalogue import default_catalogue
 from models.errors import ConfigError
+from models.realism import PASS_CV, POINT_CV
 from models.sandpaper import TYPICAL_RATE_MM3_S, capability, work_for_usage_kj
 from models.zone_pass import ZonePassModel
 from policy.zone_dynamics import REFERENCE_ACTION, action_to_process, pass_dose, process_to_action
@@ -68,13 +69,13 @@ class ModelBasedConfig:
     """Gauge state: highest mean residual a finishing pass may land at before staging is preferred [mm]."""
     finish_slack_mm: float = 0.004
     """Gauge state: a finishing pass may land this far above the lowest landing the zone allows [mm]."""
-    point_cv: float = 0.01
+    point_cv: float = POINT_CV
     """Gauge state: per-point removal variation of a pass [-]."""
     p_over: float = 0.002
     """Bound on the probability that one pass over-grinds [-]."""
     prior_sigma: float = 0.25
     """Prior std of log m about the catalogue nominal (hidden factor 0.7-1.3, wear) [-]."""
-    pass_cv: float = 0.08
+    pass_cv: float = PASS_CV
     """Pass-to-pass removal variation the cell has measured [-]."""
     drift_sigma: float = 0.03
     """Random-walk std of log m per pass beyond the paper model's prediction [-]."""

@@ -31,6 +31,7 @@ import torch
 from models.process import TARGET_RANGE_MM
 from models.schema import Count, Flag, Real
 from policy.checkpoint import load_checkpoint
+from policy.env import learner_env_config, zone_env_factory
 from policy.evaluate import evaluate, summary
 from policy.fuzzy import FuzzyController
 from policy.maml_ppo_be import MAMLPPOBEConfig
@@ -41,7 +42,7 @@ from policy.ppo_be import PPOBEConfig
 from policy.report_recorders import Recorder, RecordingEnv
 from policy.sb3_baselines import SACConfig, TRPOConfig, train_sb3
 from policy.tasks import K_FACTOR_RANGE, TASK_DIR, WEAR_FACTOR_RANGE, Task, load_tasks, test_tasks, training_tasks
-from policy.train import learner_env_config, train, zone_env_factory
+from policy.train import train
 
 T5_ALGOS = ("ppo-be", "ppo", "trpo")
 T7_ALGOS = ("maml-ppo-be", "maml-vpg", "ppo-be", "sac", "flc", "ppo", "model-based")

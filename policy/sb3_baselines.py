@@ -22,12 +22,15 @@ from pathlib import Path
 import numpy as np
 import torch
 from stable_baselines3 import SAC
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from models.errors import ConfigError
-from policy.env import OBS_BOUND
+from policy.checkpoint import code_version
+from policy.env import OBS_BOUND, zone_env_factory
 from policy.sb3_vecenv import ZoneVecEnv
+from policy.tasks import training_tasks
 
 
 @dataclass
@@ -102,8 +105,20 @@ def _trpo_cls():
     return TRPO
 
 
+def _quiet(model):
+    """The model with a logger that writes nothing: SB3's default makes a folder in the temp
+    directory on every ``learn`` call, hundreds of them over a report or a test run."""
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
 def build_model(algo: str, config, venv: VecEnv, seed: int):
     """A fresh SB3 model of ``algo`` ('trpo' or 'sac') on ``venv``."""
+    return _quiet(_build_model(algo, config, venv, seed))
+
+
+def _build_model(algo: str, config, venv: VecEnv, seed: int):
+    """The SB3 model of ``algo`` with the paper's settings from ``config``, before its logger is set."""
     arch = list(config.hidden)
     if algo == "trpo":
         return _trpo_cls()(
@@ -176,7 +191,7 @@ class SB3DecisionMaker:
 
     def _load(self, venv: VecEnv | None = None, **custom):
         cls = _trpo_cls() if self.name == "trpo" else SAC
-        return cls.load(io.BytesIO(self.blob), env=venv, device="cpu", custom_objects=custom or None)
+        return _quiet(cls.load(io.BytesIO(self.blob), env=venv, device="cpu", custom_objects=custom or None))
 
     def bind(self, env) -> None:
         """Learned policies need nothing from the env."""
@@ -233,10 +248,6 @@ def train_sb3(algo: str, config=None, out_dir=None, seed: int = 0, tasks=None, e
     Returns:
         ``(decision maker, the training env or None when reused)``.
     """
-    from policy.checkpoint import code_version
-    from policy.tasks import training_tasks
-    from policy.train import zone_env_factory
-
     if algo not in CONFIGS:
         raise ConfigError(f"unknown SB3 baseline {algo!r}; known: {', '.join(sorted(CONFIGS))}")
     cfg = config if config is not None else CONFIGS[algo]()
@@ -253,7 +264,7 @@ def train_sb3(algo: str, config=None, out_dir=None, seed: int = 0, tasks=None, e
         saved = json.loads((out / "run.json").read_text())
         if {k: saved.get(k) for k in info} == json.loads(json.dumps(info)):
             cls = _trpo_cls() if algo == "trpo" else SAC
-            return SB3DecisionMaker(algo, cfg, cls.load(out / "model.zip", device="cpu"), seed), None
+            return SB3DecisionMaker(algo, cfg, _quiet(cls.load(out / "model.zip", device="cpu")), seed), None
     torch.set_num_threads(1)
     env = factory(tasks, cfg.n_envs, seed)
     model = build_model(algo, cfg, ZoneVecEnv(env), seed)

@@ -13,14 +13,13 @@ import numpy as np
 from pydantic import model_validator
 
 from models.catalogue import Catalogue, default_catalogue
-from models.errors import CatalogueError
+from models.errors import CatalogueError, ConfigError
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
+from models.realism import K_FACTOR_RANGE
 from models.schema import Count, Invalid, Name, Range, Real, check_tables, read_toml, schema, validate
 
 TASK_DIR = Path(__file__).resolve().parent.parent / "assets" / "tasks"
 """Shipped task files; ``grindcell evaluate --tasks NAME`` reads ``TASK_DIR / NAME.toml``."""
-K_FACTOR_RANGE = (0.7, 1.3)
-"""Default range of the hidden removal-coefficient factor (DESIGN.md realism floor)."""
 WEAR_FACTOR_RANGE = (0.8, 1.25)
 """Default range of the hidden factor on the paper's wear and loading rates."""
 
@@ -177,3 +176,22 @@ def load_tasks(path: str | Path, catalogue: Catalogue | None = None) -> list[Tas
 
 
 test_tasks.__test__ = False  # a task set, not a pytest test, when imported into test modules
+
+
+def shipped_task_sets() -> tuple[str, ...]:
+    """Names of the task files shipped in ``assets/tasks`` (``--tasks generalisation``)."""
+    return tuple(sorted(p.stem for p in TASK_DIR.glob("*.toml")))
+
+
+def resolve_tasks(spec: str, seed: int):
+    """``train`` (24 tasks), ``test`` (5 tasks), a shipped task file by name, or a TOML task file."""
+    if spec == "train":
+        return training_tasks(seed)
+    if spec == "test":
+        return test_tasks(seed)
+    if Path(spec).suffix == ".toml":
+        return load_tasks(spec)
+    shipped = shipped_task_sets()
+    if spec in shipped:
+        return load_tasks(TASK_DIR / f"{spec}.toml")
+    raise ConfigError(f"tasks {spec!r} must be 'train', 'test', one of {', '.join(shipped)} or a .toml task file")

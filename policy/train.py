@@ -16,7 +16,6 @@ from tqdm.auto import tqdm
 from models.errors import CheckpointError, ConfigError, Interrupted, check_range
 from models.interrupts import InterruptRequest
 from models.outputs import atomic_write
-from models.schema import check_config
 from policy.checkpoint import (
     capture_rng,
     check_same_run,
@@ -25,10 +24,12 @@ from policy.checkpoint import (
     restore_rng,
     save_checkpoint,
 )
+from policy.env import EnvFactory, learner_env_config, zone_env_factory
 from policy.maml_ppo_be import MAMLPPOBEConfig, make_maml_ppo_be
 from policy.maml_vpg import MAMLVPGConfig, make_maml_vpg
 from policy.ppo import PPOConfig, make_ppo
 from policy.ppo_be import PPOBEConfig, make_ppo_be
+from policy.tasks import training_tasks
 
 
 @dataclass(frozen=True)
@@ -51,54 +52,12 @@ GROUPS = ("charts", "losses", "process")
 """Curve groups; each is written to ``<run>/<group>.csv``."""
 CHECKPOINT_NAME = "checkpoint.pt"
 
-EnvFactory = Callable[[Sequence[Any], int, int], Any]
-"""(tasks, num_envs, seed) -> batched env with the CONTRACT.md interface."""
-
 
 def make_learner(algo: str, config=None, seed: int = 0):
     """Instantiate a learner by name with its config dataclass (defaults if None)."""
     if algo not in ALGORITHMS:
         raise ConfigError(f"unknown algorithm {algo!r}; known: {', '.join(sorted(ALGORITHMS))}")
     return ALGORITHMS[algo].build(config, seed)
-
-
-def learner_env_config(cfg):
-    """The zone MDP a learner with config ``cfg`` trains on: its state, its reward, the cell's stop rule.
-
-    ``reward="points"`` is policy.reward's default (Eq. 14 made finite, shaped, scored on the
-    zone's lowest estimated point); ``"paper"`` is Eq. 14 per pass on the measured mean.
-    """
-    from policy.env import default_config
-    from policy.reward import RewardConfig
-
-    check_config(cfg)  # a learner's config (its reward among them) is checked before it is read
-    weights = {"overgrind_weight": cfg.overgrind_weight, "pass_cost": cfg.pass_cost}
-    if cfg.reward == "paper":
-        rew = RewardConfig(score="mean", mode="per_step", potential="eq14", **weights)
-    else:
-        rew = RewardConfig(**weights)
-    return default_config(obs=cfg.obs, reward=rew)
-
-
-def zone_env_factory(env_config=None, obs: str | None = None) -> EnvFactory:
-    """Factory of ``policy.env.BatchedZoneEnv`` with an optional env config and observation mode.
-
-    Args:
-        env_config: Zone MDP settings; ``policy.env.default_config()`` when None.
-        obs: Observation mode that replaces the config's (a learner's ``obs``), or None.
-    """
-    from dataclasses import replace
-
-    from policy.env import BatchedZoneEnv, default_config
-
-    cfg = env_config or default_config()
-    if obs is not None:
-        cfg = replace(cfg, obs=obs)
-
-    def factory(tasks, num_envs, seed):
-        return BatchedZoneEnv(list(tasks), num_envs, cfg, seed=seed)
-
-    return factory
 
 
 class CurveLogger:
@@ -199,8 +158,6 @@ def train(
     learner = make_learner(algo, config, seed)
     cfg = dataclasses.asdict(learner.cfg)
     if tasks is None:
-        from policy.tasks import training_tasks
-
         tasks = training_tasks(seed)
     env_factory = env_factory or zone_env_factory(learner_env_config(learner.cfg))
     ckpt_path = out / CHECKPOINT_NAME

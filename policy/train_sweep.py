@@ -12,6 +12,7 @@ import csv
 from pathlib import Path
 
 from policy.sweep import Job, SweepOptions, run_sweep
+from policy.tasks import resolve_tasks
 
 
 def train_job(folder: Path, algo: str, config, seed: int, tasks: str, checkpoint_every: int) -> dict:
@@ -22,7 +23,6 @@ def train_job(folder: Path, algo: str, config, seed: int, tasks: str, checkpoint
     """
     import torch
 
-    from policy.cli import resolve_tasks
     from policy.train import train
 
     torch.set_num_threads(1)

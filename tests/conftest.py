@@ -86,7 +86,7 @@ def env_factory():
 @pytest.fixture
 def zone_factory():
     """The real zone MDP (policy.env.BatchedZoneEnv) with the learners' factory signature."""
-    from policy.train import zone_env_factory
+    from policy.env import zone_env_factory
 
     return zone_env_factory()
 

@@ -1,19 +1,21 @@
 """Baselines train and evaluate at a tiny budget; the FLC is monotone; bootstrap CIs are right."""
 
 import math
+import tempfile
 
 import numpy as np
 import pytest
 import torch
 
 from policy.buffers import Batch
+from policy.env import zone_env_factory
 from policy.evaluate import evaluate
 from policy.fuzzy import RULE_TABLE, FuzzyController, planned_removal, rules_text
 from policy.maml_vpg import MAMLVPGConfig, make_maml_vpg
 from policy.sb3_baselines import SACConfig, TRPOConfig, train_sb3
 from policy.stats import bootstrap_ci
 from policy.tasks import test_tasks, training_tasks
-from policy.train import load_learner, train, zone_env_factory
+from policy.train import load_learner, train
 
 TINY_SB3 = {
     "trpo": TRPOConfig(total_steps=400, n_envs=4, n_steps=50, batch_size=50),
@@ -26,7 +28,10 @@ def finite_metrics(rows) -> bool:
 
 
 @pytest.mark.parametrize("algo", sorted(TINY_SB3))
-def test_sb3_baseline_trains_adapts_and_evaluates_without_nan(algo, tmp_path):
+def test_sb3_baseline_trains_adapts_and_evaluates_without_nan(algo, tmp_path, monkeypatch):
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))  # where SB3's default logger makes its folders
     dm, env = train_sb3(algo, TINY_SB3[algo], tmp_path, seed=3, tasks=training_tasks(3)[:2])
     assert env is not None and (tmp_path / "model.zip").is_file()
     assert all(torch.isfinite(p).all() for p in dm.model.policy.parameters())
@@ -36,6 +41,7 @@ def test_sb3_baseline_trains_adapts_and_evaluates_without_nan(algo, tmp_path):
     obs = zone_env_factory()(test_tasks(3)[:1], 2, 4).reset()
     assert reused_env is None
     np.testing.assert_array_equal(again.act(obs), dm.act(obs))
+    assert list(temp.glob("SB3-*")) == []  # training, adapting and loading left no logger folder behind
 
 
 def test_sb3_adaptation_spends_at_most_fifty_samples():

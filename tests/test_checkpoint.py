@@ -160,8 +160,8 @@ def test_shipped_checkpoint_loads_by_name_and_acts():
     import numpy as np
 
     from policy.decision import SHIPPED, load_decision_maker
+    from policy.env import zone_env_factory
     from policy.tasks import test_tasks
-    from policy.train import zone_env_factory
 
     path = SHIPPED["maml-ppo-be"]
     assert path.is_file() and path.stat().st_size <= 5 * 2**20

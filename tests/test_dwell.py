@@ -102,3 +102,27 @@ def test_ruckig_limits_hold_on_a_modulated_line():
         chord = np.clip(np.searchsorted(knots, s[1:], side="right") - 1, 0, len(knots) - 2)
         v = np.diff(s) / dt
         assert np.all(v <= allowed[chord] + cfg.path_accel_mm_s2 * dt)
+
+
+def test_segments_entered_faster_than_their_feed_sample_as_ruckig_itself_samples_them():
+    """A short segment entered above its feed starts with ruckig's brake phases; the array
+    sampling of the motion profile must hold them as ruckig's own per-sample evaluation does."""
+    from controllers.timing import _sample, _sample_1d, _trajectory
+
+    rng = np.random.default_rng(3)
+    braking = 0
+    for _ in range(50):
+        n = int(rng.integers(2, 8))
+        knots = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 5.0, n))])
+        feeds = rng.uniform(2.0, 10.0, n)
+        entry = np.concatenate([[0.0], np.minimum(1.5 * feeds[1:], 10.0)])  # above each segment's feed
+        exit_ = np.concatenate([np.minimum(feeds[:-1], feeds[1:]), [0.0]])
+        trs = [
+            _trajectory([knots[k]], [knots[k + 1]], [feeds[k]], [1000.0], [20000.0], [entry[k]], [exit_[k]])
+            for k in range(n)
+        ]
+        braking += sum(tr.profiles[0][0].brake.duration > 0.0 for tr in trs)
+        (p_ref, v_ref), (p, v) = _sample(trs, 0.002), _sample_1d(trs, 0.002)
+        np.testing.assert_allclose(p, p_ref, atol=1e-9)
+        np.testing.assert_allclose(v, v_ref, atol=1e-9)
+    assert braking > 50  # the case this test is about did occur

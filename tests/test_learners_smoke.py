@@ -46,8 +46,9 @@ def test_learner_trains_a_few_hundred_steps_without_nan(algo, tmp_path, env_fact
 def test_learner_adapts_from_at_most_fifty_samples(algo):
     from dataclasses import replace
 
+    from policy.env import zone_env_factory
     from policy.tasks import test_tasks
-    from policy.train import make_learner, zone_env_factory
+    from policy.train import make_learner
 
     learner = make_learner(algo, replace(CONFIGS[algo], obs="gauge"), seed=2)
     env = zone_env_factory()([test_tasks()[0]], 10, 5)
