@@ -27,7 +27,19 @@ from policy.decision import load_decision_maker
 from policy.env import default_config, rate_normaliser
 from policy.tasks import Task
 from policy.zone_dynamics import REFERENCE_ACTION, update_rate
-from policy.zone_state import ZoneState
+from policy.zone_state import ZoneState, fold_offsets
+
+LEARNED_OFFSET_BOUND = 2.5
+"""Largest point offset a learned decision maker is shown, in O0 (policy.zone_state: 25 um).
+
+The zone MDP it was trained on holds its zones' lowest and highest offsets within 2.5 O0 at
+the 99.9th percentile (model-based passes on the 24 training tasks, 64 zones each: -3.1 to 3.2
+at the extremes). The cell's zones hold up to 2:1 in excess, offsets of 100 um and more on
+their first passes, which the position-resolved feed takes off in proportion. A policy that
+has never met such offsets extrapolates: the shipped MAML-PPO-BE chose its weakest passes and
+ran out of passes. ``LearnedView`` folds what lies beyond the bound into the zone mean
+(``policy.zone_state.fold_offsets``), which keeps the lowest point's margin to target; the
+model-based controller reads the offsets as they are."""
 
 
 @dataclass
@@ -96,6 +108,39 @@ class ZoneView:
         self.state.restart_rate([self.ma])
 
 
+class LearnedView:
+    """A learned decision maker as the cell uses it: its observations held within its training's offsets.
+
+    Acts and observes through ``fold_offsets`` at ``LEARNED_OFFSET_BOUND``; everything else is
+    the decision maker's own. A ``paper`` observation has no offsets and passes unchanged.
+    """
+
+    def __init__(self, dm, ha0_mm: float):
+        self.dm, self.ha0_mm = dm, float(ha0_mm)
+
+    def _fold(self, obs):
+        obs = np.asarray(obs)
+        if obs.ndim != 2 or obs.shape[1] == 3:
+            return obs
+        return fold_offsets(obs, LEARNED_OFFSET_BOUND, self.ha0_mm)
+
+    def act(self, obs, info=None):
+        """The decision maker's actions for the folded observations."""
+        return self.dm.act(self._fold(obs), info)
+
+    def observe(self, actions, next_obs, terminated, truncated, info) -> None:
+        """Hand the step on, its next and final observations folded alike."""
+        info = dict(info or {})
+        if "final_obs" in info:
+            info["final_obs"] = self._fold(info["final_obs"])
+        self.dm.observe(actions, self._fold(next_obs), terminated, truncated, info)
+
+    def __getattr__(self, name):
+        if name == "dm":  # not set yet (a copy or unpickling): no recursion through self.dm
+            raise AttributeError(name)
+        return getattr(self.dm, name)
+
+
 class DecisionBridge:
     """Decision makers per region, and the observation and rate bookkeeping of the cell."""
 
@@ -132,6 +177,8 @@ class DecisionBridge:
             obs = self._obs or getattr(getattr(dm, "cfg", None), "obs", None) or self.env_cfg.obs
             cfg = replace(self.env_cfg, obs=obs, n_points=int(n_points or self.env_cfg.n_points))
             dm.bind(ZoneContext([region_task(region)], cfg, self.m0, num_envs=int(zones)))
+            if self.spec != "model-based":
+                dm = LearnedView(dm, cfg.ha0_mm)
             self._makers[key], self._config[key] = dm, cfg
         return self._makers[key]
 

@@ -86,6 +86,35 @@ class ZoneStateConfig:
         obs_dim(self.obs)
 
 
+def fold_offsets(obs: np.ndarray, bound: float, ha0_mm: float) -> np.ndarray:
+    """A ``gauge`` observation with its point offsets held within +-``bound`` x O0, the lowest
+    point's margin to target kept.
+
+    A lowest offset below ``-bound`` is shown at the bound and the zone mean Ha lowered by the
+    rest, so that mean + lowest offset (the point the stop rule and the over-grinding penalty
+    judge first) reads as before; a highest offset above ``bound`` is shown at the bound (the
+    stop rule still reads every point). For a decision maker that has only met offsets within
+    the bound: its state then lies where it was trained, and it errs towards a shallower pass.
+
+    Args:
+        obs: Observations (N, len(GAUGE_FEATURES)).
+        bound: Largest offset magnitude shown [O0 = ``OFFSET0_MM``].
+        ha0_mm: Normaliser of Ha in these observations [mm].
+
+    Returns:
+        A new array (N, len(GAUGE_FEATURES)), float32.
+    """
+    out = np.array(obs, dtype=np.float32)
+    if out.ndim != 2 or out.shape[1] != len(GAUGE_FEATURES):
+        raise ConfigError(f"fold_offsets needs gauge observations (N, {len(GAUGE_FEATURES)}), got {out.shape}")
+    ha, low, high = GAUGE_FEATURES.index("Ha/Ha0"), GAUGE_FEATURES.index("low/O0"), GAUGE_FEATURES.index("high/O0")
+    shown = np.maximum(out[:, low], -bound)
+    out[:, ha] -= (shown - out[:, low]) * (OFFSET0_MM / ha0_mm)
+    out[:, low] = shown
+    out[:, high] = np.minimum(out[:, high], bound)
+    return out
+
+
 class ZoneState:
     """Observations of N zones of P gauge points each, from their readings after every pass.
 

@@ -78,3 +78,44 @@ def test_point_filter_moves_the_offsets_by_a_planned_uneven_pass():
     f.start([[1.0, 1.0, 1.0, 1.0]])
     f.predict(0.1, planned=[[1.5, 1.0, 1.0, 0.5]])  # the first point planned 50 % deeper, the last 50 % less
     np.testing.assert_allclose(f.offset[0], [-0.05, 0.0, 0.0, 0.05])
+
+
+def test_folded_offsets_keep_the_lowest_points_margin_and_leave_a_state_in_range_alone():
+    from policy.zone_state import GAUGE_FEATURES, OFFSET0_MM, fold_offsets
+
+    ha0 = 2.0
+    obs = np.zeros((3, len(GAUGE_FEATURES)), np.float32)
+    obs[:, 1] = 1.2 / ha0  # zone mean 1.2 mm
+    obs[:, 3] = [-1.0, -12.0, -2.5]  # lowest offsets: 10 um, 120 um, at the bound
+    obs[:, 4] = [1.0, 9.0, 2.5]
+    out = fold_offsets(obs, 2.5, ha0)
+    np.testing.assert_array_equal(out[[0, 2]], obs[[0, 2]])  # within the bound: unchanged
+    assert out[1, 3] == pytest.approx(-2.5) and out[1, 4] == pytest.approx(2.5)
+    lowest = lambda o: o[1] * ha0 + o[3] * OFFSET0_MM  # noqa: E731  the lowest point's thickness [mm]
+    assert lowest(out[1]) == pytest.approx(lowest(obs[1]), abs=1e-6)
+    assert out[1, 1] < obs[1, 1]
+
+
+def test_a_learned_decision_maker_sees_folded_offsets_and_the_model_based_controller_the_raw_ones():
+    from cell.decision_bridge import LEARNED_OFFSET_BOUND, LearnedView
+    from models.zone_pass import ZonePassModel
+
+    region = RegionSpec("A", "TR-48", 1.5, 240, (2.1, 3.4), (-100.0, 0.0), (-100.0, 0.0))
+    readings = 2.6 + np.linspace(-0.2, 0.2, 12)  # +-200 um: a cell zone before its first pass
+    seen = {}
+    for spec in ("model-based", "maml-ppo-be"):
+        bridge = DecisionBridge(spec, ZonePassModel(12.0), 0.005)
+        view = bridge.start_zone(region, readings, SandpaperState(240, 0.0, 0.0, 0.0))
+        dm = bridge.maker(region, 1, readings.size)
+        seen[spec] = (dm, view.observe(0.0))
+        captured = {}
+        inner = dm.dm if isinstance(dm, LearnedView) else dm
+        original = inner.act
+        inner.act = lambda obs, info=None, _o=original: captured.setdefault("obs", obs) is not None and _o(obs, info)
+        dm.act(seen[spec][1])
+        seen[spec] += (captured["obs"],)
+    mb, learned = seen["model-based"], seen["maml-ppo-be"]
+    assert not isinstance(mb[0], LearnedView) and isinstance(learned[0], LearnedView)
+    np.testing.assert_array_equal(mb[2], mb[1])  # the model-based controller reads the offsets as they are
+    assert mb[1][0, 3] < -LEARNED_OFFSET_BOUND  # the raw lowest offset lies beyond the bound
+    assert learned[2][0, 3] == pytest.approx(-LEARNED_OFFSET_BOUND)
