@@ -34,8 +34,10 @@ EXIT_ERROR, EXIT_INTERRUPTED = 2, 130
 
 def _calibrate(args: argparse.Namespace) -> int:
     from models.calibration import calibration_rows, format_calibration
+    from models.catalogue import load_catalogue
 
-    print(format_calibration(calibration_rows(line_spacing_mm=args.line_spacing, usage_s=args.usage)))
+    catalogue = load_catalogue(args.catalogue)
+    print(format_calibration(calibration_rows(catalogue, line_spacing_mm=args.line_spacing, usage_s=args.usage)))
     return 0
 
 
@@ -47,6 +49,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     spacing, usage = cli.arg(Real[1.0, 100.0], "line_spacing_mm"), cli.arg(Real[0.0, 3600.0], "usage_s")
     cal.add_argument("--line-spacing", type=spacing, default=12.0, help="raster line spacing [mm], 1-100")
     cal.add_argument("--usage", type=usage, default=30.0, help="sandpaper usage time [s], 0-3600")
+    cal.add_argument(
+        "--catalogue",
+        type=cli.catalogue_file,
+        default=None,
+        metavar="FILE",
+        help="user catalogue that adds to or overrides the shipped coatings and sandpapers",
+    )
     cal.set_defaults(func=_calibrate)
     wanted = (MODULE_OF[command],) if command in MODULE_OF else () if command == "calibrate" else SUBCOMMAND_MODULES
     for name in wanted:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from cell.episode_config import RegionSpec
-from models.catalogue import default_catalogue
+from models.catalogue import Catalogue, default_catalogue
 from models.sandpaper import SandpaperState
 from models.zone_pass import ZonePassModel
 from policy.decision import load_decision_maker
@@ -38,6 +38,8 @@ class ZoneContext:
     config: object
     m0: float
     num_envs: int = 1
+    catalogue: Catalogue | None = None
+    """The catalogue the tasks' coatings and grits come from (the shipped one when None)."""
 
 
 def region_task(r: RegionSpec) -> Task:
@@ -99,7 +101,14 @@ class ZoneView:
 class DecisionBridge:
     """Decision makers per region, and the observation and rate bookkeeping of the cell."""
 
-    def __init__(self, spec: str, zone_model: ZonePassModel, gauge_sigma_mm: float, obs: str | None = None):
+    def __init__(
+        self,
+        spec: str,
+        zone_model: ZonePassModel,
+        gauge_sigma_mm: float,
+        obs: str | None = None,
+        catalogue: Catalogue | None = None,
+    ):
         """Set up.
 
         Args:
@@ -108,13 +117,15 @@ class DecisionBridge:
             zone_model: Zone pass model on the cell's raster spacing.
             gauge_sigma_mm: Gauge noise the cell has [mm].
             obs: Observation mode; the decision maker's own (a learner's ``obs``) when None.
+            catalogue: The episode's catalogue (EpisodeConfig.loaded_catalogue); the shipped
+                one when None. Ma's normaliser stays on the shipped reference (policy.env).
         """
         self.spec = spec
         self.zone_model = zone_model
         self._obs = obs
         self.env_cfg = default_config(line_spacing_mm=zone_model.line_spacing_mm, gauge_sigma_mm=gauge_sigma_mm)
         self.m0 = rate_normaliser(zone_model)
-        self.catalogue = default_catalogue()
+        self.catalogue = catalogue or default_catalogue()
         self._makers: dict[str, object] = {}
         self._config: dict[str, object] = {}
 
@@ -131,7 +142,7 @@ class DecisionBridge:
             dm = load_decision_maker(self.spec)
             obs = self._obs or getattr(getattr(dm, "cfg", None), "obs", None) or self.env_cfg.obs
             cfg = replace(self.env_cfg, obs=obs, n_points=int(n_points or self.env_cfg.n_points))
-            dm.bind(ZoneContext([region_task(region)], cfg, self.m0, num_envs=int(zones)))
+            dm.bind(ZoneContext([region_task(region)], cfg, self.m0, int(zones), self.catalogue))
             self._makers[key], self._config[key] = dm, cfg
         return self._makers[key]
 

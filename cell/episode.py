@@ -127,7 +127,9 @@ class Episode:
         self.plant = CellPlant(self.scene)
         self.plant.reset(plan.q_home)
         self.rec = self._new_recording()
-        self.bridge = DecisionBridge(cfg.decision, plan.zone_model, cfg.gauge_sigma_mm)
+        self.bridge = DecisionBridge(
+            cfg.decision, plan.zone_model, cfg.gauge_sigma_mm, catalogue=cfg.loaded_catalogue()
+        )
         self.timing = TimingConfig(control_dt_s=self.plant.dt)
         self.decimate = max(1, round(1.0 / (cfg.signal_rate_hz * self.plant.dt)))
         self.paper, self.changes, self.t_cell = None, 0, 0.0
@@ -349,6 +351,7 @@ class Episode:
             "config": _jsonable(asdict(self.cfg)),
             "code_version": _code_version(),
             "decision": self.cfg.decision,
+            "catalogue": self._materials(),
             "complete": True,
         }
         for z in plan.zones:
@@ -368,6 +371,13 @@ class Episode:
             "zone": np.concatenate([np.full(len(z.gauge), z.label) for z in plan.zones]).astype(np.int32),
         }
         return rec
+
+    def _materials(self) -> dict:
+        """The catalogue entries the regions grind with (a user file's included), for the recording."""
+        cat = self.cfg.loaded_catalogue()
+        coatings = {r.coating: asdict(cat.coating(r.coating)) for r in self.cfg.regions}
+        papers = {str(r.grit): asdict(cat.sandpaper(r.grit)) for r in self.cfg.regions}
+        return {"user_file": cat.user_file or None, "coatings": coatings, "sandpapers": papers}
 
     def _write(self, rec: Recording) -> EpisodeResult:
         """Write recording, summaries and plots into the seed's folder, each atomically.

@@ -15,7 +15,7 @@ from cell.listen import check_bind
 from models import args as cli
 from models.errors import UsageError
 from models.outputs import prepare_out_dir
-from policy.cli import decision_spec
+from policy.cli import add_catalogue_argument, decision_spec
 from policy.sweep.options import add_sweep_arguments
 
 
@@ -25,7 +25,9 @@ def _episode_seeds(args: argparse.Namespace) -> int:
 
     if args.view:
         raise UsageError("--view shows one episode; it cannot be combined with --seeds")
-    made = episode_seeds(args.config, args.seeds, args.decision, args.out, sweep_options(args), not args.quiet)
+    made = episode_seeds(
+        args.config, args.seeds, args.decision, args.out, sweep_options(args), not args.quiet, catalogue=args.catalogue
+    )
     if made is None:
         print("episodes: seeds are left; the same command runs them")
         return 0
@@ -38,7 +40,7 @@ def _episode_seeds(args: argparse.Namespace) -> int:
 def _episode(args: argparse.Namespace) -> int:
     if args.seeds is not None:
         return _episode_seeds(args)
-    given = {"seed": args.seed, "decision": args.decision, "out_dir": args.out}
+    given = {"seed": args.seed, "decision": args.decision, "out_dir": args.out, "catalogue": args.catalogue}
     overrides = {k: v for k, v in given.items() if v is not None}
     cfg = load_episode_config(args.config, **overrides)
     out = prepare_out_dir(cfg.seed_dir, "output folder")
@@ -107,6 +109,7 @@ def register(sub) -> None:
     p.add_argument(
         "--out", type=cli.text, default=None, help="output folder (default: the config's out_dir); seed N in OUT/seedN/"
     )
+    add_catalogue_argument(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--view", action="store_true", help="show the running episode in a browser (viser)")
     p.add_argument("--host", type=cli.text, default="127.0.0.1", help="viewer interface (default loopback only)")

@@ -3,7 +3,10 @@
 Each setting is one declaration below (type, range, unit, docstring; models.schema): the
 TOML keys, their checks and the messages all come from it. A file has an ``[episode]`` table
 of settings and one ``[[region]]`` table per coated region; an unknown table or key is an
-error that names the closest valid one.
+error that names the closest valid one. ``catalogue = "my-coatings.toml"`` under ``[episode]``
+names a user catalogue file (models.catalogue.Catalogue.extended; a relative path is read
+relative to the episode file) whose coatings and grits the regions may use beside the
+shipped ones; every region's coating and grit are checked against that catalogue.
 """
 
 import dataclasses
@@ -12,8 +15,8 @@ from typing import Literal
 
 from pydantic import field_validator, model_validator
 
-from models.catalogue import default_catalogue
-from models.errors import ConfigError
+from models.catalogue import Catalogue, load_catalogue
+from models.errors import CatalogueError, ConfigError
 from models.gauge import GAUGE_GRID_MM
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
 from models.realism import GAUGE_SIGMA_MM, K_FACTOR_RANGE, PASS_CV
@@ -39,11 +42,11 @@ class RegionSpec:
     name: Name
     """Identifier (unique in the episode)."""
     coating: Name
-    """Coating catalogue name."""
+    """Coating catalogue name (checked against the episode's catalogue by ``EpisodeConfig``)."""
     target_mm: Real[TARGET_RANGE_MM[0], TARGET_RANGE_MM[1]]
     """Target residual thickness [mm]."""
     grit: Count[GRIT_RANGE[0], GRIT_RANGE[1]]
-    """FEPA P grit of its sandpaper (a catalogue grit)."""
+    """FEPA P grit of its sandpaper (a catalogue grit, checked like the coating)."""
     thickness_mm: Range[THICKNESS_RANGE_MM[0], THICKNESS_RANGE_MM[1]]
     """(low, high) range of the as-sprayed thickness [mm]; low at least the band above the target."""
     axial_mm: Range[-1e4, 1e4]
@@ -77,18 +80,6 @@ class RegionSpec:
             stripe_mm=self.stripe_mm,
             roughness_mm=self.roughness_mm,
         )
-
-    @field_validator("coating")
-    @classmethod
-    def _known_coating(cls, name: str) -> str:
-        default_catalogue().coating(name)
-        return name
-
-    @field_validator("grit")
-    @classmethod
-    def _known_grit(cls, grit: int) -> int:
-        default_catalogue().sandpaper(grit)
-        return grit
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -181,6 +172,9 @@ class EpisodeConfig:
     """World point of the top centre of the section's bounding box [m] (the robot base is the world origin)."""
     out_dir: Name = "runs/episode"
     """Folder the outputs are written to (each seed's in its ``seed<N>/`` folder)."""
+    catalogue: Name | None = None
+    """User catalogue file of ``[coating.NAME]`` and ``[sandpaper.GRIT]`` tables that adds to
+    or overrides the shipped catalogue (assets/catalogues); None: the shipped one alone."""
 
     @field_validator("decision")
     @classmethod
@@ -191,12 +185,25 @@ class EpisodeConfig:
     def _regions(self):
         if not self.regions:
             raise Invalid(("regions",), [], "no coated region", "at least one [[region]] table")
+        try:
+            cat = load_catalogue(self.catalogue)
+        except CatalogueError as exc:
+            raise Invalid(("catalogue",), self.catalogue, str(exc), None) from None
         seen: set[str] = set()
         for i, r in enumerate(self.regions):
             if r.name in seen:
                 raise Invalid(("regions", i, "name"), r.name, "another region has this name", "unique names")
             seen.add(r.name)
+            for key in ("coating", "grit"):
+                try:
+                    cat.coating(r.coating) if key == "coating" else cat.sandpaper(r.grit)
+                except CatalogueError as exc:
+                    raise Invalid(("regions", i, key), getattr(r, key), str(exc), None) from None
         return self
+
+    def loaded_catalogue(self) -> Catalogue:
+        """The catalogue this episode grinds with: the shipped one, extended by ``catalogue``."""
+        return load_catalogue(self.catalogue)
 
     @property
     def seed_dir(self) -> Path:
@@ -217,7 +224,8 @@ def load_episode_config(path: str | Path | None = None, **overrides) -> EpisodeC
 
     Args:
         path: TOML file; the shipped default when None.
-        **overrides: Setting values that replace the file's (e.g. ``seed=3``).
+        **overrides: Setting values that replace the file's (e.g. ``seed=3``). The file's
+            ``catalogue`` is read relative to the file; an overriding one as given.
 
     Returns:
         The validated config.
@@ -235,6 +243,14 @@ def load_episode_config(path: str | Path | None = None, **overrides) -> EpisodeC
     if "regions" in data.get("episode", {}):
         raise ConfigError(f"{source}: episode.regions: unknown key; regions are [[region]] tables")
     settings = {**data.get("episode", {}), **overrides}
+    user = settings.get("catalogue")
+    if isinstance(user, str) and user and "\x00" not in user:
+        if "catalogue" not in overrides:
+            settings["catalogue"] = user = str(p.parent / user)  # relative to the episode file
+        try:  # its own message names the catalogue file (the schema's would cut a long path short)
+            load_catalogue(user)
+        except CatalogueError as exc:
+            raise CatalogueError(f"{source}: episode.catalogue: {exc}") from None
     return validate(EpisodeConfig, {**settings, "regions": data.get("region", [])}, source)
 
 

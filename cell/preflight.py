@@ -19,7 +19,6 @@ import math
 
 import numpy as np
 
-from models.catalogue import default_catalogue
 from models.errors import ConfigError
 from models.process import BAND_MM, FEED_RANGE_MM_S, FORCE_RANGE_N, SPINDLE_RANGE_RPM
 from models.sandpaper import SandpaperState, work_for_usage_kj
@@ -42,7 +41,7 @@ def check_region(r, uv_mm, gauge_uv_mm, readings_mm, zone_model, cfg, spacing_mm
         gauge_uv_mm: Surface coordinates of its gauge points [mm], (G, 2).
         readings_mm: The first gauge readings [mm], (G,).
         zone_model: The zone pass model (models.zone_pass.ZonePassModel).
-        cfg: The episode config (its max_passes and paper conditioning).
+        cfg: The episode config (its max_passes, paper conditioning and catalogue).
         spacing_mm: Raster line spacing [mm].
     """
     name = f"region {r.name!r}"
@@ -59,7 +58,7 @@ def check_region(r, uv_mm, gauge_uv_mm, readings_mm, zone_model, cfg, spacing_mm
             f"{name} cannot be ground into band: the gauge reads {readings_mm[low]:.3f} mm at "
             f"{_where(gauge_uv_mm[low])}, below the target {r.target_mm:g} mm"
         )
-    cat = default_catalogue()
+    cat = cfg.loaded_catalogue()
     paper = SandpaperState(r.grit, cfg.paper_conditioning_s, float(work_for_usage_kj(cfg.paper_conditioning_s)))
     k = cat.preston_k(r.coating, r.grit) * paper.capability(cat.sandpaper(r.grit), cat.coating(r.coating))
     a = cat.pressure_exponent(r.coating, r.grit)

@@ -2,7 +2,8 @@
 
 Layout (format ``grindcell-episode``, version 1):
     /            attrs: format, version, seed, config (JSON), code_version, created, complete
-                 (false when Ctrl-C or SIGTERM stopped the episode), stopped (what stopped it)
+                 (false when Ctrl-C or SIGTERM stopped the episode), stopped (what stopped it),
+                 catalogue (JSON: the regions' coating and sandpaper entries as ground)
     /mesh        vertices_mm (V, 3) float32, faces (F, 3) int32, zone (V,) int32,
                  target_mm (V,) float32 (NaN outside coated regions)
     /thickness   initial_mm (V,) float32; after_pass_mm (P, V) float32, one row per pass

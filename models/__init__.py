@@ -15,6 +15,7 @@ _WHERE = {
     "Coating": "catalogue",
     "Sandpaper": "catalogue",
     "default_catalogue": "catalogue",
+    "load_catalogue": "catalogue",
     "CatalogueError": "errors",
     "CheckpointError": "errors",
     "ConfigError": "errors",

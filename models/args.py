@@ -114,6 +114,8 @@ text = arg(Name, "text")
 """A non-empty string (paths, names)."""
 workers = arg(Count[1, 4096], "workers")
 """``--workers``: parallel jobs of a sweep, at least 1 (1: in process, without Ray)."""
+catalogue_file = existing_file("a catalogue TOML file of [coating.NAME] and [sandpaper.GRIT] tables")
+"""``--catalogue FILE``: an existing user catalogue file (models.catalogue.load_catalogue reads it)."""
 SEEDS_MAX = 10_000
 """Most seeds one ``--seeds`` range takes."""
 SEED_RANGE = re.compile(r"([0-9]{1,10})(?:-([0-9]{1,10}))?")
@@ -175,6 +177,7 @@ __all__ = [
     "Parser",
     "address",
     "arg",
+    "catalogue_file",
     "choices",
     "endpoint",
     "existing_file",

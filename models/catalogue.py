@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import operator
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,6 +15,8 @@ from models.schema import Count, Name, Real, check_tables, read_toml, schema, va
 
 CATALOGUE_DIR = Path(__file__).resolve().parent.parent / "assets" / "catalogues"
 """Shipped catalogue files: ``coatings.toml`` and ``sandpapers.toml``."""
+USER_TABLES = {"coating": "[coating.NAME]", "sandpaper": "[sandpaper.GRIT]"}
+"""Tables a user catalogue file may hold (either or both)."""
 
 
 @schema("coating")
@@ -73,8 +77,12 @@ class SandpaperFile:
     """Sandpapers by their grit's table name."""
 
 
-def _named(data: dict, table: str, key: str, convert, source: str) -> dict:
-    """The document with each entry's table name put into it as ``key`` (converted)."""
+def _named(data: dict, table: str, key: str, convert, source: str, base: Mapping | None = None) -> dict:
+    """The document with each entry's table name put into it as ``key`` (converted).
+
+    ``base`` maps a converted name to the fields an entry starts from (a user file's override
+    of a shipped entry gives only the keys it changes).
+    """
     check_tables(data, {table: f"[{table}.NAME]"}, source, CatalogueError)
     entries = data.get(table)
     if not entries:
@@ -86,7 +94,7 @@ def _named(data: dict, table: str, key: str, convert, source: str) -> dict:
             raise CatalogueError(f"{source}: {table}.{name} = {raw!r} is not a table; allowed: {allowed}")
         if key in raw:
             raise CatalogueError(f"{source}: {table}.{name}.{key}: unknown key; the {key} is the table's name")
-        out[name] = {**raw, key: convert(name)}
+        out[name] = {**(base or {}).get(convert(name), {}), **raw, key: convert(name)}
     return {table: out}
 
 
@@ -94,30 +102,43 @@ def _grit(name: str) -> Any:
     return int(name) if name.strip().isdigit() else name
 
 
-def parse_coatings(data: dict, source: str = "coating catalogue") -> dict[str, Coating]:
+def _fields(entries: Mapping, key: str) -> dict:
+    """Each entry's fields without its name ``key``, by name: what a user override starts from."""
+    return {name: {k: v for k, v in dataclasses.asdict(e).items() if k != key} for name, e in entries.items()}
+
+
+def parse_coatings(
+    data: dict, source: str = "coating catalogue", base: Mapping[str, Coating] | None = None
+) -> dict[str, Coating]:
     """Validate a parsed ``[coating.NAME]`` mapping into Coating records.
 
     Args:
         data: The TOML document as a dict; its ``coating`` table is read.
         source: Where it came from, for messages.
+        base: Coatings a table of the same name overrides key by key (its other keys kept).
 
     Returns:
-        Coatings by name.
+        Coatings by name (the tables of ``data`` only).
     """
-    return dict(validate(CoatingFile, _named(data, "coating", "name", str, source), source, CatalogueError).coating)
+    named = _named(data, "coating", "name", str, source, _fields(base or {}, "name"))
+    return dict(validate(CoatingFile, named, source, CatalogueError).coating)
 
 
-def parse_sandpapers(data: dict, source: str = "sandpaper catalogue") -> dict[int, Sandpaper]:
+def parse_sandpapers(
+    data: dict, source: str = "sandpaper catalogue", base: Mapping[int, Sandpaper] | None = None
+) -> dict[int, Sandpaper]:
     """Validate a parsed ``[sandpaper.GRIT]`` mapping into Sandpaper records.
 
     Args:
         data: The TOML document as a dict; its ``sandpaper`` table is read.
         source: Where it came from, for messages.
+        base: Sandpapers a table of the same grit overrides key by key (its other keys kept).
 
     Returns:
-        Sandpapers by FEPA P grit number.
+        Sandpapers by FEPA P grit number (the tables of ``data`` only).
     """
-    papers = validate(SandpaperFile, _named(data, "sandpaper", "grit", _grit, source), source, CatalogueError)
+    named = _named(data, "sandpaper", "grit", _grit, source, _fields(base or {}, "grit"))
+    papers = validate(SandpaperFile, named, source, CatalogueError)
     out: dict[int, Sandpaper] = {}
     for name, paper in papers.sandpaper.items():
         if paper.grit in out:
@@ -128,10 +149,21 @@ def parse_sandpapers(data: dict, source: str = "sandpaper catalogue") -> dict[in
 
 @dataclass(frozen=True)
 class Catalogue:
-    """Coatings and sandpapers available to a cell; look entries up by name or grit."""
+    """Coatings and sandpapers available to a cell; look entries up by name or grit.
+
+    A user catalogue file (``extended``) adds coatings and grits to the shipped ones or
+    overrides them by name; its path is kept in ``user_file`` so that a name neither file
+    defines is reported with both.
+    """
 
     coatings: dict[str, Coating]
     sandpapers: dict[int, Sandpaper]
+    coatings_file: str = ""
+    """The coating catalogue file the entries were read from (for messages)."""
+    sandpapers_file: str = ""
+    """The sandpaper catalogue file the entries were read from (for messages)."""
+    user_file: str = ""
+    """The user catalogue file that extends them, or ``""``."""
 
     @classmethod
     def load(cls, coatings_path: str | Path | None = None, sandpapers_path: str | Path | None = None) -> Catalogue:
@@ -151,21 +183,57 @@ class Catalogue:
         return cls(
             parse_coatings(coatings, f"coating catalogue file {str(cp)!r}"),
             parse_sandpapers(papers, f"sandpaper catalogue file {str(sp)!r}"),
+            str(cp),
+            str(sp),
         )
+
+    def extended(self, path: str | Path) -> Catalogue:
+        """This catalogue with a user catalogue file's coatings and sandpapers added or overriding.
+
+        The file holds ``[coating.NAME]`` and/or ``[sandpaper.GRIT]`` tables, checked like the
+        shipped ones. A table whose name (or grit) this catalogue has overrides that entry key
+        by key: it gives only the keys it changes. A new name gives every key.
+
+        Args:
+            path: The user catalogue TOML file.
+
+        Returns:
+            The combined catalogue (``user_file`` set to ``path``).
+
+        Raises:
+            CatalogueError: naming the file, the table, the key, the value and what is allowed.
+        """
+        source = f"catalogue file {str(path)!r}"
+        data = read_toml(path, "catalogue", CatalogueError)
+        check_tables(data, USER_TABLES, source, CatalogueError)
+        if not data:
+            raise CatalogueError(f"{source} holds no table; allowed: {' and/or '.join(USER_TABLES.values())} tables")
+        coatings, papers = dict(self.coatings), dict(self.sandpapers)
+        if "coating" in data:
+            coatings.update(parse_coatings({"coating": data["coating"]}, source, self.coatings))
+        if "sandpaper" in data:
+            papers.update(parse_sandpapers({"sandpaper": data["sandpaper"]}, source, self.sandpapers))
+        return Catalogue(coatings, papers, self.coatings_file, self.sandpapers_file, str(path))
+
+    def _neither(self, base: str) -> str:
+        """``; neither 'shipped' nor 'user' defines it`` when a user file extends the catalogue."""
+        return f"; neither {base!r} nor {self.user_file!r} defines it" if self.user_file else ""
 
     def coating(self, name: str) -> Coating:
         """Return the coating called ``name`` or raise CatalogueError listing the known ones."""
         try:
             return self.coatings[name]
         except KeyError:
-            raise unknown_name("coating", name, self.coatings) from None
+            err = unknown_name("coating", name, self.coatings)
+            raise CatalogueError(f"{err}{self._neither(self.coatings_file)}") from None
 
     def sandpaper(self, grit: int) -> Sandpaper:
         """Return the sandpaper of FEPA P grit ``grit`` (a whole number) or raise listing the known grits."""
         try:
             return self.sandpapers[operator.index(grit)]
         except (KeyError, TypeError, ValueError):
-            raise unknown_name("sandpaper grit", grit, self.sandpapers) from None
+            err = unknown_name("sandpaper grit", grit, self.sandpapers)
+            raise CatalogueError(f"{err}{self._neither(self.sandpapers_file)}") from None
 
     def pressure_exponent(self, coating: str, grit: int) -> float:
         """Pressure exponent a of the removal law for this coating on this grit [-]."""
@@ -188,4 +256,34 @@ def default_catalogue() -> Catalogue:
     return _DEFAULT
 
 
-__all__ = ["CATALOGUE_DIR", "Catalogue", "Coating", "Sandpaper", "default_catalogue"]
+_USER: dict[tuple, Catalogue] = {}
+
+
+def load_catalogue(user_file: str | Path | None = None) -> Catalogue:
+    """The shipped catalogue, extended by a user catalogue file when one is given (``Catalogue.extended``).
+
+    Loaded once per file version (its path, modification time and size), so the many readers
+    of one episode or task set share it.
+
+    Args:
+        user_file: The user catalogue TOML file; None or ``""`` for the shipped catalogue alone.
+
+    Returns:
+        The catalogue.
+
+    Raises:
+        CatalogueError: the file is missing, unreadable or holds a bad value (named).
+    """
+    if user_file is None or str(user_file) == "":
+        return default_catalogue()
+    try:
+        st = Path(user_file).stat()
+        key = (str(Path(user_file).resolve()), str(user_file), st.st_mtime_ns, st.st_size)
+    except (OSError, ValueError):  # read_toml words the problem
+        return default_catalogue().extended(user_file)
+    if key not in _USER:
+        _USER[key] = default_catalogue().extended(user_file)
+    return _USER[key]
+
+
+__all__ = ["CATALOGUE_DIR", "USER_TABLES", "Catalogue", "Coating", "Sandpaper", "default_catalogue", "load_catalogue"]

@@ -51,10 +51,11 @@ class Invalid(ValueError):
         loc: Path below the object, e.g. ``("thickness_mm", 0)``.
         value: The value that arrived.
         problem: What is wrong with it.
-        allowed: What is allowed instead.
+        allowed: What is allowed instead (the setting's type when empty; None when the
+            problem already says it, e.g. by listing the known names).
     """
 
-    def __init__(self, loc: tuple, value: object, problem: str, allowed: str = ""):
+    def __init__(self, loc: tuple, value: object, problem: str, allowed: str | None = ""):
         super().__init__(problem)
         self.loc, self.value, self.problem, self.allowed = tuple(loc), value, problem, allowed
 
@@ -134,7 +135,8 @@ def _one(err: dict, cls: type, data: Mapping, table: str) -> str:
     if kind in ("missing", "missing_argument"):
         return f"{key}: missing; allowed: {allowed}"
     if isinstance(ctx_err, Invalid):
-        return f"{key} = {show_value(ctx_err.value, unit)}: {ctx_err.problem}; allowed: {ctx_err.allowed or allowed}"
+        tail = "" if ctx_err.allowed is None else f"; allowed: {ctx_err.allowed or allowed}"
+        return f"{key} = {show_value(ctx_err.value, unit)}: {ctx_err.problem}{tail}"
     value = show_value(err.get("input"), unit)
     if ctx_err is not None:  # a ValueError of a field validator (e.g. an unknown catalogue name)
         return f"{key} = {value}: {ctx_err}"

@@ -15,7 +15,7 @@ from models.errors import ConfigError, UsageError
 from models.outputs import prepare_out_dir
 from models.schema import Count
 from policy.sweep.options import add_sweep_arguments
-from policy.tasks import resolve_tasks, shipped_task_sets
+from policy.tasks import resolve_task_set, shipped_task_sets
 
 CHECKPOINT_EVERY = cli.arg(Count[1, 1_000_000], "checkpoint_every")
 """``--checkpoint-every``: iterations between checkpoints, at least 1."""
@@ -86,6 +86,22 @@ def decision_spec(text: str) -> str:
 
 
 tasks_spec.annotation = decision_spec.annotation = Path  # checked argparse types (tests read it)
+CATALOGUE_HELP = (
+    "user catalogue TOML of [coating.NAME] and [sandpaper.GRIT] tables that adds to or overrides "
+    "the shipped one (in place of a task or episode file's own `catalogue`)"
+)
+
+
+def add_catalogue_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--catalogue FILE`` (train, evaluate, calibrate, episode)."""
+    parser.add_argument("--catalogue", type=cli.catalogue_file, default=None, metavar="FILE", help=CATALOGUE_HELP)
+
+
+def user_catalogue(args: argparse.Namespace):
+    """The catalogue ``--catalogue`` names (checked, before any work), or None without one."""
+    from models.catalogue import load_catalogue
+
+    return load_catalogue(args.catalogue) if args.catalogue is not None else None
 
 
 def _one_thread() -> None:
@@ -105,7 +121,7 @@ def _train(args: argparse.Namespace) -> int:
         if args.export is not None:
             raise UsageError("--export cannot be combined with --seeds: export one seed's run with --seed N")
         return _train_seeds(args, cfg)
-    tasks = resolve_tasks(args.tasks, args.seed)
+    task_set = resolve_task_set(args.tasks, args.seed, user_catalogue(args))
     out = prepare_out_dir(args.out or f"runs/{args.algo}-seed{args.seed}", "run folder")
     export = export_target(args.export) if args.export is not None else None
     run = train(
@@ -113,10 +129,11 @@ def _train(args: argparse.Namespace) -> int:
         cfg,
         out,
         seed=args.seed,
-        tasks=tasks,
+        tasks=task_set.tasks,
         resume=args.resume,
         checkpoint_every=args.checkpoint_every,
         progress=args.progress,
+        catalogue=task_set.catalogue,
     )
     print(f"checkpoint: {run.checkpoint}")
     print(f"curves: {out / 'charts.csv'}, {out / 'losses.csv'}, {out / 'process.csv'}")
@@ -149,10 +166,18 @@ def _train_seeds(args: argparse.Namespace, cfg) -> int:
     root, keys = seed_folders(args.algo, args.seeds, args.out)
     for key in keys.values():  # every run folder usable before any training
         prepare_out_dir(root / key, "run folder")
-    resolve_tasks(args.tasks, args.seeds[0])  # a bad task file fails here, not in a worker
+    resolve_task_set(args.tasks, args.seeds[0], user_catalogue(args))  # a bad file fails here, not in a worker
     sweep = sweep_options(args)
     checkpoints = train_seeds(
-        args.algo, cfg, args.seeds, args.tasks, args.out, args.checkpoint_every, sweep, progress=args.progress
+        args.algo,
+        cfg,
+        args.seeds,
+        args.tasks,
+        args.out,
+        args.checkpoint_every,
+        sweep,
+        progress=args.progress,
+        catalogue=args.catalogue,
     )
     for path in checkpoints:
         print(f"checkpoint: {path}")
@@ -167,10 +192,16 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     _one_thread()
     dm = load_decision_maker(args.decision_maker)
-    tasks = resolve_tasks(args.tasks, args.seed)
+    tasks, catalogue = resolve_task_set(args.tasks, args.seed, user_catalogue(args))
     out = prepare_out_dir(args.out or f"runs/evaluate-{getattr(dm, 'name', 'dm')}-seed{args.seed}", "output folder")
     rows = evaluate(
-        dm, tasks, zones=args.zones, seed=args.seed, adapt_samples=args.adapt_samples, adapt_steps=args.adapt_steps
+        dm,
+        tasks,
+        zones=args.zones,
+        seed=args.seed,
+        adapt_samples=args.adapt_samples,
+        adapt_steps=args.adapt_steps,
+        catalogue=catalogue,
     )
     print(format_table(rows))
     path = write_metrics(
@@ -180,6 +211,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             "decision_maker": args.decision_maker,
             "seed": args.seed,
             "tasks": args.tasks,
+            "catalogue": catalogue.user_file or None,
             "adapt_samples": args.adapt_samples,
         },
     )
@@ -204,6 +236,7 @@ def register(subparsers) -> None:
             help="A-B: one run per seed, fanned out (runs/ALGO-seedN each, or OUT/seedN with --out)",
         )
         p.add_argument("--tasks", type=tasks_spec, default="train", help=TASKS_HELP)
+        add_catalogue_argument(p)
         p.add_argument("--out", type=cli.text, default=None, help="run folder (default runs/ALGO-seedN)")
         p.add_argument(
             "--resume",
@@ -231,6 +264,7 @@ def register(subparsers) -> None:
         help="'model-based', 'maml-ppo-be' (the shipped checkpoint) or a checkpoint.pt of a learner",
     )
     ev.add_argument("--tasks", type=tasks_spec, default="test", help=TASKS_HELP)
+    add_catalogue_argument(ev)
     ev.add_argument("--zones", type=cli.arg(Count[1, 1_000_000], "zones"), default=100, help="zones per task")
     ev.add_argument("--seed", type=cli.seed, default=0, help="seed of adaptation and evaluation envs")
     ev.add_argument(

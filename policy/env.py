@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from models.catalogue import default_catalogue
+from models.catalogue import Catalogue, default_catalogue
 from models.errors import ConfigError
 from models.point_filter import PointFilterConfig
 from models.process import BAND_MM
@@ -117,6 +117,7 @@ class BatchedZoneEnv:
         num_envs: int = 1,
         config: ZoneEnvConfig | None = None,
         seed: int = 0,
+        catalogue: Catalogue | None = None,
     ) -> None:
         """Create the envs.
 
@@ -125,13 +126,18 @@ class BatchedZoneEnv:
             num_envs: Number of parallel zones N.
             config: MDP settings; default_config() when None.
             seed: Seed of every random draw of this env.
+            catalogue: Catalogue of the tasks' coatings and grits (models.catalogue.load_catalogue
+                with a user file); the shipped one when None.
         """
         self.config = config or default_config()
         self.tasks = list(tasks) if tasks is not None else training_tasks()
         self.num_envs = int(num_envs)
-        self.dyn = ZoneDynamics(self.tasks, self.num_envs, self.config, seed)
+        self.catalogue = catalogue or default_catalogue()
+        """The catalogue the tasks read (public: a model-based decision maker reads it too)."""
+        self.dyn = ZoneDynamics(self.tasks, self.num_envs, self.config, seed, self.catalogue)
         self.m0 = rate_normaliser(self.dyn.model)
-        """Normaliser of Ma [mm/pass]: a fresh P320 on TR-48 at the reference point."""
+        """Normaliser of Ma [mm/pass]: a fresh P320 on TR-48 of the shipped catalogue at the
+        reference point, whatever the env's catalogue, so that checkpoints stay valid."""
         self.state = ZoneState(self.num_envs, self.config.n_points, self.config.state_config(), self.m0)
         self.observation_dim = self.state.dim
         self.episode_return = np.zeros(self.num_envs)
@@ -221,10 +227,19 @@ class ZoneEnv(gym.Env):
 
     metadata: ClassVar[dict] = {"render_modes": []}
 
-    def __init__(self, tasks: Sequence[Task] | None = None, config: ZoneEnvConfig | None = None, seed: int = 0):
-        """Create the env; each reset draws one of ``tasks`` at random (the 24 training tasks)."""
+    def __init__(
+        self,
+        tasks: Sequence[Task] | None = None,
+        config: ZoneEnvConfig | None = None,
+        seed: int = 0,
+        catalogue: Catalogue | None = None,
+    ):
+        """Create the env; each reset draws one of ``tasks`` at random (the 24 training tasks).
+
+        ``catalogue`` is the tasks' catalogue, the shipped one when None (BatchedZoneEnv).
+        """
         self._tasks = list(tasks) if tasks is not None else training_tasks()
-        self._batch = BatchedZoneEnv(self._tasks, 1, config, seed)
+        self._batch = BatchedZoneEnv(self._tasks, 1, config, seed, catalogue)
         self._task_rng = np.random.default_rng(seed)
         dim = self._batch.observation_dim
         self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
@@ -272,18 +287,19 @@ def learner_env_config(cfg):
     return default_config(obs=cfg.obs, reward=rew)
 
 
-def zone_env_factory(env_config=None, obs: str | None = None) -> EnvFactory:
+def zone_env_factory(env_config=None, obs: str | None = None, catalogue: Catalogue | None = None) -> EnvFactory:
     """Factory of ``policy.env.BatchedZoneEnv`` with an optional env config and observation mode.
 
     Args:
         env_config: Zone MDP settings; ``policy.env.default_config()`` when None.
         obs: Observation mode that replaces the config's (a learner's ``obs``), or None.
+        catalogue: Catalogue of the tasks' coatings and grits; the shipped one when None.
     """
     cfg = env_config or default_config()
     if obs is not None:
         cfg = replace(cfg, obs=obs)
 
     def factory(tasks, num_envs, seed):
-        return BatchedZoneEnv(list(tasks), num_envs, cfg, seed=seed)
+        return BatchedZoneEnv(list(tasks), num_envs, cfg, seed=seed, catalogue=catalogue)
 
     return factory

@@ -102,6 +102,7 @@ def evaluate(
     env_factory=None,
     adapt_samples: int = 50,
     adapt_steps: int | None = None,
+    catalogue=None,
 ) -> list[TaskMetrics]:
     """Adapt a copy of ``dm`` to each task and measure it on ``zones`` fresh zones.
 
@@ -115,6 +116,9 @@ def evaluate(
             default zone MDP.
         adapt_samples: Transition budget of the adaptation (0: no adaptation).
         adapt_steps: Gradient steps of the adaptation (learner default if None).
+        catalogue: Catalogue of the tasks' coatings and grits for the default env factory
+            (policy.tasks.TaskSet.catalogue); the shipped one when None. A given
+            ``env_factory`` brings its own.
 
     Returns:
         One ``TaskMetrics`` per task.
@@ -122,9 +126,9 @@ def evaluate(
     if env_factory is None:
         cfg = getattr(dm, "cfg", None)
         if hasattr(cfg, "reward"):  # a learner adapts on the MDP it was trained on
-            env_factory = zone_env_factory(learner_env_config(cfg))
+            env_factory = zone_env_factory(learner_env_config(cfg), catalogue=catalogue)
         else:
-            env_factory = zone_env_factory(obs=getattr(cfg, "obs", None))
+            env_factory = zone_env_factory(obs=getattr(cfg, "obs", None), catalogue=catalogue)
     out = []
     for i, task in enumerate(tasks):
         local = copy.deepcopy(dm)

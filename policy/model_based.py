@@ -108,7 +108,7 @@ class ModelBasedController:
         self._env = None
 
     def bind(self, env) -> None:
-        """Attach to a batched zone env: read its public task list, geometry and normalisers."""
+        """Attach to a batched zone env: read its public task list, catalogue, geometry and normalisers."""
         cfg = env.config
         self._env = env
         self.gauge_obs = getattr(cfg, "obs", "paper") == "gauge"
@@ -119,7 +119,7 @@ class ModelBasedController:
         self.task_index = np.arange(self.n) % len(self.tasks)
         self.h0, self.ha0, self.m0 = cfg.h0_mm, cfg.ha0_mm, float(env.m0)
         self.sigma_diff = np.sqrt(2.0 / cfg.n_points) * cfg.gauge_sigma_mm
-        cat = default_catalogue()
+        cat = getattr(env, "catalogue", None) or default_catalogue()
         self.exponent = np.array([cat.pressure_exponent(t.coating, t.grit) for t in self.tasks])
         self.paper_model = [(cat.sandpaper(t.grit), cat.coating(t.coating)) for t in self.tasks]
         self.geometry = (cfg.n_lines, cfg.zone_length_mm)

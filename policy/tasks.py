@@ -5,14 +5,20 @@ thickness, sandpaper grit, the paper's usage time when the task starts, and the 
 initial zone thickness. Its hidden part, ``k_factor`` (true removal coefficient over the
 catalogue nominal, default range 0.7-1.3, DESIGN.md), is known to the simulator only; no
 observation or decision maker ever reads it.
+
+A task file may name a user catalogue, ``catalogue = "my-coatings.toml"`` above its tables (a
+relative path is read relative to the task file): its tasks may then use that file's coatings
+and grits (models.catalogue.Catalogue.extended). ``load_task_set`` and ``resolve_task_set``
+return the tasks with the catalogue they are checked against, for the envs that run them.
 """
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from pydantic import model_validator
 
-from models.catalogue import Catalogue, default_catalogue
+from models.catalogue import Catalogue, default_catalogue, load_catalogue
 from models.errors import CatalogueError, ConfigError
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
 from models.realism import K_FACTOR_RANGE
@@ -75,6 +81,8 @@ class TaskFile:
 
     task: tuple[Task, ...]
     """The tasks (at least one)."""
+    catalogue: Name | None = None
+    """User catalogue file whose coatings and grits the tasks may use beside the shipped ones."""
 
     @model_validator(mode="after")
     def _some(self):
@@ -143,19 +151,30 @@ def test_tasks(seed: int = 0, k_range: tuple[float, float] = K_FACTOR_RANGE) -> 
     ]
 
 
-def load_tasks(path: str | Path, catalogue: Catalogue | None = None) -> list[Task]:
+class TaskSet(NamedTuple):
+    """Tasks and the catalogue they were checked against (the one their envs must read)."""
+
+    tasks: list[Task]
+    """The tasks, in order."""
+    catalogue: Catalogue
+    """The shipped catalogue, extended by a user catalogue file where one was named."""
+
+
+def load_task_set(path: str | Path, catalogue: Catalogue | None = None) -> TaskSet:
     """Read user tasks from a TOML file of ``[[task]]`` tables and validate them.
 
     Each table has ``name``, ``coating``, ``target_mm``, ``grit``, ``usage_s``,
     ``thickness_mm = [low, high]`` and optionally ``k_factor`` and ``wear_factor`` (the
-    simulator's hidden truth; 1.0 when omitted).
+    simulator's hidden truth; 1.0 when omitted). A top-level ``catalogue = "FILE"`` names a
+    user catalogue file, read relative to the task file.
 
     Args:
         path: TOML file.
-        catalogue: Catalogue to check coatings and grits against; the shipped one if None.
+        catalogue: Catalogue to check coatings and grits against, in place of the file's
+            ``catalogue`` (``--catalogue``); the file's, or the shipped one, if None.
 
     Returns:
-        The tasks in file order.
+        The tasks in file order and their catalogue.
 
     Raises:
         ConfigError: naming the file, the task, the key, the value and what is allowed.
@@ -163,16 +182,29 @@ def load_tasks(path: str | Path, catalogue: Catalogue | None = None) -> list[Tas
     p = Path(path)
     source = f"task file {str(p)!r}"
     data = read_toml(p, "task")
+    named = {k: data.pop(k) for k in ("catalogue",) if k in data}  # a top-level key above the tables
     check_tables(data, {"task": "[[task]]"}, source)
-    tasks = list(validate(TaskFile, {"task": data.get("task", [])}, source).task)
+    parsed = validate(TaskFile, {"task": data.get("task", []), **named}, source)
+    if catalogue is None and parsed.catalogue is not None:
+        try:
+            catalogue = load_catalogue(p.parent / parsed.catalogue)
+        except CatalogueError as exc:
+            raise CatalogueError(f"{source}: catalogue = {parsed.catalogue!r}: {exc}") from None
+    cat = catalogue or default_catalogue()
+    tasks = list(parsed.task)
     for i, task in enumerate(tasks):
         try:
-            task.validate(catalogue)
+            task.validate(cat)
         except CatalogueError as exc:
             raise CatalogueError(
                 f"{source}: task[{i}] ({task.name}){str(exc).removeprefix(f'task.{task.name}')}"
             ) from None
-    return tasks
+    return TaskSet(tasks, cat)
+
+
+def load_tasks(path: str | Path, catalogue: Catalogue | None = None) -> list[Task]:
+    """The tasks of a task file (``load_task_set`` without the catalogue)."""
+    return load_task_set(path, catalogue).tasks
 
 
 test_tasks.__test__ = False  # a task set, not a pytest test, when imported into test modules
@@ -183,15 +215,30 @@ def shipped_task_sets() -> tuple[str, ...]:
     return tuple(sorted(p.stem for p in TASK_DIR.glob("*.toml")))
 
 
-def resolve_tasks(spec: str, seed: int):
-    """``train`` (24 tasks), ``test`` (5 tasks), a shipped task file by name, or a TOML task file."""
-    if spec == "train":
-        return training_tasks(seed)
-    if spec == "test":
-        return test_tasks(seed)
+def resolve_task_set(spec: str, seed: int, catalogue: Catalogue | None = None) -> TaskSet:
+    """The tasks of ``spec`` and their catalogue.
+
+    Args:
+        spec: ``train`` (24 tasks), ``test`` (5 tasks), a shipped task file by name, or a TOML task file.
+        seed: Seed of the paper's task sets' hidden factors.
+        catalogue: Catalogue in place of a task file's own (``--catalogue``); the task file's,
+            or the shipped one, if None.
+
+    Returns:
+        The tasks, checked against the catalogue, and the catalogue.
+    """
+    if spec in ("train", "test"):
+        cat = catalogue or default_catalogue()
+        tasks = training_tasks(seed) if spec == "train" else test_tasks(seed)
+        return TaskSet([t.validate(cat) for t in tasks], cat)
     if Path(spec).suffix == ".toml":
-        return load_tasks(spec)
+        return load_task_set(spec, catalogue)
     shipped = shipped_task_sets()
     if spec in shipped:
-        return load_tasks(TASK_DIR / f"{spec}.toml")
+        return load_task_set(TASK_DIR / f"{spec}.toml", catalogue)
     raise ConfigError(f"tasks {spec!r} must be 'train', 'test', one of {', '.join(shipped)} or a .toml task file")
+
+
+def resolve_tasks(spec: str, seed: int, catalogue: Catalogue | None = None) -> list[Task]:
+    """The tasks of ``spec`` (``resolve_task_set`` without the catalogue)."""
+    return resolve_task_set(spec, seed, catalogue).tasks

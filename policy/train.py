@@ -127,6 +127,7 @@ def train(
     checkpoint_every: int = 1,
     stop_after: int | None = None,
     progress: bool = True,
+    catalogue=None,
 ) -> RunResult:
     """Train ``algo`` on ``tasks``, checkpointing every ``checkpoint_every`` iterations.
 
@@ -141,6 +142,9 @@ def train(
         checkpoint_every: Iterations between checkpoints (the last one is always written).
         stop_after: Stop after this many iterations of this call (for tests and time limits).
         progress: Show a tqdm progress bar.
+        catalogue: Catalogue of the tasks' coatings and grits for the default env factory
+            (policy.tasks.TaskSet.catalogue); the shipped one when None. A given
+            ``env_factory`` brings its own.
 
     Returns:
         The learner and where its files are.
@@ -159,7 +163,7 @@ def train(
     cfg = dataclasses.asdict(learner.cfg)
     if tasks is None:
         tasks = training_tasks(seed)
-    env_factory = env_factory or zone_env_factory(learner_env_config(learner.cfg))
+    env_factory = env_factory or zone_env_factory(learner_env_config(learner.cfg), catalogue=catalogue)
     ckpt_path = out / CHECKPOINT_NAME
     if resume and ckpt_path.exists():
         saved = load_checkpoint(ckpt_path)
@@ -180,6 +184,7 @@ def train(
         "config": cfg,
         "code_version": code_version(),
         "tasks": [getattr(t, "name", str(t)) for t in tasks],
+        "catalogue": getattr(catalogue, "user_file", "") or None,
         "iterations": n_iter,
     }
     atomic_write(out / "run.json", lambda p: p.write_text(json.dumps(info, indent=2, default=str)))

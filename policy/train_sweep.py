@@ -3,20 +3,40 @@
 Each seed's run folder is the one a single ``--seed N`` run uses (``runs/ALGO-seedN``, or
 ``OUT/seedN`` with ``--out OUT``), so a seed trained alone is not trained again, and a run
 stopped part-way resumes from its checkpoint. The job's ``result.json`` beside the
-checkpoint holds the run's last logged figures.
+checkpoint holds the run's last logged figures. A ``--catalogue`` file goes to every job by
+its absolute path (and its SHA-256, so that an edited file trains again); a task file's own
+``catalogue`` is read by each job from the task file.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 from pathlib import Path
 
+from models.catalogue import load_catalogue
+from models.errors import ConfigError
 from policy.sweep import Job, SweepOptions, run_sweep
-from policy.tasks import resolve_tasks
+from policy.tasks import resolve_task_set
 
 
-def train_job(folder: Path, algo: str, config, seed: int, tasks: str, checkpoint_every: int) -> dict:
+def _sha256(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def train_job(
+    folder: Path,
+    algo: str,
+    config,
+    seed: int,
+    tasks: str,
+    checkpoint_every: int,
+    catalogue: str | None = None,
+    catalogue_sha256: str = "",
+) -> dict:
     """Sweep job: train ``algo`` with ``config`` and ``seed`` in ``folder`` (resuming its checkpoint).
+
+    ``catalogue`` is a user catalogue file in place of the task file's (``--catalogue``), None for none.
 
     Returns:
         The checkpoint's path, iterations, transitions and the last row of logged figures.
@@ -26,14 +46,18 @@ def train_job(folder: Path, algo: str, config, seed: int, tasks: str, checkpoint
     from policy.train import train
 
     torch.set_num_threads(1)
+    if catalogue is not None and _sha256(catalogue) != catalogue_sha256:
+        raise ConfigError(f"catalogue file {catalogue!r} changed while the sweep ran; run the sweep again")
+    task_set = resolve_task_set(tasks, seed, load_catalogue(catalogue) if catalogue else None)
     run = train(
         algo,
         config,
         folder,
         seed=seed,
-        tasks=resolve_tasks(tasks, seed),
+        tasks=task_set.tasks,
         checkpoint_every=checkpoint_every,
         progress=False,
+        catalogue=task_set.catalogue,
     )
     with open(folder / "charts.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -64,6 +88,7 @@ def train_seeds(
     checkpoint_every: int,
     sweep: SweepOptions | None = None,
     progress: bool = True,
+    catalogue: str | None = None,
 ) -> list[Path]:
     """Train ``algo`` once per seed, fanned out as ``sweep`` says.
 
@@ -76,21 +101,18 @@ def train_seeds(
         checkpoint_every: Iterations between checkpoints.
         sweep: Where the runs go; a local Ray sized to the machine if None.
         progress: Show the bar over the runs.
+        catalogue: User catalogue file in place of the task file's, or None.
 
     Returns:
         The checkpoints, in seed order (only the finished ones when ``sweep.max_jobs`` left some).
     """
     root, keys = seed_folders(algo, seeds, out)
-    task_spec = str(Path(tasks).resolve()) if tasks not in ("train", "test") else tasks
-    jobs = [
-        Job(
-            keys[s],
-            train_job,
-            {"algo": algo, "config": config, "seed": s, "tasks": task_spec, "checkpoint_every": checkpoint_every},
-            f"{algo} seed {s}",
-        )
-        for s in seeds
-    ]
+    task_spec = str(Path(tasks).resolve()) if Path(tasks).suffix == ".toml" else tasks
+    common = {"algo": algo, "config": config, "tasks": task_spec, "checkpoint_every": checkpoint_every}
+    if catalogue is not None:  # only then, so that the specs of sweeps without one stay as they were
+        path = str(Path(catalogue).resolve())
+        common.update(catalogue=path, catalogue_sha256=_sha256(path))
+    jobs = [Job(keys[s], train_job, {**common, "seed": s}, f"{algo} seed {s}") for s in seeds]
     done = run_sweep(jobs, root, sweep, progress=progress, desc=f"train {algo}")
     return [Path(done.records[j.key]["metrics"]["checkpoint"]) for j in jobs if j.key in done.records]
 

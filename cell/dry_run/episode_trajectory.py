@@ -95,7 +95,7 @@ def decision_setpoints(episode, zones: int, force_n=None, spindle_rpm=None, feed
     fixed = (force_n, spindle_rpm, feed_mm_s)
     flags = all(v is not None for v in fixed)
     plan, cfg = episode.plan, episode.cfg
-    bridge = DecisionBridge(cfg.decision, plan.zone_model, cfg.gauge_sigma_mm)
+    bridge = DecisionBridge(cfg.decision, plan.zone_model, cfg.gauge_sigma_mm, catalogue=cfg.loaded_catalogue())
     out = []
     for z in plan.zones[:zones]:
         r = z.region
