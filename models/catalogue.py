@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -262,8 +263,8 @@ _USER: dict[tuple, Catalogue] = {}
 def load_catalogue(user_file: str | Path | None = None) -> Catalogue:
     """The shipped catalogue, extended by a user catalogue file when one is given (``Catalogue.extended``).
 
-    Loaded once per file version (its path, modification time and size), so the many readers
-    of one episode or task set share it.
+    Loaded once per file content (its path and bytes), so the many readers of one episode or
+    task set share it, and an edited file is read again.
 
     Args:
         user_file: The user catalogue TOML file; None or ``""`` for the shipped catalogue alone.
@@ -276,9 +277,11 @@ def load_catalogue(user_file: str | Path | None = None) -> Catalogue:
     """
     if user_file is None or str(user_file) == "":
         return default_catalogue()
+    p = Path(user_file)
     try:
-        st = Path(user_file).stat()
-        key = (str(Path(user_file).resolve()), str(user_file), st.st_mtime_ns, st.st_size)
+        if not p.is_file():  # a folder or a device: read_toml refuses it without reading it
+            return default_catalogue().extended(p)
+        key = (str(p.resolve()), str(user_file), hashlib.sha256(p.read_bytes()).digest())
     except (OSError, ValueError):  # read_toml words the problem
         return default_catalogue().extended(user_file)
     if key not in _USER:
