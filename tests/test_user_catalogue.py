@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import types
 
 import numpy as np
 import pytest
@@ -269,3 +270,27 @@ def test_an_episode_sweep_hands_its_catalogue_to_every_job(files):
     assert "catalogue" not in jobs[0].kwargs  # the specs of sweeps without one stay as they were
     _, jobs = episode_sweep.episode_jobs(str(plain), (0,), None, str(root / "out3"), catalogue=str(user))
     assert jobs[0].kwargs["catalogue"] == str(user.resolve())
+
+
+def test_a_training_sweep_hands_its_catalogue_to_every_job_and_a_job_trains_with_it(files, tmp_path, monkeypatch):
+    from policy import train_sweep
+
+    root, user = files
+    (root / "bare.toml").write_text(TASKS.replace('catalogue = "materials/user.toml"', ""))
+    jobs = []
+
+    def capture(given, *args, **kwargs):
+        jobs.extend(given)
+        return types.SimpleNamespace(records={})
+
+    monkeypatch.setattr(train_sweep, "run_sweep", capture)
+    small = ["--total-steps", "100", "--n-envs", "4", "--n-steps", "25", "--batch-size", "50", "--n-epochs", "1"]
+    argv = ["train", "ppo", "--seeds", "0-1", "--tasks", str(root / "bare.toml"), "--out", str(tmp_path / "s")]
+    assert main([*argv, "--catalogue", str(user), "--workers", "1", "--no-progress", *small]) == 0
+    assert [j.kwargs["catalogue"] for j in jobs] == [str(user.resolve())] * 2 and jobs[0].kwargs["catalogue_sha256"]
+    folder = tmp_path / "s" / "seed0"
+    done = train_sweep.train_job(folder, **jobs[0].kwargs)
+    assert done["iterations"] == 1 and json.loads((folder / "run.json").read_text())["catalogue"] == str(user.resolve())
+    user.write_text(USER + "\n# edited\n")
+    with pytest.raises(ConfigError, match="changed while the sweep ran"):
+        train_sweep.train_job(folder, **jobs[1].kwargs)
