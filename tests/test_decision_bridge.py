@@ -108,12 +108,17 @@ def test_a_learned_decision_maker_sees_folded_offsets_and_the_model_based_contro
         view = bridge.start_zone(region, readings, SandpaperState(240, 0.0, 0.0, 0.0))
         dm = bridge.maker(region, 1, readings.size)
         seen[spec] = (dm, view.observe(0.0))
-        captured = {}
         inner = dm.dm if isinstance(dm, LearnedView) else dm
+        captured = []
         original = inner.act
-        inner.act = lambda obs, info=None, _o=original: captured.setdefault("obs", obs) is not None and _o(obs, info)
+
+        def spy(obs, info=None, _orig=original, _seen=captured):
+            _seen.append(obs)
+            return _orig(obs, info)
+
+        inner.act = spy
         dm.act(seen[spec][1])
-        seen[spec] += (captured["obs"],)
+        seen[spec] += (captured[0],)
     mb, learned = seen["model-based"], seen["maml-ppo-be"]
     assert not isinstance(mb[0], LearnedView) and isinstance(learned[0], LearnedView)
     np.testing.assert_array_equal(mb[2], mb[1])  # the model-based controller reads the offsets as they are
