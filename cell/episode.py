@@ -33,7 +33,7 @@ summaries and the plots of what was done; ``run`` then raises Interrupted listin
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -44,11 +44,11 @@ from cell.dwell_round import sample_chords, share_chord
 from cell.episode_config import EpisodeConfig
 from cell.episode_plan import PlannedZone, plan_episode
 from cell.loop import CellLoop
+from cell.part import episode_part
 from cell.plant import CellPlant
 from cell.recording import Recording, load_recording
 from cell.region_run import RegionRun
 from cell.removal_hook import RemovalInLoop
-from cell.scene import SceneConfig, build_scene
 from cell.summary import format_summary, plot_deviations, plot_thickness_maps, zone_summary
 from cell.surface_summary import finish_recording, write_summary_json
 from cell.wear_trim import trim_and_capability
@@ -108,11 +108,10 @@ class Episode:
         self.progress = progress
         self.live = live
         self.rng = np.random.default_rng(self.cfg.seed)
-        scene_cfg = replace(SceneConfig(), min_vertices=self.cfg.cabin_vertices, apex_m=tuple(self.cfg.cabin_apex_m))
-        self.scene = build_scene(scene_cfg)
+        self.scene, self.part = episode_part(self.cfg)  # a user mesh is loaded and checked here
         self.robot = controller_model()
         self.disc = DiscGeometry()
-        self.plan = plan_episode(self.scene, self.robot, self.cfg, self.rng)
+        self.plan = plan_episode(self.scene, self.robot, self.cfg, self.rng, self.part)
         self.field: ThicknessField = self.plan.field
 
     def run(self) -> EpisodeResult:
@@ -344,9 +343,13 @@ class Episode:
 
     def _new_recording(self) -> Recording:
         plan, mesh = self.plan, self.scene.mesh_mm
+        config = asdict(self.cfg)
+        if self.cfg.mesh is not None:  # where the replay places the part (cell.viewer.replay.scene_config_of)
+            sc = self.scene.config
+            config["scene"] = {"rotation_deg": sc.rotation_deg, "position_m": self.scene.position_m.tolist()}
         attrs = {
             "seed": self.cfg.seed,
-            "config": _jsonable(asdict(self.cfg)),
+            "config": _jsonable(config),
             "code_version": _code_version(),
             "decision": self.cfg.decision,
             "complete": True,
@@ -378,7 +381,8 @@ class Episode:
         out = self.cfg.seed_dir
         with InterruptRequest():
             wall_s = time.perf_counter() - self.t_start
-            surface = finish_recording(rec, self.cfg.regions, wall_s, self.scene.mesh_mm.vertices)
+            layout = self.part.layout(self.cfg.regions, self.plan.owner)
+            surface = finish_recording(rec, self.cfg.regions, wall_s, self.scene.mesh_mm.vertices, layout=layout)
             path = rec.save(out / f"episode-seed{self.cfg.seed}.h5")
             loaded = load_recording(path)
             rows = zone_summary(loaded)

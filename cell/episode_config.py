@@ -4,6 +4,12 @@ Each setting is one declaration below (type, range, unit, docstring; models.sche
 TOML keys, their checks and the messages all come from it. A file has an ``[episode]`` table
 of settings and one ``[[region]]`` table per coated region; an unknown table or key is an
 error that names the closest valid one.
+
+The part is the generated cabin section (regions by ``axial_mm`` and ``arc_mm``) unless
+``mesh`` names the user's own part mesh (STL, OBJ or PLY, read relative to the episode file,
+in ``mesh_units``, placed in the cell by ``mesh_position_m`` and ``mesh_rotation_deg``); its
+regions are then given in the mesh's frame by ``box_mm``, ``polygon_mm`` or a PLY vertex
+``label`` (cell.part, models.mesh_regions).
 """
 
 import dataclasses
@@ -46,10 +52,10 @@ class RegionSpec:
     """FEPA P grit of its sandpaper (a catalogue grit)."""
     thickness_mm: Range[THICKNESS_RANGE_MM[0], THICKNESS_RANGE_MM[1]]
     """(low, high) range of the as-sprayed thickness [mm]; low at least the band above the target."""
-    axial_mm: Range[-1e4, 1e4]
-    """(low, high) along the section's axis [mm], at least 20 mm apart."""
-    arc_mm: Range[-1e4, 1e4]
-    """(low, high) along the arc through the apex [mm], at least 20 mm apart."""
+    axial_mm: Range[-1e4, 1e4] | None = None
+    """(low, high) along the section's axis [mm], at least 20 mm apart (the generated section)."""
+    arc_mm: Range[-1e4, 1e4] | None = None
+    """(low, high) along the arc through the apex [mm], at least 20 mm apart (the generated section)."""
     coat: Literal["spray", "patches"] = "spray"
     """As-sprayed model: ``"spray"`` (overlapping spray passes: smooth build differences,
     striping at the spray pitch, roughness; models.spray.spray_field) or ``"patches"``
@@ -67,6 +73,26 @@ class RegionSpec:
     """Striping amplitude of one coat [mm]."""
     roughness_mm: Real[0.0, 0.05] = _SPRAY.roughness_mm
     """Rms roughness of the sprayed surface [mm]."""
+    box_mm: tuple[Vector[3, -1e5, 1e5], Vector[3, -1e5, 1e5]] | None = None
+    """On a user mesh: ``[[x0, y0, z0], [x1, y1, z1]]``, the region's vertices are those in this
+    axis-aligned box of the mesh's frame [mm] (a mesh in metres is scaled to mm first)."""
+    polygon_mm: tuple[Vector[2, -1e5, 1e5], ...] | None = None
+    """On a user mesh: ``[[a, b], ...]``, at least 3 corners of a polygon in the mesh's frame seen
+    along ``polygon_axis`` [mm]; the region's vertices are those inside it."""
+    polygon_axis: Literal["x", "y", "z"] = "z"
+    """Axis the polygon is seen along: ``"z"``: its corners are (x, y); ``"y"``: (x, z); ``"x"``: (y, z)."""
+    label: Count[-(2**31), 2**31 - 1] | None = None
+    """On a user PLY mesh: the region's vertices are those whose ``label_attribute`` equals this."""
+    label_attribute: Name = "label"
+    """Per-vertex PLY property that ``label`` is read from."""
+
+    @property
+    def selector(self) -> str:
+        """How the region is given: ``"arc"`` (axial_mm and arc_mm), ``"box"``, ``"polygon"`` or ``"label"``."""
+        for key, name in (("box_mm", "box"), ("polygon_mm", "polygon"), ("label", "label")):
+            if getattr(self, key) is not None:
+                return name
+        return "arc"
 
     def spray_model(self) -> SprayModel:
         """The region's smooth spray-field settings (models.spray)."""
@@ -101,7 +127,18 @@ class RegionSpec:
                 f"the target is {where} the as-sprayed thickness, thickness_mm[0] = {lo!r} mm",
                 f"target_mm <= thickness_mm[0] - {BAND_MM:g} mm",
             )
-        for key in ("axial_mm", "arc_mm"):
+        given = [k for k in ("axial_mm", "arc_mm", "box_mm", "polygon_mm", "label") if getattr(self, k) is not None]
+        if given not in (["axial_mm", "arc_mm"], ["box_mm"], ["polygon_mm"], ["label"]):
+            allowed = "axial_mm and arc_mm (the generated section), or one of box_mm, polygon_mm, label (a user mesh)"
+            raise Invalid((given[0] if given else "axial_mm",), given, "the region's extent is not given once", allowed)
+        if self.box_mm is not None:
+            lo, hi = self.box_mm
+            for i in range(3):
+                if hi[i] <= lo[i]:
+                    raise Invalid(("box_mm", 1, i), hi[i], f"not above the low corner's {lo[i]!r}", "low < high")
+        if self.polygon_mm is not None and len(self.polygon_mm) < 3:
+            raise Invalid(("polygon_mm",), self.polygon_mm, "fewer than 3 corners", "at least 3 [a, b] corners")
+        for key in ("axial_mm", "arc_mm") if self.axial_mm is not None else ():
             a, b = getattr(self, key)
             if b - a < MIN_EXTENT_MM:
                 span, least = f"the region spans {b - a:g} mm", f"at least {MIN_EXTENT_MM:g} mm above {a!r}"
@@ -181,6 +218,17 @@ class EpisodeConfig:
     """World point of the top centre of the section's bounding box [m] (the robot base is the world origin)."""
     out_dir: Name = "runs/episode"
     """Folder the outputs are written to (each seed's in its ``seed<N>/`` folder)."""
+    mesh: Name | None = None
+    """The user's part mesh (STL, OBJ or PLY; in an episode file, relative to the file), its face
+    normals on the coated side; None generates the cabin section (``cabin_vertices``)."""
+    mesh_units: Literal["mm", "m"] = "mm"
+    """Length unit of the mesh file's coordinates."""
+    mesh_position_m: Vector[3, -2.0, 2.0] | None = None
+    """World point of the mesh frame's origin [m]; None places the rotated part as the generated
+    section is placed: the top centre of its bounding box at ``cabin_apex_m``."""
+    mesh_rotation_deg: Vector[3, -360.0, 360.0] = (0.0, 0.0, 0.0)
+    """Rotation of the mesh frame in the cell: turns about the world's x, then y, then z axis
+    (extrinsic x-y-z angles) [deg]; (0, 0, 0) keeps the mesh's axes on the world's (z up)."""
 
     @field_validator("decision")
     @classmethod
@@ -196,6 +244,13 @@ class EpisodeConfig:
             if r.name in seen:
                 raise Invalid(("regions", i, "name"), r.name, "another region has this name", "unique names")
             seen.add(r.name)
+            if (r.selector == "arc") != (self.mesh is None):
+                what = "axial_mm and arc_mm" if self.mesh is None else "box_mm, polygon_mm or label"
+                part = "the generated cabin section" if self.mesh is None else f"the user mesh {self.mesh!r}"
+                key = {"arc": "axial_mm", "box": "box_mm", "polygon": "polygon_mm", "label": "label"}[r.selector]
+                raise Invalid(("regions", i, key), getattr(r, key), f"a region on {part} is given by {what}", what)
+        if self.mesh is not None:
+            _mesh_file(self.mesh)
         return self
 
     @property
@@ -206,6 +261,26 @@ class EpisodeConfig:
     def validate(self) -> "EpisodeConfig":
         """Return self: a config is checked when it is built (kept for callers of the old API)."""
         return self
+
+
+def _mesh_file(value: str) -> None:
+    """Refuse a mesh setting that names no readable STL, OBJ or PLY file (the mesh itself is
+    checked when the episode is built, cell.part)."""
+    suffixes = (".obj", ".ply", ".stl")
+    if Path(value).suffix.lower() not in suffixes:
+        raise Invalid(("mesh",), value, "not a mesh file type", f"a file ending in {', '.join(suffixes)}")
+    if not Path(value).is_file():
+        raise Invalid(
+            ("mesh",), value, "no such file", "an existing STL, OBJ or PLY file (relative to the episode file)"
+        )
+
+
+def _relative_to(settings: dict, folder: Path) -> dict:
+    """The settings with a relative ``mesh`` path read relative to the episode file's folder."""
+    mesh = settings.get("mesh")
+    if isinstance(mesh, str) and mesh and not Path(mesh).is_absolute():
+        return {**settings, "mesh": str(folder / mesh)}
+    return settings
 
 
 TABLES = {"episode": "[episode]", "region": "[[region]]"}
@@ -234,7 +309,7 @@ def load_episode_config(path: str | Path | None = None, **overrides) -> EpisodeC
     check_tables(data, TABLES, source)
     if "regions" in data.get("episode", {}):
         raise ConfigError(f"{source}: episode.regions: unknown key; regions are [[region]] tables")
-    settings = {**data.get("episode", {}), **overrides}
+    settings = {**_relative_to(data.get("episode", {}), p.parent), **overrides}
     return validate(EpisodeConfig, {**settings, "regions": data.get("region", [])}, source)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from cell import names
 from cell.episode_config import EpisodeConfig, RegionSpec
+from cell.part import CabinPart, in_box, unrolled
 from cell.preflight import check_region, check_zone
 from controllers.ik import PathIK
 from controllers.raster import RasterConfig, ZonePath, line_spacing_mm, plan_zone
@@ -101,9 +102,11 @@ class EpisodePlan:
         zones: Every zone of the part, region by region.
         regions: The regions.
         target_mm: Target per vertex [mm], NaN outside the regions, (V,).
-        uv_mm: Unrolled surface coordinates of every vertex (axial, arc) [mm], (V, 2).
+        uv_mm: 2-D surface coordinates of every vertex [mm], (V, 2): the unroll (axial, arc) on
+            the generated section, the projection on the part's best-fit plane on a user mesh.
         q_home: Posture at the start of the first pass [rad].
         zone_model: Zone pass model on the raster's line spacing.
+        owner: Region index of every vertex, -1 outside the regions, (V,).
     """
 
     field: ThicknessField
@@ -113,19 +116,7 @@ class EpisodePlan:
     uv_mm: np.ndarray
     q_home: np.ndarray
     zone_model: ZonePassModel
-
-
-def unrolled(vertices_mm: np.ndarray) -> np.ndarray:
-    """Axial and arc coordinates of cabin-frame points [mm], (N, 2) (arc through the apex at +z)."""
-    v = np.asarray(vertices_mm)
-    r = np.hypot(v[:, 1], v[:, 2])
-    return np.column_stack([v[:, 0], np.arctan2(v[:, 1], v[:, 2]) * r])
-
-
-def in_box(uv_mm: np.ndarray, r: RegionSpec) -> np.ndarray:
-    """Whether each unrolled point lies inside a region's axial and arc ranges."""
-    u, v = uv_mm[:, 0], uv_mm[:, 1]
-    return (u >= r.axial_mm[0]) & (u <= r.axial_mm[1]) & (v >= r.arc_mm[0]) & (v <= r.arc_mm[1])
+    owner: np.ndarray | None = None
 
 
 def cell_path_ik(scene, robot) -> PathIK:
@@ -192,7 +183,7 @@ def _draft_region(r: RegionSpec, index: int, rv, uv, thickness, cfg, model, spac
     return _Draft(r, index, rv, uv, rv[local], k_factor, origin, strips)
 
 
-def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> EpisodePlan:
+def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator, part=None) -> EpisodePlan:
     """Spray, gauge and zone the part, check it, and plan and solve every zone's raster pass.
 
     Args:
@@ -200,6 +191,8 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
         robot: The controller's Pinocchio model (for the checks).
         cfg: Episode settings.
         rng: The episode's generator.
+        part: The part's regions and surface coordinates (cell.part.CabinPart or MeshPart);
+            None: the generated section of ``scene``.
 
     Returns:
         The plan. Raises ConfigError (region, reason) or UnreachablePose (zone, line,
@@ -207,7 +200,7 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
     """
     mesh = scene.mesh_mm
     v = np.asarray(mesh.vertices)
-    uv_all = unrolled(v)
+    part = CabinPart(mesh) if part is None else part
     thickness = np.full(len(v), BASE_THICKNESS_MM)
     target = np.full(len(v), np.nan)
     owner = np.full(len(v), -1)
@@ -215,14 +208,12 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
     model = ZonePassModel(spacing)
     drafts = []
     for ri, r in enumerate(cfg.regions):
-        rv = np.flatnonzero(in_box(uv_all, r))
-        if rv.size == 0:
-            raise ConfigError(f"region.{r.name}: no surface vertex lies in axial_mm {r.axial_mm} x arc_mm {r.arc_mm}")
+        rv = part.select(r)
         if np.any(owner[rv] >= 0):
             raise ConfigError(f"region.{r.name} overlaps region.{cfg.regions[int(owner[rv].max())].name}")
         owner[rv] = ri
         target[rv] = r.target_mm
-        drafts.append(_draft_region(r, ri, rv, uv_all[rv], thickness, cfg, model, spacing, rng))
+        drafts.append(_draft_region(r, ri, rv, part.uv(ri)[rv], thickness, cfg, model, spacing, rng))
     field = ThicknessField(v, mesh.vertex_normals, thickness, np.full(len(v), -1), vertex_areas(mesh))
     ik = cell_path_ik(scene, robot)
     zones, regions, q = [], [], Q_GUESS
@@ -232,10 +223,15 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
             label = len(zones)
             zv = d.vertices[members]
             field.zone[zv] = label
-            lines, sliced = _strip_raster(uv_all, owner, d, u_lo, u_hi, si, cfg.raster_margin_mm, spacing)
+            lines, sliced = _strip_raster(part, owner, d, u_lo, u_hi, si, cfg.raster_margin_mm, spacing)
             variants = []
             for phase in raster_phases(cfg.raster_phases):
-                rc = RasterConfig(phase=phase, grid_origin_mm=d.line_origin_mm, line_range_mm=lines)
+                rc = RasterConfig(
+                    cross_direction=part.cross_direction(d.index),
+                    phase=phase,
+                    grid_origin_mm=d.line_origin_mm,
+                    line_range_mm=lines,
+                )
                 path = plan_zone(mesh, label, sliced, rc)
                 variants.append((phase, path, ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)))
             q = variants[0][2][-1]
@@ -243,10 +239,10 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator) -> 
             _, path, qs = variants[0]
             zones.append(PlannedZone(label, d.spec, zv, gauge, path, qs, d.k_factor, tuple(variants), d.index))
         regions.append(RegionPlan(d.spec, d.vertices, d.uv_mm, d.gauge, tuple(range(first, len(zones))), d.k_factor))
-    return EpisodePlan(field, zones, regions, target, uv_all, zones[0].q[0], model)
+    return EpisodePlan(field, zones, regions, target, part.map_uv(), zones[0].q[0], model, owner)
 
 
-def _strip_raster(uv_all, owner, d: _Draft, u_lo: float, u_hi: float, si: int, margin_mm: float, spacing: float):
+def _strip_raster(part, owner, d: _Draft, u_lo: float, u_hi: float, si: int, margin_mm: float, spacing: float):
     """The range of line offsets a zone strip owns, and the vertices its raster is sliced over.
 
     A strip owns the lines of the region's grid between its borders; the first and last strips
@@ -256,9 +252,8 @@ def _strip_raster(uv_all, owner, d: _Draft, u_lo: float, u_hi: float, si: int, m
     """
     r, first, last = d.spec, si == 0, si == len(d.strips) - 1
     lines = (u_lo - margin_mm if first else u_lo, u_hi + margin_mm if last else u_hi)
-    u, v = uv_all[:, 0], uv_all[:, 1]
-    surround = (owner < 0) & (v >= r.arc_mm[0]) & (v <= r.arc_mm[1])
-    surround &= (u >= r.axial_mm[0] - margin_mm) & (u <= r.axial_mm[1] + margin_mm)
+    u = part.uv(d.index)[:, 0]
+    surround = (owner < 0) & part.surround(d.index, r, margin_mm)
     near = (u >= lines[0] - spacing) & (u <= lines[1] + spacing)
     return lines, np.flatnonzero(near & ((owner == d.index) | surround))
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from cell import names
 from models.cabin import cabin_mesh
@@ -33,6 +34,10 @@ class SceneConfig:
         visual_mesh: Whether the surface is added to the MJCF as a (non-colliding) visual mesh.
         timestep_s: MuJoCo time step [s]; 1 ms runs the plant at 1 kHz, two steps per 500 Hz
             control step (cell.plant.PlantConfig.control_period_s).
+        rotation_deg: Rotation of the part frame in the world as turns about world x, then y,
+            then z (extrinsic x-y-z) [deg], replacing ``yaw_deg``; None: the ``yaw_deg`` turn.
+        position_m: World point of the part frame's origin [m], replacing the ``apex_m``
+            placement; None: the top centre of the rotated surface's bounding box at ``apex_m``.
     """
 
     radius_mm: float = 1000.0
@@ -46,6 +51,8 @@ class SceneConfig:
     pad_damping_n_s_m: float = 250.0
     visual_mesh: bool = True
     timestep_s: float = 0.001
+    rotation_deg: tuple[float, float, float] | None = None
+    position_m: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -110,10 +117,17 @@ def build_scene(config: SceneConfig | None = None, mesh_mm: trimesh.Trimesh | No
         mesh_mm = cabin_mesh(cfg.radius_mm, cfg.length_mm, cfg.arc_deg, cfg.end_radius_mm, cfg.min_vertices)
     yaw = math.radians(cfg.yaw_deg)
     rot = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0, 0, 1]])
+    quat = _yaw_quat(yaw)
+    if cfg.rotation_deg is not None:
+        rot = Rotation.from_euler("xyz", cfg.rotation_deg, degrees=True).as_matrix()
+        q = Rotation.from_matrix(rot).as_quat()  # (x, y, z, w)
+        quat = [float(q[3]), float(q[0]), float(q[1]), float(q[2])]
     verts_m = np.asarray(mesh_mm.vertices) @ rot.T * 1e-3
     lo, hi = verts_m.min(axis=0), verts_m.max(axis=0)
     top = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), hi[2]])
     pos = np.asarray(cfg.apex_m, dtype=float) - top
+    if cfg.position_m is not None:
+        pos = np.asarray(cfg.position_m, dtype=float)
 
     spec = mujoco.MjSpec.from_file(str(names.ROBOT_MJCF))
     spec.option.timestep = check_range("timestep_s", cfg.timestep_s, 2.5e-4, 0.004, "s")
@@ -137,17 +151,18 @@ def build_scene(config: SceneConfig | None = None, mesh_mm: trimesh.Trimesh | No
         contype=0,
         conaffinity=0,
     )
-    bench_top = float(pos[2] + lo[2]) - 0.05
+    bench_top = max(float(pos[2] + lo[2]) - 0.05, -0.79)
+    bench_xy = cfg.apex_m[:2] if cfg.position_m is None else pos[:2] + 0.5 * (lo[:2] + hi[:2])
     world.add_geom(
         name=names.BENCH_GEOM,
         type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[0.4, 0.5, 0.5 * (bench_top + 0.8)],
-        pos=[float(cfg.apex_m[0]), float(cfg.apex_m[1]), 0.5 * (bench_top - 0.8)],
+        pos=[float(bench_xy[0]), float(bench_xy[1]), 0.5 * (bench_top - 0.8)],
         rgba=[0.55, 0.45, 0.35, 1],
         contype=0,
         conaffinity=0,
     )
-    cabin = world.add_body(name=names.CABIN_BODY, pos=pos.tolist(), quat=_yaw_quat(yaw))
+    cabin = world.add_body(name=names.CABIN_BODY, pos=pos.tolist(), quat=quat)
     if cfg.visual_mesh:
         spec.add_mesh(
             name=names.CABIN_MESH,

@@ -157,7 +157,9 @@ def surface_layout(vertices_mm: np.ndarray, regions) -> tuple[dict, list[str]]:
     return {REGION_KEY: label, UV_KEY: uv.astype(np.float32)}, [r.name for r in regions]
 
 
-def finish_recording(rec: Recording, regions, wall_time_s: float, vertices_mm=None, band_mm: float = BAND_MM) -> dict:
+def finish_recording(
+    rec: Recording, regions, wall_time_s: float, vertices_mm=None, band_mm: float = BAND_MM, layout=None
+) -> dict:
     """Add the region layout and the summary to an episode's recording before it is saved.
 
     Args:
@@ -168,15 +170,19 @@ def finish_recording(rec: Recording, regions, wall_time_s: float, vertices_mm=No
             a vertex on a region's edge falls on the same side as in the plan (the recording
             keeps float32); None uses the recording's.
         band_mm: Width of the tolerance band [mm].
+        layout: (datasets, region names, uv axis names) of a part that is not the generated
+            section (cell.part.MeshPart.layout); None: the section's unroll (surface_layout).
 
     Returns:
         The summary (surface_summary), also stored as the recording's ``summary`` attribute.
     """
-    v = rec.mesh["vertices_mm"] if vertices_mm is None else vertices_mm
-    layout, names = surface_layout(v, regions)
-    rec.mesh.update(layout)
+    if layout is None:
+        v = rec.mesh["vertices_mm"] if vertices_mm is None else vertices_mm
+        layout = (*surface_layout(v, regions), ["axial", "arc"])
+    datasets, names, axes = layout
+    rec.mesh.update(datasets)
     rec.attrs[REGION_NAMES_ATTR] = names
-    rec.attrs[UV_AXES_ATTR] = ["axial", "arc"]
+    rec.attrs[UV_AXES_ATTR] = list(axes)
     summary = surface_summary(rec.as_loaded(), wall_time_s, band_mm)
     rec.attrs[SUMMARY_ATTR] = summary
     return summary

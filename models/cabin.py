@@ -69,7 +69,13 @@ def cabin_mesh(
     return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
 
 
-def load_surface_mesh(path: str | Path, units: str = "auto", max_degenerate_fraction: float = 0.01) -> trimesh.Trimesh:
+def load_surface_mesh(
+    path: str | Path,
+    units: str = "auto",
+    max_degenerate_fraction: float = 0.01,
+    attribute: tuple[str, ...] = (),
+    units_key: str = "units",
+) -> trimesh.Trimesh:
     """Load a user's coated-surface mesh (STL, OBJ or PLY) and return it validated, in mm.
 
     Checks, each with a MeshError naming what was expected and what arrived: the file type;
@@ -77,14 +83,19 @@ def load_surface_mesh(path: str | Path, units: str = "auto", max_degenerate_frac
     as STL repeats them per face); the units (``"auto"`` takes a
     largest extent of 50-10000 as millimetres and 0.05-10 as metres, scaled by 1000); that
     degenerate (zero-area) faces are at most ``max_degenerate_fraction`` of all faces (those
-    are dropped); that the winding is consistent so normals are defined (repaired when
-    trimesh can); and that the median edge is at most MAX_EDGE_MM. The coated side is the
-    side the face normals point to.
+    are dropped); that no edge is shared by more than two faces (non-manifold: the surface
+    would not be one sheet); that the winding is consistent so normals are defined (repaired
+    when trimesh can); and that the median edge is at most MAX_EDGE_MM. The coated side is
+    the side the face normals point to. A size that fits the other unit (units off by 1000)
+    is named as such, with the setting that fixes it.
 
     Args:
         path: Mesh file.
         units: ``"auto"``, ``"mm"`` or ``"m"``.
         max_degenerate_fraction: Largest share of degenerate faces tolerated, 0-1.
+        attribute: Names of per-vertex PLY properties to keep (e.g. a region label); each is
+            carried through the cleaning as ``mesh.vertex_attributes[name]``.
+        units_key: Name of the units setting in messages (``mesh_units`` in an episode file).
 
     Returns:
         The cleaned mesh in millimetres.
@@ -106,10 +117,12 @@ def load_surface_mesh(path: str | Path, units: str = "auto", max_degenerate_frac
     vertices = np.asarray(mesh.vertices, dtype=float)
     if not np.all(np.isfinite(vertices)):
         raise MeshError(f"mesh file {str(path)!r} has non-finite vertex coordinates")
-    vertices = vertices * _unit_scale(float(np.ptp(vertices, axis=0).max()), units, path)
-    mesh = trimesh.Trimesh(vertices=vertices, faces=np.asarray(mesh.faces), process=False)
+    extra = {name: _vertex_attribute(mesh, name, path) for name in attribute}
+    vertices = vertices * _unit_scale(float(np.ptp(vertices, axis=0).max()), units, path, units_key)
+    mesh = trimesh.Trimesh(vertices=vertices, faces=np.asarray(mesh.faces), process=False, vertex_attributes=extra)
     mesh.merge_vertices()  # STL stores three vertices per face; the field needs shared ones
     mesh = _drop_degenerate(mesh, frac, path)
+    _check_manifold(mesh, path)
     if not mesh.is_winding_consistent:
         trimesh.repair.fix_winding(mesh)
         if not mesh.is_winding_consistent:
@@ -126,7 +139,7 @@ def load_surface_mesh(path: str | Path, units: str = "auto", max_degenerate_frac
     return mesh
 
 
-def _unit_scale(extent: float, units: str, path: Path) -> float:
+def _unit_scale(extent: float, units: str, path: Path, key: str = "units") -> float:
     """Return the factor to millimetres for a mesh whose largest extent is ``extent``."""
     lo_mm, hi_mm = SIZE_RANGE_MM
     lo_m, hi_m = SIZE_RANGE_M
@@ -137,15 +150,50 @@ def _unit_scale(extent: float, units: str, path: Path) -> float:
     else:
         raise MeshError(
             f"mesh file {str(path)!r} has largest extent {extent:.6g}, which fits neither "
-            f"millimetres [{lo_mm:g}, {hi_mm:g}] nor metres [{lo_m:g}, {hi_m:g}]; pass units='mm' "
-            "or units='m'"
+            f"millimetres [{lo_mm:g}, {hi_mm:g}] nor metres [{lo_m:g}, {hi_m:g}]; pass {key}='mm' "
+            f"or {key}='m'"
         )
     if not lo_mm <= extent * scale <= hi_mm:
+        other = "m" if scale == 1.0 else "mm"
+        fits = lo_mm <= extent * 1000.0 / scale <= hi_mm
+        unit_name = {"m": "metres", "mm": "millimetres"}[other]
+        hint = f"; its size fits {unit_name}: the units are off by 1000, set {key} = {other!r}" if fits else ""
         raise MeshError(
             f"mesh file {str(path)!r} is {extent * scale:.6g} mm across in units={units!r}; "
-            f"allowed [{lo_mm:g}, {hi_mm:g}] mm"
+            f"allowed [{lo_mm:g}, {hi_mm:g}] mm{hint}"
         )
     return scale
+
+
+def _vertex_attribute(mesh: trimesh.Trimesh, name: str, path: Path) -> np.ndarray:
+    """A per-vertex property of the file as read (PLY), shape (V,)."""
+    raw = mesh.metadata.get("_ply_raw", {}).get("vertex", {}).get("data", {})
+    values = raw.get(name) if isinstance(raw, dict) else None
+    if values is None:
+        values = mesh.vertex_attributes.get(name)
+    if values is None:
+        have = sorted(k for k in raw if k not in ("x", "y", "z")) if isinstance(raw, dict) else []
+        kind = "a PLY file" if path.suffix.lower() == ".ply" else f"a {path.suffix} file (labels need a PLY file)"
+        raise MeshError(
+            f"mesh file {str(path)!r} ({kind}) has no per-vertex property {name!r}; "
+            f"its vertex properties: {', '.join(have) or 'none'}"
+        )
+    return np.asarray(values).reshape(len(mesh.vertices), -1)[:, 0]
+
+
+def _check_manifold(mesh: trimesh.Trimesh, path: Path) -> None:
+    """Refuse edges shared by more than two faces: a surface to grind is one sheet."""
+    edges = np.sort(mesh.edges, axis=1)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    bad = counts > 2
+    if bad.any():
+        at = mesh.vertices[unique[np.flatnonzero(bad)[0]]].mean(axis=0)
+        raise MeshError(
+            f"mesh file {str(path)!r} is non-manifold: {int(bad.sum())} edges are shared by more than "
+            f"two faces (the first at ({at[0]:.1f}, {at[1]:.1f}, {at[2]:.1f}) mm); the coated surface must "
+            "be one sheet: remove duplicate and internal faces (e.g. MeshLab's Repair Non Manifold Edges) "
+            "and export it again"
+        )
 
 
 def _drop_degenerate(mesh: trimesh.Trimesh, frac: float, path: Path) -> trimesh.Trimesh:
