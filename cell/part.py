@@ -21,7 +21,7 @@ from cell.area import REGION_KEY, UV_KEY
 from cell.scene import CellScene, SceneConfig, build_scene
 from models.cabin import load_surface_mesh
 from models.errors import ConfigError
-from models.mesh_regions import check_faces_tool, check_region_mesh, in_polygon, region_frame
+from models.mesh_regions import along_lines_surround, check_faces_tool, check_region_mesh, in_polygon, region_frame
 from models.mesh_regions import in_box as in_mesh_box
 
 AXIS = (1.0, 0.0, 0.0)
@@ -98,6 +98,8 @@ class MeshPart:
         self.path = str(path)
         self.labels = labels
         self.vertices = np.asarray(self.mesh.vertices)
+        self.edge_mm = 2.0 * float(np.median(self.mesh.edges_unique_length))
+        """How close in v a surround vertex must lie to a region vertex [mm] (two median edges)."""
         self.frames, self.uvs = [], []
         for r in regions:
             rv = self.select(r)
@@ -135,13 +137,10 @@ class MeshPart:
         return tuple(float(x) for x in self.frames[index].e_u)
 
     def surround(self, index: int, r, margin_mm: float) -> np.ndarray:
-        """Vertices within the region's (u, v) extent, u widened by the margin, facing its way, (V,)."""
+        """Vertices up to the margin across the lines from the region (never along them), facing its way, (V,)."""
         uv = self.uvs[index]
-        region = uv[self.select(r)]
-        lo, hi = region.min(axis=0), region.max(axis=0)
-        u, v = uv[:, 0], uv[:, 1]
-        out = (v >= lo[1]) & (v <= hi[1]) & (u >= lo[0] - margin_mm) & (u <= hi[0] + margin_mm)
-        return out & (np.asarray(self.mesh.vertex_normals) @ self.frames[index].normal >= SURROUND_NORMAL_COS)
+        near = along_lines_surround(uv[self.select(r)], uv, margin_mm, self.edge_mm)
+        return near & (np.asarray(self.mesh.vertex_normals) @ self.frames[index].normal >= SURROUND_NORMAL_COS)
 
     def map_uv(self) -> np.ndarray:
         """The whole mesh projected on its best-fit plane, for the maps [mm], (V, 2)."""

@@ -166,13 +166,12 @@ def _unit_scale(extent: float, units: str, path: Path, key: str = "units") -> fl
 
 
 def _vertex_attribute(mesh: trimesh.Trimesh, name: str, path: Path) -> np.ndarray:
-    """A per-vertex property of the file as read (PLY), shape (V,)."""
+    """A per-vertex property of the file as read (PLY, ASCII or binary), shape (V,)."""
     raw = mesh.metadata.get("_ply_raw", {}).get("vertex", {}).get("data", {})
-    values = raw.get(name) if isinstance(raw, dict) else None
+    fields = list(raw.dtype.names or ()) if isinstance(raw, np.ndarray) else list(raw)  # binary: structured array
+    values = raw[name] if name in fields else mesh.vertex_attributes.get(name)
     if values is None:
-        values = mesh.vertex_attributes.get(name)
-    if values is None:
-        have = sorted(k for k in raw if k not in ("x", "y", "z")) if isinstance(raw, dict) else []
+        have = sorted(k for k in fields if k not in ("x", "y", "z"))
         kind = "a PLY file" if path.suffix.lower() == ".ply" else f"a {path.suffix} file (labels need a PLY file)"
         raise MeshError(
             f"mesh file {str(path)!r} ({kind}) has no per-vertex property {name!r}; "

@@ -7,7 +7,7 @@ best-fit plane, ``u = p . e_u`` and ``v = p . e_v`` with ``e_u``, ``e_v`` orthon
 plane whose normal is the region's area-weighted mean vertex normal: ``u`` is a plain linear
 function of the point, so the raster's slicing planes (normal ``e_u``) sit exactly at the
 ``u`` of the zone strips' line grid, as the axis does on a generated section. The lines run
-along ``e_v``, the region's longer in-plane extent. On a gently curved panel (a slope of
+along ``e_v``: the mesh axis along which the region extends furthest. On a gently curved panel (a slope of
 20 degrees shortens distances by 6 %) this is close to the surface's own arc length; a part
 curved further than ``MAX_TILT_DEG`` from its plane needs smaller regions.
 
@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from models.errors import MeshError
 from models.footprint import contact_footprint
@@ -93,9 +94,10 @@ class RegionFrame:
 def region_frame(mesh: trimesh.Trimesh, vertices: np.ndarray) -> RegionFrame:
     """The best-fit plane of a region's vertices: normal from their area-weighted normals.
 
-    ``e_v`` is the principal in-plane direction of the region's points (the lines run along
-    the longer extent, so there are fewer of them); signs are fixed so that the frame does not
-    depend on the vertex order: e_v's largest component is positive.
+    ``e_v`` (along the lines) is the axis of the mesh frame, projected into the plane, along
+    which the region extends furthest (the lines run along the longer extent, so there are
+    fewer of them, and on a box-shaped region they run along its edges); an axis within 60
+    degrees of the normal is not taken.
 
     Args:
         mesh: The part [mm].
@@ -110,15 +112,40 @@ def region_frame(mesh: trimesh.Trimesh, vertices: np.ndarray) -> RegionFrame:
     n = (np.asarray(mesh.vertex_normals)[idx] * areas[idx, None]).sum(axis=0)
     n /= np.linalg.norm(n)
     p = np.asarray(mesh.vertices)[idx]
-    q = p - p.mean(axis=0)
-    q -= np.outer(q @ n, n)
-    ev = np.linalg.svd(q, full_matrices=False)[2][0] if len(q) > 1 else np.eye(3)[int(np.argmin(abs(n)))]
-    ev -= (ev @ n) * n
-    ev /= np.linalg.norm(ev)
-    if ev[int(np.argmax(np.abs(ev)))] < 0:
-        ev = -ev
+    best, ev = -1.0, None
+    for axis in np.eye(3):
+        a = axis - (axis @ n) * n
+        if np.linalg.norm(a) < 0.5:
+            continue
+        a /= np.linalg.norm(a)
+        extent = float(np.ptp(p @ a))
+        if extent > best + 1e-9:
+            best, ev = extent, a
     eu = np.cross(ev, n)
     return RegionFrame(eu, ev, n)
+
+
+def along_lines_surround(uv_region: np.ndarray, uv_all: np.ndarray, margin_mm: float, tol_mm: float) -> np.ndarray:
+    """Vertices within ``margin_mm`` across the lines (u) of a region vertex at nearly the same v.
+
+    The region widened across the raster lines only, as the axial margin widens a region of
+    the generated section: its outer lines may run onto that surround, while along the lines
+    the leads carry the tool past the region's edge.
+
+    Args:
+        uv_region: The region's surface coordinates [mm], (M, 2).
+        uv_all: Surface coordinates of the candidates [mm], (V, 2).
+        margin_mm: How far across the lines [mm].
+        tol_mm: How close in v a region vertex must be [mm] (about the mesh's edge length).
+
+    Returns:
+        (V,) bool.
+    """
+    if margin_mm <= 0.0:
+        return np.zeros(len(uv_all), dtype=bool)
+    scale = np.array([1.0, margin_mm / tol_mm])  # Chebyshev ball: |du| <= margin and |dv| <= tol
+    d, _ = cKDTree(uv_region * scale).query(uv_all * scale, p=np.inf, distance_upper_bound=margin_mm)
+    return np.isfinite(d)
 
 
 def check_region_mesh(mesh: trimesh.Trimesh, vertices: np.ndarray, frame: RegionFrame, where: str) -> None:
@@ -221,6 +248,7 @@ __all__ = [
     "FOOTPRINT_SAMPLES",
     "MAX_TILT_DEG",
     "RegionFrame",
+    "along_lines_surround",
     "check_faces_tool",
     "check_region_mesh",
     "footprint_edge_limit_mm",
