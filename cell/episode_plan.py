@@ -11,7 +11,8 @@ Per coated region:
      passes could bring into band fails here, naming the region and the reason;
   5. every zone's raster pass is planned at every raster phase (the first and last strips
      run ``raster_margin_mm`` beyond the region's edge onto the masked surround, never into
-     another region), solved with mink and checked (reach, joint limits, manipulability).
+     another region), solved with mink and checked (reach, joint limits, manipulability); a
+     zone out of reach fails naming a placement of the part that reaches it (cell.placement).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 from cell import names
 from cell.episode_config import EpisodeConfig, RegionSpec
 from cell.part import CabinPart, in_box, unrolled
+from cell.placement import solve_reachable
 from cell.preflight import check_region, check_zone
 from controllers.ik import PathIK
 from controllers.raster import RasterConfig, ZonePath, line_spacing_mm, plan_zone
@@ -233,7 +235,7 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator, par
                     line_range_mm=lines,
                 )
                 path = plan_zone(mesh, label, sliced, rc)
-                variants.append((phase, path, ik.solve_path(path, scene.to_world_m, scene.rotation, q, robot)))
+                variants.append((phase, path, solve_reachable(ik, path, scene, robot, q, cfg)))
             q = variants[0][2][-1]
             gauge = np.intersect1d(d.gauge, zv)
             _, path, qs = variants[0]

@@ -1,5 +1,6 @@
 """Episodes on a user's own part mesh: config keys, region selection, the mesh checks, a CLI run."""
 
+import dataclasses
 import json
 import os
 import re
@@ -15,7 +16,7 @@ from scipy.spatial import Delaunay
 from cell.episode import Episode
 from cell.episode_config import EpisodeConfig, RegionSpec, load_episode_config
 from cell.part import episode_part
-from models.errors import ConfigError, MeshError
+from models.errors import ConfigError, MeshError, UnreachablePose
 
 ROOT = Path(__file__).resolve().parent.parent
 STEP_MM = 4.0
@@ -245,3 +246,21 @@ def test_an_episode_on_a_user_panel_runs_through_the_cli_and_grinds_its_region_o
     # a 12 mm lead plus its 6.7 mm length along them
     assert removed[beyond > 20.0].max() == 0.0
     assert removed.min() >= 0.0 and np.isfinite(rec.after_pass_mm).all()
+
+
+def test_a_zone_out_of_reach_names_a_placement_that_reaches_it(tmp_path):
+    _saddle_panel(tmp_path / "panel.stl")
+    region = _region(box_mm=((-30.0, 10.0, -100.0), (10.0, 50.0, 100.0)))
+    far = _config(tmp_path / "panel.stl", region, mesh_units="m", mesh_position_m=(1.2, 0.3, 0.05))
+    with pytest.raises(UnreachablePose) as caught:
+        Episode(far, progress=False)
+    msg = str(caught.value)
+    assert re.match(r"^zone 0, line -?\d+, waypoint \d+ at \(.*\) mm: unreachable, pose error", msg)
+    found = re.search(
+        r"; moving the part by \((.*)\) m, .* within reach: set episode\.mesh_position_m = \[(.*)\]$", msg
+    )
+    assert found, msg
+    move, new = (np.array([float(x) for x in g.split(",")]) for g in found.groups())
+    np.testing.assert_allclose(new, np.array([1.2, 0.3, 0.05]) + move, atol=1e-3)
+    assert move[0] < -0.1 and move[1] < 0.0  # towards the robot base at the origin
+    Episode(dataclasses.replace(far, mesh_position_m=tuple(new)), progress=False)  # the named placement plans
