@@ -201,6 +201,10 @@ def _annotation_at(cls: type, loc: tuple) -> tuple[Any, str, Any]:
     ann, unit, parent = cls, "", cls
     for part in loc:
         base, _ = split_annotation(ann)
+        if typing.get_origin(base) in (typing.Union, types.UnionType):  # an optional setting: X | None
+            inner = [a for a in typing.get_args(base) if a is not type(None)]
+            if len(inner) == 1 and not isinstance(part, str):
+                base, _ = split_annotation(inner[0])
         if isinstance(part, str) and dataclasses.is_dataclass(base):
             hints = _hints(base)
             parent = base
