@@ -16,6 +16,8 @@ from scipy.spatial import Delaunay
 from cell.episode import Episode
 from cell.episode_config import EpisodeConfig, RegionSpec, load_episode_config
 from cell.part import episode_part
+from cell.recording import load_recording
+from cell.scene import build_scene
 from models.errors import ConfigError, MeshError, UnreachablePose
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -232,8 +234,6 @@ def test_an_episode_on_a_user_panel_runs_through_the_cli_and_grinds_its_region_o
     assert summary["passes"] >= 1 and [r["region"] for r in summary["regions"]] == ["P"]
     assert np.isfinite(summary["area_in_band"] + summary["mean_dev_mm"])
 
-    from cell.recording import load_recording
-
     rec = load_recording(out / "episode-seed3.h5")
     v = np.asarray(rec.mesh["vertices_mm"], dtype=float)
     removed = rec.initial_mm - rec.after_pass_mm[-1]
@@ -246,6 +246,18 @@ def test_an_episode_on_a_user_panel_runs_through_the_cli_and_grinds_its_region_o
     # a 12 mm lead plus its 6.7 mm length along them
     assert removed[beyond > 20.0].max() == 0.0
     assert removed.min() >= 0.0 and np.isfinite(rec.after_pass_mm).all()
+    pytest.importorskip("viser")
+    from cell.viewer.replay import scene_config_of
+
+    mesh = trimesh.Trimesh(v, np.asarray(rec.mesh["faces"]), process=False)
+    replay = build_scene(scene_config_of(rec), mesh)
+    world = replay.to_world_m(v)  # the replay places the part where the episode had it: its top centre at the apex
+    top = [
+        0.5 * (world[:, 0].min() + world[:, 0].max()),
+        0.5 * (world[:, 1].min() + world[:, 1].max()),
+        world[:, 2].max(),
+    ]
+    np.testing.assert_allclose(top, (0.5, 0.0, 0.05), atol=1e-6)
 
 
 def test_a_zone_out_of_reach_names_a_placement_that_reaches_it(tmp_path):
