@@ -62,9 +62,12 @@ def _expected(ab: np.ndarray, keep) -> set:
 
 @pytest.fixture(scope="module")
 def labelled_ply(tmp_path_factory):
-    """The dome as a PLY in mm with a ``zone_id`` vertex property: 2 where a >= 10 and b <= -5, else 1."""
+    """The dome as a PLY in mm with a ``zone_id`` vertex property: 2 where a >= 10 and b <= -5, 3 where
+    a <= -10 and b >= 5, else 1."""
     mesh, ab = _dome()
-    mesh.vertex_attributes["zone_id"] = np.where((ab[:, 0] >= 10) & (ab[:, 1] <= -5), 2, 1).astype(np.int32)
+    a, b = ab[:, 0], ab[:, 1]
+    zone_id = np.where((a >= 10) & (b <= -5), 2, np.where((a <= -10) & (b >= 5), 3, 1))
+    mesh.vertex_attributes["zone_id"] = zone_id.astype(np.int32)
     path = tmp_path_factory.mktemp("ply") / "dome.ply"
     path.write_bytes(trimesh.exchange.ply.export_ply(mesh, encoding="binary"))
     return path, ab
