@@ -1,8 +1,9 @@
 """Full-cell episodes: gauge, zone, plan, then grind region by region in rounds with the decision maker.
 
 The run, as a cell would do it:
-  1. the cabin section is generated and its coated regions sprayed (uneven, seeded); each
-     region gets its hidden removal factor (the task's truth, never shown to the decision maker);
+  1. the cabin section is generated, or the user's mesh loaded, checked and placed (cell.part),
+     and its coated regions sprayed (uneven, seeded); each region gets its hidden removal
+     factor (the task's truth, never shown to the decision maker);
   2. every region is gauged on its grid, the readings interpolated over it, and it is cut into
      zones: strips of whole raster lines of near-equal excess (cell.episode_plan);
   3. every zone's raster pass is planned and solved with mink, and the whole plan is checked

@@ -21,7 +21,14 @@ from cell.area import REGION_KEY, UV_KEY
 from cell.scene import CellScene, SceneConfig, build_scene
 from models.cabin import load_surface_mesh
 from models.errors import ConfigError
-from models.mesh_regions import along_lines_surround, check_faces_tool, check_region_mesh, in_polygon, region_frame
+from models.mesh_regions import (
+    along_lines_surround,
+    check_faces_tool,
+    check_region_mesh,
+    in_polygon,
+    inner_loops,
+    region_frame,
+)
 from models.mesh_regions import in_box as in_mesh_box
 
 AXIS = (1.0, 0.0, 0.0)
@@ -101,11 +108,12 @@ class MeshPart:
         self.edge_mm = 2.0 * float(np.median(self.mesh.edges_unique_length))
         """How close in v a surround vertex must lie to a region vertex [mm] (two median edges)."""
         self.frames, self.uvs = [], []
+        loops = inner_loops(self.mesh)
         for r in regions:
             rv = self.select(r)
             frame = region_frame(self.mesh, rv)
             where = f"mesh file {self.path!r}, region {r.name!r}"
-            check_region_mesh(self.mesh, rv, frame, where)
+            check_region_mesh(self.mesh, rv, frame, where, loops)
             check_faces_tool(scene.rotation @ frame.normal, where)
             self.frames.append(frame)
             self.uvs.append(frame.uv(self.vertices))

@@ -148,7 +148,7 @@ def along_lines_surround(uv_region: np.ndarray, uv_all: np.ndarray, margin_mm: f
     return np.isfinite(d)
 
 
-def check_region_mesh(mesh: trimesh.Trimesh, vertices: np.ndarray, frame: RegionFrame, where: str) -> None:
+def check_region_mesh(mesh: trimesh.Trimesh, vertices: np.ndarray, frame: RegionFrame, where: str, loops=None) -> None:
     """Refuse a region with a hole, normals that flip or bend away, or edges too coarse for the tool.
 
     Args:
@@ -156,8 +156,9 @@ def check_region_mesh(mesh: trimesh.Trimesh, vertices: np.ndarray, frame: Region
         vertices: The region's vertex indices.
         frame: Its best-fit plane.
         where: ``mesh file 'part.stl', region 'A'`` for the messages.
+        loops: The mesh's inner_loops, when already found (they are the same for every region).
     """
-    _check_holes(mesh, vertices, where)
+    _check_holes(mesh, vertices, where, loops)
     normals = np.asarray(mesh.vertex_normals)[vertices]
     tilt = np.degrees(np.arccos(np.clip(normals @ frame.normal, -1.0, 1.0)))
     if tilt.max() > 90.0:
@@ -204,32 +205,37 @@ def check_faces_tool(world_normal: np.ndarray, where: str) -> None:
         )
 
 
-def _check_holes(mesh: trimesh.Trimesh, vertices: np.ndarray, where: str) -> None:
-    """Refuse a region that holds a hole: a boundary loop other than its sheet's outer one."""
+def inner_loops(mesh: trimesh.Trimesh) -> list[tuple[np.ndarray, float]]:
+    """The mesh's holes: every boundary loop but the longest of its sheet, (vertices, length [mm]) each."""
     border = mesh.edges_sorted[trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)]
     if len(border) == 0:
-        return
-    inside = np.zeros(len(mesh.vertices), dtype=bool)
-    inside[vertices] = True
-    loops = trimesh.graph.connected_components(border, min_len=1)
+        return []
+    loops = [np.asarray(loop) for loop in trimesh.graph.connected_components(border, min_len=1)]
     lengths = [_loop_length(mesh, border, loop) for loop in loops]
     sheets = trimesh.graph.connected_components(mesh.edges, min_len=1, nodes=np.arange(len(mesh.vertices)))
     sheet_of = np.empty(len(mesh.vertices), dtype=np.intp)
-    for i, s in enumerate(sheets):
-        sheet_of[s] = i
-    outer = {}
+    for i, sheet in enumerate(sheets):
+        sheet_of[sheet] = i
+    outer: dict[int, int] = {}
     for i, loop in enumerate(loops):
-        s = int(sheet_of[loop[0]])
-        if s not in outer or lengths[i] > lengths[outer[s]]:
-            outer[s] = i
-    for i, loop in enumerate(loops):
-        loop = np.asarray(loop)
-        if i in outer.values() or not inside[loop].any():
+        sheet = int(sheet_of[loop[0]])
+        if sheet not in outer or lengths[i] > lengths[outer[sheet]]:
+            outer[sheet] = i
+    keep = set(outer.values())
+    return [(loop, lengths[i]) for i, loop in enumerate(loops) if i not in keep]
+
+
+def _check_holes(mesh: trimesh.Trimesh, vertices: np.ndarray, where: str, loops) -> None:
+    """Refuse a region that holds a hole: a boundary loop other than its sheet's outer one."""
+    inside = np.zeros(len(mesh.vertices), dtype=bool)
+    inside[vertices] = True
+    for loop, length in inner_loops(mesh) if loops is None else loops:
+        if not inside[loop].any():
             continue
         at = mesh.vertices[loop].mean(axis=0)
         raise MeshError(
             f"{where}: the mesh has a hole in the region (a boundary loop of {len(loop)} vertices, "
-            f"{lengths[i]:.0f} mm round, about ({at[0]:.0f}, {at[1]:.0f}, {at[2]:.0f}) mm); the tool would "
+            f"{length:.0f} mm round, about ({at[0]:.0f}, {at[1]:.0f}, {at[2]:.0f}) mm); the tool would "
             "fall into it: fill the hole (e.g. trimesh.repair.fill_holes, MeshLab's Close Holes) or leave "
             "it out of the region"
         )
@@ -254,5 +260,6 @@ __all__ = [
     "footprint_edge_limit_mm",
     "in_box",
     "in_polygon",
+    "inner_loops",
     "region_frame",
 ]
