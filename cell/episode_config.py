@@ -40,7 +40,8 @@ SEED_MAX = 2**32 - 1
 
 @schema("region")
 class RegionSpec:
-    """A coated region on the cabin section, located in unrolled surface coordinates."""
+    """A coated region: on the generated section by ``axial_mm`` and ``arc_mm`` (its unroll), on a
+    user mesh by one of ``box_mm``, ``polygon_mm`` or ``label`` (in the mesh's frame)."""
 
     name: Name
     """Identifier (unique in the episode)."""
@@ -203,7 +204,7 @@ class EpisodeConfig:
     signal_rate_hz: Real[1.0, 1000.0] = 50.0
     """Rate the recording keeps the control signals at [Hz]."""
     cabin_vertices: Count[1000, 5_000_000] = 50_000
-    """Fewest vertices of the generated cabin surface."""
+    """Fewest vertices of the generated cabin surface (not used with ``mesh``)."""
     raster_margin_mm: Real[0.0, 100.0] = 16.0
     """How far the rasters extend beyond a region's edges across the lines, onto the masked
     surround, so that the region's edge gets the full coverage [mm] (on purpose: the summary

@@ -96,8 +96,8 @@ def region_frame(mesh: trimesh.Trimesh, vertices: np.ndarray) -> RegionFrame:
 
     ``e_v`` (along the lines) is the axis of the mesh frame, projected into the plane, along
     which the region extends furthest (the lines run along the longer extent, so there are
-    fewer of them, and on a box-shaped region they run along its edges); an axis within 60
-    degrees of the normal is not taken.
+    fewer of them, and on a box-shaped region they run along its edges); an axis within 30
+    degrees of the normal is not taken (at most one can be).
 
     Args:
         mesh: The part [mm].
