@@ -15,6 +15,9 @@ reading before the pass can predict."""
 K_FACTOR_RANGE = (0.7, 1.3)
 """Range of a task's hidden removal factor on the catalogue's Preston coefficient [-]: the
 coat's and the paper lot's departure from the catalogue, drawn once per task or episode."""
+WEAR_FACTOR_RANGE = (0.8, 1.25)
+"""Range of a task's hidden factor on the paper's wear and loading rates [-]: how much faster or
+slower than the catalogue's paper model its paper lot dulls, drawn once per task."""
 GAUGE_SIGMA_MM = 0.005
 """Standard deviation of one thickness reading of the gauge [mm]."""
 POINT_SPREAD_MM = 0.004
@@ -35,4 +38,5 @@ __all__ = [
     "POINT_SPREAD_MM",
     "REFERENCE_COATING",
     "REFERENCE_GRIT",
+    "WEAR_FACTOR_RANGE",
 ]

@@ -21,13 +21,11 @@ from pydantic import model_validator
 from models.catalogue import Catalogue, default_catalogue, load_catalogue
 from models.errors import CatalogueError, ConfigError
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
-from models.realism import K_FACTOR_RANGE
+from models.realism import K_FACTOR_RANGE, WEAR_FACTOR_RANGE
 from models.schema import Count, Invalid, Name, Range, Real, check_tables, read_toml, schema, validate
 
 TASK_DIR = Path(__file__).resolve().parent.parent / "assets" / "tasks"
 """Shipped task files; ``grindcell evaluate --tasks NAME`` reads ``TASK_DIR / NAME.toml``."""
-WEAR_FACTOR_RANGE = (0.8, 1.25)
-"""Default range of the hidden factor on the paper's wear and loading rates."""
 
 
 @schema("task")
