@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from signal_support import as_foreground
 
 from cell.dry_run.log import PHASES, read_log
 
@@ -21,7 +22,9 @@ REPO = Path(__file__).resolve().parents[1]
 def _start(out: Path, *extra: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p))
     argv = [sys.executable, "-m", "cell.cli", "dry-run", "--duration-s", "20", "--out", str(out), *extra]
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=REPO)
+    return subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=REPO, preexec_fn=as_foreground
+    )
 
 
 def _wait_for_run_phase(proc: subprocess.Popen, timeout_s: float = 60.0) -> bytes:

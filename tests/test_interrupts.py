@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import torch
+from signal_support import as_foreground
 
 from cell.recording import load_recording
 from policy.checkpoint import load_checkpoint
@@ -35,7 +36,9 @@ patches = 1
 
 def _grindcell(*argv: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "cell.cli", *argv]
-    return subprocess.Popen(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=as_foreground
+    )
 
 
 def _free_port() -> int:

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
+from signal_support import as_foreground
 from sweep_support import ROOT, Cluster
 
 from policy.sweep import attempts
@@ -41,7 +42,14 @@ def cluster():
 def _driver(root: Path, cluster: Cluster) -> subprocess.Popen:
     script = str(ROOT / "tests" / "sweep_support.py")
     cmd = [sys.executable, script, str(root), cluster.address, str(JOBS), str(SECONDS)]
-    return subprocess.Popen(cmd, env=cluster.env("driver"), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        cmd,
+        env=cluster.env("driver"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        preexec_fn=as_foreground,
+    )
 
 
 def _result(proc: subprocess.Popen, timeout_s: float = 240.0) -> dict:
