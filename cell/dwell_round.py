@@ -233,9 +233,10 @@ def share_chord(on_chord: np.ndarray, tp: TimedPath) -> np.ndarray:
 
     A sample on a chord runs at that chord's share. A line's lead-in and lead-out run at the
     share of the line's first and last chord: their removal is counted in those chords'
-    columns (``zone_chords``), so they must get those chords' intensity. At the full speed
-    instead, the region's edges, where the leads' footprints reach in, would lose what the
-    schedule did not plan (more on the finishing passes, whose shares lie well below 1).
+    columns (``zone_chords``), so they must get those chords' intensity. Run at the full speed
+    instead, the region's edge rows got up to 1.35 times the planned removal in a round (most
+    on the finishing passes, whose shares lie well below 1): the spindle then changes speed at
+    the line's first and last chords, whose footprints cover those rows.
     """
     out = np.asarray(on_chord).copy()
     for a, b in line_slices(tp).values():
@@ -243,8 +244,8 @@ def share_chord(on_chord: np.ndarray, tp: TimedPath) -> np.ndarray:
         on = np.flatnonzero(section >= 0)
         if on.size:
             i = np.arange(b - a)
-            after = on[np.minimum(np.searchsorted(on, i), on.size - 1)]
-            before = on[np.maximum(np.searchsorted(on, i) - 1, 0)]
+            pos = np.searchsorted(on, i)
+            after, before = on[np.minimum(pos, on.size - 1)], on[np.maximum(pos - 1, 0)]
             nearest = np.where(np.abs(before - i) < np.abs(after - i), before, after)
             off = section < 0
             section[off] = section[nearest[off]]

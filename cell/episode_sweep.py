@@ -10,7 +10,6 @@ the ``summary.json`` files the episodes wrote (cell.seeds_summary).
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,10 +18,7 @@ from cell.seeds_summary import SUMMARY_NAME, read_seed_summary, write_seeds_summ
 from models.errors import ConfigError
 from models.outputs import prepare_out_dir
 from policy.sweep import Job, SweepOptions, run_sweep
-
-
-def _sha256(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+from policy.sweep.job import file_sha256
 
 
 def episode_job(
@@ -50,7 +46,7 @@ def episode_job(
     given = {"catalogue": catalogue} if catalogue is not None else {}
     cfg = load_episode_config(config, seed=seed, decision=decision, out_dir=str(Path(folder).parent), **given)
     for kind, path, digest in (("episode", config, config_sha256), ("catalogue", catalogue, catalogue_sha256)):
-        if path is not None and _sha256(path) != digest:
+        if path is not None and file_sha256(path) != digest:
             raise ConfigError(f"{kind} file {path!r} changed while the sweep ran; run the sweep again")
     result = Episode(cfg, progress=False).run()
     figures = read_seed_summary(folder)
@@ -96,11 +92,11 @@ def episode_jobs(
         # a shipped name stands for its file (the jobs carry that file's digest); a path is made absolute
         choice = str(SHIPPED[choice] if choice in SHIPPED else Path(choice).resolve())
         load_decision_maker(choice)
-    digest = "" if choice == "model-based" else _sha256(choice)
-    common = {"config": path, "config_sha256": _sha256(path), "decision": choice, "decision_sha256": digest}
+    digest = "" if choice == "model-based" else file_sha256(choice)
+    common = {"config": path, "config_sha256": file_sha256(path), "decision": choice, "decision_sha256": digest}
     if cfg.catalogue is not None:  # only then, so that the specs of sweeps without one stay as they were
         cat = str(Path(cfg.catalogue).resolve())
-        common.update(catalogue=cat, catalogue_sha256=_sha256(cat))
+        common.update(catalogue=cat, catalogue_sha256=file_sha256(cat))
     fn = job or episode_job
     return out_dir, [Job(f"seed{s}", fn, {**common, "seed": s}, f"episode seed {s}") for s in seeds]
 

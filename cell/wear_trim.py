@@ -33,58 +33,13 @@ CONTACT_SHARE = 0.1
 """Share of the force command above which a sample counts as in contact [-]."""
 
 
-def spindle_trim(
-    tp: TimedPath,
-    process: tuple[float, float, float],
-    paper: SandpaperState,
-    sandpaper: Sandpaper,
-    coating: Coating,
-    k_estimate: float,
-    exponent: float,
-    zone_model: ZonePassModel,
-    disc_radius_mm: float,
-    friction: float = 0.5,
-    top_rpm: float = SPINDLE_RANGE_RPM[1],
-    rounds: int = 2,
-    reference: float | None = None,
-) -> np.ndarray:
+def spindle_trim(*args, **kwargs) -> np.ndarray:
     """Spindle-speed share per sample of a timed pass that evens its removal rate.
 
-    Args:
-        tp: The timed pass (its force_scale marks contact).
-        process: (F [N], Rs [rpm], Ms [mm/s]) of the pass.
-        paper: The paper's state at the pass start.
-        sandpaper: Catalogue entry of the fitted paper.
-        coating: Catalogue entry of the coating.
-        k_estimate: Estimated removal coefficient of a fresh paper on this zone [mm/mm at 1 MPa].
-        exponent: Pressure exponent [-].
-        zone_model: The zone pass model (volume per mm of travel).
-        disc_radius_mm: Disc radius (for the abrasion work) [mm].
-        friction: Friction coefficient of the abrasion work [-].
-        top_rpm: Highest spindle speed the trim may ask for [rpm].
-        rounds: Fixed-point rounds.
-        reference: Capability c_ref to hold the removal rate at [-]; None takes the pass mean
-            (cell.episode holds every pass of a round at the capability the round started
-            with, so that a paper changed within the round does not cut deeper than planned).
-
-    Returns:
-        Multiplier of Rs per sample, (N,): 1 off contact; Rs times it never exceeds top_rpm.
+    Arguments as ``trim_and_capability``; returns its multiplier of Rs per sample, (N,): 1 off
+    contact; Rs times it never exceeds top_rpm.
     """
-    return trim_and_capability(
-        tp,
-        process,
-        paper,
-        sandpaper,
-        coating,
-        k_estimate,
-        exponent,
-        zone_model,
-        disc_radius_mm,
-        friction,
-        top_rpm,
-        rounds,
-        reference,
-    )[0]
+    return trim_and_capability(*args, **kwargs)[0]
 
 
 def trim_and_capability(
@@ -106,10 +61,28 @@ def trim_and_capability(
 
     The product of the two is the removal rate the pass runs at relative to a fresh paper's at
     Rs: constant at the reference where the spindle has headroom, lower once the top speed
-    lowers the reference (``spindle_trim``). The cell reads the pass's planned removal with it.
+    lowers the reference. The cell reads the pass's planned removal with it.
+
+    Args:
+        tp: The timed pass (its force_scale marks contact).
+        process: (F [N], Rs [rpm], Ms [mm/s]) of the pass.
+        paper: The paper's state at the pass start.
+        sandpaper: Catalogue entry of the fitted paper.
+        coating: Catalogue entry of the coating.
+        k_estimate: Estimated removal coefficient of a fresh paper on this zone [mm/mm at 1 MPa].
+        exponent: Pressure exponent [-].
+        zone_model: The zone pass model (volume per mm of travel).
+        disc_radius_mm: Disc radius (for the abrasion work) [mm].
+        friction: Friction coefficient of the abrasion work [-].
+        top_rpm: Highest spindle speed the trim may ask for [rpm].
+        rounds: Fixed-point rounds.
+        reference: Capability c_ref to hold the removal rate at [-]; None takes the pass mean
+            (cell.episode holds every pass of a round at the capability the round started
+            with, so that a paper changed within the round does not cut deeper than planned).
 
     Returns:
-        (multiplier of Rs, (N,); predicted capability, (N,)), arguments as ``spindle_trim``.
+        (multiplier of Rs per sample, (N,): 1 off contact, Rs times it never above top_rpm;
+        predicted capability per sample, (N,)).
     """
     f, rs, _ = (float(x) for x in process)
     dt = np.diff(tp.t_s, prepend=tp.t_s[0] - (tp.t_s[1] - tp.t_s[0]))

@@ -38,6 +38,7 @@ import numpy as np
 import skfuzzy as fuzz
 from skfuzzy import control as ctrl
 
+from models.errors import ConfigError
 from models.zone_pass import ZonePassModel
 from policy.zone_dynamics import HIGH, LOW, REFERENCE_ACTION, process_to_action
 
@@ -164,8 +165,6 @@ class FuzzyController:
     def act(self, obs, info=None) -> np.ndarray:
         """Normalised actions (N, 3) for observations (N, 3) of (H/H0, Ha/Ha0, Ma/M0)."""
         if self.m0 is None:
-            from models.errors import ConfigError
-
             raise ConfigError("fuzzy controller is not bound to an env; call bind(env) first")
         obs = np.atleast_2d(np.asarray(obs, dtype=float))
         allowance = obs[:, 1] * self.ha0 - obs[:, 0] * self.h0

@@ -11,17 +11,13 @@ its absolute path (and its SHA-256, so that an edited file trains again); a task
 from __future__ import annotations
 
 import csv
-import hashlib
 from pathlib import Path
 
 from models.catalogue import load_catalogue
 from models.errors import ConfigError
 from policy.sweep import Job, SweepOptions, run_sweep
+from policy.sweep.job import file_sha256
 from policy.tasks import resolve_task_set
-
-
-def _sha256(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def train_job(
@@ -46,7 +42,7 @@ def train_job(
     from policy.train import train
 
     torch.set_num_threads(1)
-    if catalogue is not None and _sha256(catalogue) != catalogue_sha256:
+    if catalogue is not None and file_sha256(catalogue) != catalogue_sha256:
         raise ConfigError(f"catalogue file {catalogue!r} changed while the sweep ran; run the sweep again")
     task_set = resolve_task_set(tasks, seed, load_catalogue(catalogue) if catalogue else None)
     run = train(
@@ -111,7 +107,7 @@ def train_seeds(
     common = {"algo": algo, "config": config, "tasks": task_spec, "checkpoint_every": checkpoint_every}
     if catalogue is not None:  # only then, so that the specs of sweeps without one stay as they were
         path = str(Path(catalogue).resolve())
-        common.update(catalogue=path, catalogue_sha256=_sha256(path))
+        common.update(catalogue=path, catalogue_sha256=file_sha256(path))
     jobs = [Job(keys[s], train_job, {**common, "seed": s}, f"{algo} seed {s}") for s in seeds]
     done = run_sweep(jobs, root, sweep, progress=progress, desc=f"train {algo}")
     return [Path(done.records[j.key]["metrics"]["checkpoint"]) for j in jobs if j.key in done.records]

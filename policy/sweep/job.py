@@ -89,6 +89,12 @@ def spec_sha256(spec: dict) -> str:
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
 
 
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes: the input files a job reads (config, checkpoint, catalogue) go
+    into its spec by content, so a changed file is a different job."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def check_key(key: str) -> str:
     """A job key must be a relative, normalised ``/`` path without ``..`` (ConfigError otherwise)."""
     parts = PurePosixPath(key).parts
@@ -194,6 +200,7 @@ __all__ = [
     "attempts",
     "check_key",
     "execute",
+    "file_sha256",
     "read_result",
     "spec_of",
     "spec_sha256",
