@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from cell import names
+from cell import fast_cycle, names
 from cell.hardware.interface import HardwareBackend
-from cell.hardware.plant_backend import CONFIGURATION, TCP_POSITION
+from cell.hardware.plant_backend import CONFIGURATION, TCP_POSITION, PlantBackend
 from cell.plant import CellPlant
 from cell.removal_hook import RemovalInLoop
 from controllers.force_control import ForceController, ForceGains
@@ -160,10 +160,13 @@ class CellLoop:
     write (MuJoCo's own clock, a step-by-step sum, differs from it by that sum's rounding:
     1e-12 s after 11 s).
 
-    Per step the loop does what a control cycle needs and no more: the references and the log
-    rows are Python floats (a numpy row costs more to make than a step's arithmetic), the
-    controllers' methods and views are fetched once per run, the plant steps MuJoCo ``nstep``
-    times in one call, and the set-point log follows from the run's inputs.
+    Against the simulated plant a step runs compiled (``cell.fast_cycle``): the same
+    controllers' laws on the same arrays, MuJoCo stepped from the compiled code, Python only
+    for the Pinocchio gravity model and the plane and removal updates when due; the result is
+    the Python path's to the last bit. Against any other backend (a hardware link, a dry run's
+    emulators), or with ``compiled=False``, each step runs in Python through the boundary:
+    the controllers' methods and views fetched once per run, the plant stepping MuJoCo
+    ``nstep`` times in one call. Either way the set-point log follows from the run's inputs.
     """
 
     def __init__(
@@ -175,6 +178,7 @@ class CellLoop:
         force_gains: ForceGains | None = None,
         spindle_gains: SpindleGains | None = None,
         removal: RemovalInLoop | None = None,
+        compiled: bool = True,
     ):
         """Wire the controllers to a plant.
 
@@ -188,6 +192,8 @@ class CellLoop:
             force_gains: Force-loop settings.
             spindle_gains: Spindle-loop gains.
             removal: Removal in the loop, or None for none.
+            compiled: Run the steps compiled where the backend is the simulated plant
+                (False: through the boundary in Python, as for hardware).
         """
         if isinstance(plant, HardwareBackend):
             hw = plant
@@ -197,6 +203,9 @@ class CellLoop:
             hw = plant.backend(removal)
         self.hardware = hw
         """The boundary the controllers talk to."""
+        self.compiled = bool(compiled) and isinstance(hw, PlantBackend) and isinstance(hw.plant, CellPlant)
+        self.compiled = self.compiled and fast_cycle.available()
+        """Whether ``run`` steps through the compiled cycle."""
         self.robot = robot or controller_model()
         self.limits = limits or SetpointLimits()
         dt = hw.dt
@@ -289,30 +298,17 @@ class CellLoop:
         if force_n is not None:
             self.force.set_force(force_n)
         self.force.scale = 1.0 if scale is None else scale[0]
-        hw, force, spindle = self.hardware, self.force, self.spindle
-        # bound methods and views fetched once; references and log rows as Python floats (a
-        # numpy row costs more to make than the scalar arithmetic of a step)
-        read, write = hw.read_slots, hw.write_slots
-        joint_control, force_control, spindle_control = self.joint.control, force.control, spindle.control
-        q, touch, stroke, speed, tcp_pos = self._log_views
-        rows, tcp, q_log = [], [], []
-        log_row, log_tcp, log_q = rows.append, tcp.append, q_log.append
+        hw, force = self.hardware, self.force
         t0 = hw.time_s
-        for k, (qr, vr) in enumerate(zip(q_ref.tolist(), v_ref.tolist())):
-            if scale is not None:
-                force.scale = scale[k]
-            if spin is not None:
-                spindle.command_rad_s = spin[k]
-            read()
-            joint_control(qr, vr)
-            force_control()
-            spindle_control()
-            write()
-            log_row((force.measured_n, touch.item(), stroke.item(), speed.item()))
-            log_tcp(tcp_pos.tolist())
-            log_q(q.tolist())
+        # the compiled cycle knows the removal hook's bookkeeping; any other step observer (a
+        # live viewer's tap, a probe) is called every step from Python
+        if self.compiled and (self.removal is None or type(self.removal) is RemovalInLoop):
+            shares = None if scale is None else np.array(scale)
+            speeds = None if spin is None else np.array(spin)
+            log, tcp, q_log = fast_cycle.run_compiled(self, q_ref, v_ref, shares, speeds)
+        else:
+            log, tcp, q_log = self._run_python(q_ref, v_ref, scale, spin)
         n = len(q_ref)
-        log, tcp, q_log = np.array(rows).reshape(-1, 4), np.array(tcp).reshape(-1, 3), np.array(q_log).reshape(-1, 6)
         if not (np.all(np.isfinite(log)) and np.all(np.isfinite(q_log))):
             raise FloatingPointError("the simulation produced NaN or inf")
         # the set-point and the clock follow from the run's inputs: the force loop's command
@@ -321,3 +317,28 @@ class CellLoop:
         setpoint = command * (np.ones(n) if scale is None else np.array(scale, dtype=float))
         time_s = t0 + hw.dt * np.arange(1, n + 1)
         return LoopLog(time_s, setpoint, *log.T, tcp_m=tcp, q_error_rad=np.abs(q_ref - q_log).max(axis=1))
+
+    def _run_python(self, q_ref: np.ndarray, v_ref: np.ndarray, scale: list | None, spin: list | None) -> tuple:
+        """The steps of ``run`` through the boundary in Python: log rows (N, 4), TCP (N, 3), arm angles (N, 6)."""
+        hw, force, spindle = self.hardware, self.force, self.spindle
+        # bound methods and views fetched once; log rows as Python floats (a numpy row costs
+        # more to make than the scalar arithmetic of a step)
+        read, write = hw.read_slots, hw.write_slots
+        joint_control, force_control, spindle_control = self.joint.control, force.control, spindle.control
+        q, touch, stroke, speed, tcp_pos = self._log_views
+        rows, tcp, q_log = [], [], []
+        log_row, log_tcp, log_q = rows.append, tcp.append, q_log.append
+        for k in range(len(q_ref)):
+            if scale is not None:
+                force.scale = scale[k]
+            if spin is not None:
+                spindle.command_rad_s = spin[k]
+            read()
+            joint_control(q_ref[k], v_ref[k])
+            force_control()
+            spindle_control()
+            write()
+            log_row((force.measured_n, touch.item(), stroke.item(), speed.item()))
+            log_tcp(tcp_pos.tolist())
+            log_q(q.tolist())
+        return np.array(rows).reshape(-1, 4), np.array(tcp).reshape(-1, 3), np.array(q_log).reshape(-1, 6)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from cell import names
 from cell.contact import TangentPlaneContact, friction_basis, plane_quat
@@ -16,6 +17,26 @@ from models.errors import ConfigError, check_range
 
 _FAR_M = 1.0
 """How far below the surface the proxy plane is parked when the disc is off the mesh [m]."""
+
+
+@njit(cache=True)
+def friction_wrench(touch_n: float, spin_rad_s: float, consts, per_newton, out) -> None:
+    """Write the disc's Coulomb friction wrench: mu Fn tanh(w / w_s) times the wrench per newton.
+
+    Args:
+        touch_n: Normal contact force of the last step [N]; none, no friction (zeros written).
+        spin_rad_s: Disc speed [rad/s].
+        consts: mu, smoothing speed w_s [rad/s].
+        per_newton: World wrench per newton of friction at the pressed edge, (6,).
+        out: The disc's ``xfrc_applied`` row, (6,).
+    """
+    if touch_n > 0.0:
+        s = consts[0] * touch_n * math.tanh(spin_rad_s / consts[1])
+        for i in range(6):
+            out[i] = per_newton[i] * s
+    else:
+        for i in range(6):
+            out[i] = 0.0
 
 
 @dataclass(frozen=True)
@@ -78,6 +99,8 @@ class CellPlant:
             raise ConfigError("arm joints must be contiguous in qpos and qvel")
         self._stroke_q = int(m.jnt_qposadr[m.joint(names.STROKE_JOINT).id])
         self._spin_v = int(m.jnt_dofadr[m.joint(names.SPINDLE_JOINT).id])
+        self.spindle_qvel_index = self._spin_v
+        """Position in ``qvel`` of the disc's rate."""
         self.q_arm = d.qpos[qadr[0] : qadr[0] + 6]
         self.dq_arm = d.qvel[dadr[0] : dadr[0] + 6]
         self.qpos = d.qpos
@@ -143,11 +166,16 @@ class CellPlant:
         for i in range(3):
             self._friction[i, 3 * i : 3 * i + 3] = basis[:, 0]
             self._friction[3 + i, 3 * i : 3 * i + 3] = basis[:, 1]
-        self._friction_list = (self._friction @ self._xmat_spindle).tolist()
-        self._xfrc_out = memoryview(self._xfrc_disc)  # six float stores beat a numpy call per step
-        self._rubbing = False
-        self._count = 0
-        self._refresh_steps = cfg.refresh_steps
+        self.friction_per_newton = self._friction @ self._xmat_spindle
+        """World wrench on the disc per newton of friction, (6,), updated with the proxy plane."""
+        self.friction_consts = np.array([self.mu, self._spin_smoothing])
+        """What ``friction_wrench`` reads: mu, smoothing speed [rad/s]."""
+        self.xfrc_disc = self._xfrc_disc
+        """The disc's applied wrench, world frame (a view of ``xfrc_applied``)."""
+        self.steps_since_refresh = 0
+        """Control periods since the proxy plane last followed the tool."""
+        self.refresh_steps = cfg.refresh_steps
+        """Control periods between proxy-plane updates."""
 
     @property
     def time_s(self) -> float:
@@ -200,10 +228,9 @@ class CellPlant:
         self.qpos[self._stroke_q] = hi if stroke_m is None else check_range("stroke_m", stroke_m, lo, hi, "m")
         d.qvel[self._spin_v] = spindle_rad_s
         mujoco.mj_kinematics(m, d)
-        self._refresh_plane()
+        self.refresh_plane()
         mujoco.mj_forward(m, d)
-        self._count = 0
-        self._rubbing = False
+        self.steps_since_refresh = 0
 
     def step(self, arm_torque: np.ndarray, actuator_force_n: float, spindle_torque_nm: float) -> None:
         """Apply the commands and advance one control period (``dt``: ``substeps`` MuJoCo steps).
@@ -226,23 +253,15 @@ class CellPlant:
         speed, then MuJoCo steps ``substeps`` times; the proxy plane follows the tool every
         ``refresh_steps`` calls.
         """
-        fn = self._touch.item()
-        if fn > 0.0:
-            s = self.mu * fn * math.tanh(self.qvel.item(self._spin_v) / self._spin_smoothing)
-            f0, f1, f2, f3, f4, f5 = self._friction_list
-            x = self._xfrc_out
-            x[0], x[1], x[2], x[3], x[4], x[5] = f0 * s, f1 * s, f2 * s, f3 * s, f4 * s, f5 * s
-            self._rubbing = True
-        elif self._rubbing:
-            self._xfrc_disc[:] = 0.0
-            self._rubbing = False
+        touch, spin = self._touch.item(), self.qvel.item(self._spin_v)
+        friction_wrench(touch, spin, self.friction_consts, self.friction_per_newton, self.xfrc_disc)
         mujoco.mj_step(self.model, self.data, self.substeps)
-        self._count += 1
-        if self._count >= self._refresh_steps:
-            self._count = 0
-            self._refresh_plane()
+        self.steps_since_refresh += 1
+        if self.steps_since_refresh >= self.refresh_steps:
+            self.steps_since_refresh = 0
+            self.refresh_plane()
 
-    def _refresh_plane(self) -> None:
+    def refresh_plane(self) -> None:
         """Move the proxy plane to the tangent plane under the pressed rim; update the friction axes.
 
         The mocap pose is rewritten only when the plane's vertex (or its on/off-surface state)
@@ -257,4 +276,4 @@ class CellPlant:
             self._mocap_pos[:] = origin
             self._mocap_quat[:] = plane_quat(plane.normal)
         # friction wrench per newton in world axes; the tool turns little in one refresh period
-        self._friction_list = (self._friction @ self._xmat_spindle).tolist()
+        np.matmul(self._friction, self._xmat_spindle, out=self.friction_per_newton)

@@ -31,6 +31,7 @@ from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from cell import names
 from cell.plant import CellPlant
@@ -53,6 +54,23 @@ def _unit_table(force_n, rpm, exponent, kappa_feed, kappa_cross, disc) -> Stroke
     """Stroke table of the footprint at k = 1 and the reference feed, cached across hooks."""
     fp = contact_footprint(force_n, disc, kappa_feed, kappa_cross)
     return StrokeTable.build(fp, 1.0, exponent, rpm, _FEED_REF_MM_S)
+
+
+@njit(cache=True)
+def segment_closes(force_n: float, spin_rad_s: float, acc, consts) -> bool:
+    """Add one control step to the open segment; whether the segment closes with it.
+
+    Args:
+        force_n: Normal contact force of the step [N].
+        spin_rad_s: Disc speed of the step [rad/s].
+        acc: The open segment: steps, force sum [N], speed sum [rad/s], (3,).
+        consts: Fewest steps, most steps, force departure from the mean that closes [N].
+    """
+    n = acc[0] + 1.0
+    acc[0] = n
+    acc[1] += force_n
+    acc[2] += spin_rad_s
+    return not (n < consts[0] or (n < consts[1] and abs(force_n * n - acc[1]) <= consts[2] * n))
 
 
 class RemovalInLoop:
@@ -119,23 +137,25 @@ class RemovalInLoop:
         self.work_kj = 0.0
         self.segments = 0
         self._start: np.ndarray | None = None
-        self._fsum = self._wsum = 0.0
-        self._n = 0
+        self.segment = np.zeros(3)
+        """The open segment: control steps, force sum [N], disc speed sum [rad/s]."""
+        self.segment_consts = np.array([self.min_steps, self.max_steps, self.force_step_n], dtype=float)
+        """What ``segment_closes`` reads: fewest steps, most steps, closing force departure [N]."""
 
     def observe(self, plant: CellPlant) -> None:
         """Accumulate one control step; apply the segment when it closes."""
         f = plant.touch.item()
-        n = self._n + 1
-        self._n = n
-        self._fsum += f
-        self._wsum += plant.sensordata.item(plant.sensor_index_spindle)
-        if n < self.min_steps or (n < self.max_steps and abs(f * n - self._fsum) <= self.force_step_n * n):
-            return
+        w = plant.sensordata.item(plant.sensor_index_spindle)
+        if segment_closes(f, w, self.segment, self.segment_consts):
+            self.close_segment(plant)
+
+    def close_segment(self, plant: CellPlant) -> None:
+        """Apply the segment that ``segment_closes`` closed, at the plant's present pose, and open the next."""
+        n, fsum, wsum = self.segment.tolist()
+        self.segment[:] = 0.0
         dt = n * plant.dt
-        force = self._fsum / n
-        omega = self._wsum / n
-        self._fsum = self._wsum = 0.0
-        self._n = 0
+        force = fsum / n
+        omega = wsum / n
         plane = plant.plane
         tcp = np.asarray(plant.tcp_pos)
         point = tcp - ((tcp - plane.origin_m) @ plane.normal) * plane.normal

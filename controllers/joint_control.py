@@ -6,6 +6,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from controllers.robot_model import RobotModel
 from models.errors import ConfigError
@@ -44,14 +45,41 @@ class JointGains:
     integral_limit_nm: tuple[float, ...] = (60.0, 60.0, 60.0, 25.0, 25.0, 25.0)
 
 
+@njit(cache=True)
+def pid_torques(q, dq, q_ref, v_ref, g, integral, gains, tau) -> None:
+    """One step of the joint law (see ``JointController``), joint by joint; advances ``integral``.
+
+    Args:
+        q: Measured configuration, the arm's angles first [rad], (>= 6,).
+        dq: Measured arm rates [rad/s], (6,).
+        q_ref: Reference arm angles [rad], (6,).
+        v_ref: Reference arm rates [rad/s], (6,).
+        g: Gravity torques of the model at q [N m], (>= 6,).
+        integral: The clamped integral terms [N m], (6,).
+        gains: Rows ki dt, integral bound, kp, kd, torque bound, (5, 6).
+        tau: Where the torques are written [N m], (6,).
+    """
+    for j in range(6):
+        e = q_ref[j] - q[j]
+        i = integral[j] + gains[0, j] * e
+        bound = gains[1, j]
+        i = bound if i > bound else -bound if i < -bound else i
+        integral[j] = i
+        t = g[j] + i + gains[2, j] * e + gains[3, j] * (v_ref[j] - dq[j])
+        lim = gains[4, j]
+        tau[j] = lim if t > lim else -lim if t < -lim else t
+
+
 class JointController:
     """tau = g(q) + Kp e + Ki int(e) + Kd (v_ref - v), e = q_ref - q, clipped to the limits.
 
     g(q) comes from the controller's own model (Pinocchio), including the tool at its
     measured stroke, as a real robot controller computes it; the integral term is clamped
-    (anti-windup). Run at 500 Hz (dt = 2 ms). A step is computed joint by joint on Python
-    floats, in the order of the formula above: for six joints numpy's cost per call exceeds
-    the arithmetic, so a step makes no numpy array (but the gravity model's).
+    (anti-windup). Run at 500 Hz (dt = 2 ms). The law is ``pid_torques``, a compiled
+    function of the integral and gain arrays, joint by joint in the order of the formula
+    above (for six joints a vectorised numpy step costs more in calls than its arithmetic);
+    the simulated cell's compiled control cycle (``cell.fast_cycle``) runs the same function
+    on the same arrays.
     """
 
     def __init__(self, robot: RobotModel, gains: JointGains | None = None, dt: float = 0.002):
@@ -72,12 +100,13 @@ class JointController:
         self._ki_dt = ki * float(dt)
         self.robot = robot
         self._limit = robot.torque_limit.copy()
-        # per joint: ki dt, integral bound, kp, kd, torque bound, as floats for the scalar step
-        self._joints = tuple(zip(*(a.tolist() for a in (self._ki_dt, self._i_limit, self.kp, self.kd, self._limit))))
-        self._integral = [0.0] * 6
+        self.gains = np.array([self._ki_dt, self._i_limit, self.kp, self.kd, self._limit[:6]], dtype=float)
+        """What ``pid_torques`` reads, per joint: ki dt, integral bound, kp, kd, torque bound, (5, 6)."""
+        self.integral = np.zeros(6)
+        """The clamped integral terms [N m], (6,)."""
         self._q: np.ndarray | None = None
         self._dq: np.ndarray | None = None
-        self._tau: memoryview | None = None
+        self._tau: np.ndarray | None = None
 
     def state_interfaces(self) -> tuple[str, ...]:
         """Names of the state interfaces ``control`` reads: the configuration, then the arm rates."""
@@ -97,13 +126,18 @@ class JointController:
         q = state(*CONFIGURATION)
         if q.shape != (self.robot.model.nq,):
             raise ConfigError(f"the robot model has {self.robot.model.nq} coordinates; the boundary {q.shape[0]}")
-        # the torques are written through a memoryview of the command view: six float stores
-        # cost half of numpy's conversion of a list
-        self._q, self._dq, self._tau = q, state(*VELOCITY), memoryview(command(*EFFORT))
+        self._q, self._dq, self._tau = q, state(*VELOCITY), command(*EFFORT)
+
+    @property
+    def configuration(self) -> np.ndarray:
+        """The assigned view of the measured configuration (arm, carriage, disc): what the gravity model reads."""
+        if self._q is None:
+            raise ConfigError("the joint controller has no interfaces yet; call assign first")
+        return self._q
 
     def reset(self) -> None:
         """Clear the integral term."""
-        self._integral = [0.0] * 6
+        self.integral[:] = 0.0
 
     def control(self, q_ref, v_ref) -> None:
         """One control step on the assigned interfaces: read q and dq, write the torques.
@@ -112,8 +146,9 @@ class JointController:
             q_ref: Reference arm angles [rad], (6,) (an array or a list of floats).
             v_ref: Reference arm velocities [rad/s], (6,).
         """
-        out = self._tau
-        out[0], out[1], out[2], out[3], out[4], out[5] = self._step(self._q, self._dq.tolist(), q_ref, v_ref)
+        q = self._q
+        g = self.robot.gravity(q)
+        pid_torques(q, self._dq, _floats(q_ref), _floats(v_ref), g, self.integral, self.gains, self._tau)
 
     def torque(
         self, q: np.ndarray, dq_arm: np.ndarray, q_ref: np.ndarray, v_ref: np.ndarray, out: np.ndarray | None = None
@@ -130,37 +165,13 @@ class JointController:
         Returns:
             Arm joint torques [N m], (6,): ``out`` or a new array.
         """
-        tau = self._step(np.asarray(q, dtype=float), np.asarray(dq_arm, dtype=float).tolist(), q_ref, v_ref)
-        if out is None:
-            return np.array(tau)
-        out[:] = tau
-        return out
-
-    def _step(self, q: np.ndarray, dq: list, q_ref, v_ref) -> list:
-        """The torques of one step as floats; advances the integral (see the class docstring).
-
-        Args:
-            q: Measured full configuration, float64 (nq,) (the gravity model reads it).
-            dq: Measured arm joint velocities [rad/s], 6 floats.
-            q_ref: Reference arm angles [rad], an array or a list of 6 floats.
-            v_ref: Reference arm velocities [rad/s], likewise.
-
-        Returns:
-            Arm joint torques [N m], 6 floats, clipped to the torque limits.
-        """
-        if type(q_ref) is np.ndarray:
-            q_ref = q_ref.tolist()
-        if type(v_ref) is np.ndarray:
-            v_ref = v_ref.tolist()
-        integral, tau = [], []
-        for r, x, v, w, g, i, (ki_dt, i_lim, kp, kd, lim) in zip(
-            q_ref, q.tolist(), v_ref, dq, self.robot.gravity(q).tolist(), self._integral, self._joints
-        ):
-            e = r - x
-            i += ki_dt * e
-            i = i_lim if i > i_lim else -i_lim if i < -i_lim else i
-            integral.append(i)
-            t = g + i + kp * e + kd * (v - w)
-            tau.append(lim if t > lim else -lim if t < -lim else t)
-        self._integral = integral
+        q = np.asarray(q, dtype=float)
+        tau = np.empty(6) if out is None else out
+        dq = _floats(dq_arm)
+        pid_torques(q, dq, _floats(q_ref), _floats(v_ref), self.robot.gravity(q), self.integral, self.gains, tau)
         return tau
+
+
+def _floats(x) -> np.ndarray:
+    """``x`` as a float64 array (no copy when it is one)."""
+    return x if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, dtype=float)

@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+
 from controllers.joint_control import InterfaceView
 from controllers.safety import SetpointLimits
 
@@ -29,8 +32,37 @@ class SpindleGains:
     torque_limit_nm: float = 3.0
 
 
+COMMAND, INTEGRAL = 0, 1
+"""Positions in ``SpindleController.state``: the speed command [rad/s], the integral of the error [rad]."""
+
+
+@njit(cache=True)
+def spindle_torque(speed_rad_s: float, state: np.ndarray, consts: np.ndarray) -> float:
+    """One step of the PI speed loop with clamping anti-windup; advances the integral in ``state``.
+
+    Args:
+        speed_rad_s: Measured disc speed [rad/s].
+        state: The loop's state, (2,): command [rad/s], integral [rad].
+        consts: kp [N m s/rad], ki [N m/rad], torque limit [N m], control period [s].
+
+    Returns:
+        Motor torque [N m].
+    """
+    kp, ki, limit, dt = consts[0], consts[1], consts[2], consts[3]
+    e = state[COMMAND] - speed_rad_s
+    u = kp * e + ki * state[INTEGRAL]
+    if -limit < u < limit or (u > 0.0) != (e > 0.0):
+        state[INTEGRAL] += e * dt
+    return min(limit, max(-limit, u))
+
+
 class SpindleController:
-    """PI speed loop with clamping anti-windup: tau = kp e + ki int(e), |tau| <= limit."""
+    """PI speed loop with clamping anti-windup: tau = kp e + ki int(e), |tau| <= limit.
+
+    The law is ``spindle_torque``, a compiled function of the state array ``state`` (command,
+    integral) and the constants ``consts``: the simulated cell's compiled control cycle
+    (``cell.fast_cycle``) runs the same function on the same arrays.
+    """
 
     def __init__(self, dt: float, gains: SpindleGains | None = None, limits: SetpointLimits | None = None):
         """Build the loop.
@@ -44,11 +76,20 @@ class SpindleController:
         self.gains = gains or SpindleGains()
         self.limits = limits or SetpointLimits()
         g = self.gains
-        self._consts = (float(g.kp), float(g.ki), float(g.torque_limit_nm))
-        """The gains each step reads, as floats, fetched once."""
-        self.command_rad_s = 0.0
-        self._integral = 0.0
+        self.consts = np.array([g.kp, g.ki, g.torque_limit_nm, self.dt], dtype=float)
+        """What ``spindle_torque`` reads: kp, ki, torque limit, control period."""
+        self.state = np.zeros(2)
+        """The loop's state: command [rad/s], integral [rad] (positions COMMAND, INTEGRAL)."""
         self._views: tuple = ()
+
+    @property
+    def command_rad_s(self) -> float:
+        """Speed command [rad/s]."""
+        return float(self.state[COMMAND])
+
+    @command_rad_s.setter
+    def command_rad_s(self, value: float) -> None:
+        self.state[COMMAND] = value
 
     def state_interfaces(self) -> tuple[str, ...]:
         """Names of the state interfaces ``control`` reads: the disc speed."""
@@ -89,9 +130,4 @@ class SpindleController:
         Returns:
             Motor torque [N m].
         """
-        kp, ki, limit = self._consts
-        e = self.command_rad_s - speed_rad_s
-        u = kp * e + ki * self._integral
-        if -limit < u < limit or (u > 0.0) != (e > 0.0):
-            self._integral += e * self.dt
-        return min(limit, max(-limit, u))
+        return spindle_torque(float(speed_rad_s), self.state, self.consts)
