@@ -184,6 +184,12 @@ class EpisodeConfig:
     """Narrowest zone strip [mm]."""
     gauge_grid_mm: Real[2.0, 100.0] = GAUGE_GRID_MM
     """Spacing of the gauge points on each region [mm] (20 in the paper)."""
+    gauge_edge_inset_mm: Real[0.0, 50.0] = 0.0
+    """Distance of the outermost gauge points from the region's edge [mm]. 0 reads the edge rows
+    themselves: rows beyond every reading are only extrapolated, and over a thick allowance
+    (1.5 mm on TR-48) a removal there a few tenths of a percent off the plan adds up, pass after
+    pass, to more than the band's margin without a reading to show it. A probe that cannot sit
+    at a masked edge needs its foot's radius here."""
     gauge_interpolation: Literal["rbf", "linear", "nearest"] = "rbf"
     """How the readings are interpolated over a region (models.gauge_map)."""
     gauge_sigma_mm: Real[0.0, 0.05] = GAUGE_SIGMA_MM

@@ -170,7 +170,7 @@ def _draft_region(r: RegionSpec, index: int, rv, uv, thickness, cfg, model, spac
     """Spray a region, draw its hidden factor, gauge it, check it and cut it into zone strips."""
     thickness[rv] = sprayed(r, uv, rng)
     k_factor = float(rng.uniform(*cfg.k_factor_range))
-    local = grid_points(uv, cfg.gauge_grid_mm)
+    local = grid_points(uv, cfg.gauge_grid_mm, cfg.gauge_edge_inset_mm)
     readings = measure(thickness[rv[local]], rng, cfg.gauge_sigma_mm)
     estimate = interpolate(uv[local], readings, uv, cfg.gauge_interpolation)
     origin = line_grid_origin(uv[:, 0], spacing)

@@ -1,8 +1,8 @@
 """The gauge map of a region: measurement points on a grid, and their readings interpolated over it.
 
 The cell gauges each coated region on a regular grid (20 mm by default, paper section 4.2) in
-the region's surface coordinates (u across the raster lines, v along them), from a tenth of a
-spacing (2 mm) inside one edge to as far inside the other. Between the points
+the region's surface coordinates (u across the raster lines, v along them), from one edge to
+the other (or an inset from them, ``episode.gauge_edge_inset_mm``). Between the points
 the thickness is estimated by interpolating the readings:
   * ``"rbf"`` (default): a thin-plate spline with a linear trend (scipy RBFInterpolator),
     the smoothest interpolant of scattered data; it reproduces long-wavelength build
@@ -24,29 +24,31 @@ INTERPOLATIONS = ("rbf", "linear", "nearest")
 """Ways of interpolating the gauge readings over a region."""
 
 
-def grid_points(uv_mm: np.ndarray, grid_mm: float, inset_share: float = 0.1) -> np.ndarray:
+def grid_points(uv_mm: np.ndarray, grid_mm: float, inset_mm: float = 0.0) -> np.ndarray:
     """Indices of the region points nearest the nodes of a grid at most ``grid_mm`` apart.
 
-    Along u and v the nodes run from ``inset_share * grid_mm`` (2 mm at 20 mm) inside one edge to
-    as far inside the other, at equal steps of at most ``grid_mm``: the map is read up to the
-    region's edges (where the raster's coverage is hardest to keep even) instead of being
-    extrapolated there. A node counts when a region point lies within a quarter of the grid
-    spacing of it, so irregular regions keep only the nodes that fall on them.
+    Along u and v the nodes run from ``inset_mm`` inside one edge (0: on it) to as far inside
+    the other, at equal steps of at most ``grid_mm``: the map is read at the region's edges
+    (where the raster's coverage is hardest to keep even, and where removal that differs from
+    the plan would otherwise accumulate unseen) instead of being extrapolated there. A node
+    counts when a region point lies within a quarter of the grid spacing of it, so irregular
+    regions keep only the nodes that fall on them.
 
     Args:
         uv_mm: Region points in surface coordinates [mm], (M, 2).
         grid_mm: Largest spacing of the gauge points [mm].
-        inset_share: Distance of the outer nodes from the region's edge, in grid spacings [-].
+        inset_mm: Distance of the outer nodes from the region's edge [mm].
 
     Returns:
         Sorted unique indices into ``uv_mm`` of the gauge points, (G,).
     """
     check_range("gauge.grid_mm", grid_mm, 1.0, 500.0, "mm")
+    check_range("gauge.edge_inset_mm", inset_mm, 0.0, 500.0, "mm")
     uv = np.asarray(uv_mm, dtype=float)
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     axes = []
     for a in range(2):
-        inset = min(inset_share * grid_mm, 0.5 * (hi[a] - lo[a]))
+        inset = min(inset_mm, 0.5 * (hi[a] - lo[a]))
         span = hi[a] - lo[a] - 2.0 * inset
         n = int(np.ceil(span / grid_mm - 1e-9)) + 1
         axes.append(np.linspace(lo[a] + inset, hi[a] - inset, n) if n > 1 else np.array([0.5 * (lo[a] + hi[a])]))

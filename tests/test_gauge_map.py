@@ -16,7 +16,10 @@ def test_gauge_points_reach_the_edges_at_most_a_grid_apart():
     uv = _region()
     idx = grid_points(uv, 20.0)
     pts = uv[idx]
-    assert pts[:, 0].min() <= 2.0 + 1e-9 and pts[:, 0].max() >= 158.0 - 1e-9
+    for a, top in ((0, 160.0), (1, 120.0)):  # the edge rows themselves are read
+        assert pts[:, a].min() == 0.0 and pts[:, a].max() == top
+    inset = uv[grid_points(uv, 20.0, 4.0)]
+    assert inset[:, 0].min() == 4.0 and inset[:, 0].max() == 156.0 and inset[:, 1].max() == 116.0
     for a in (0, 1):
         assert np.diff(np.unique(pts[:, a])).max() <= 20.0 + 2.0  # nearest vertex to each node
     finer = grid_points(uv, 10.0)

@@ -243,7 +243,9 @@ def test_an_episode_on_a_user_panel_runs_through_the_cli_and_grinds_its_region_o
     inside = np.isfinite(rec.mesh["target_mm"])
     lo, hi = np.array([-30.0, 10.0]), np.array([10.0, 50.0])
     assert inside.sum() == int(np.all((v[:, :2] >= lo - 1e-3) & (v[:, :2] <= hi + 1e-3), axis=1).sum())
-    assert removed[inside].min() > 0.1  # every vertex of the region was ground (a pass removes 0.1-0.2 mm here)
+    # every vertex of the region was ground: a pass removes 0.1-0.2 mm here, and with no raster
+    # margin the edge rows take the footprint's flank, at least half of that
+    assert removed[inside].min() > 0.05
     beyond = np.max(np.maximum(lo - v[:, :2], v[:, :2] - hi), axis=1)  # distance outside the box [mm]
     # nothing beyond the footprint's reach of the region: half its width at 65 N (18.3 mm) across the lines,
     # a 12 mm lead plus its 6.7 mm length along them
