@@ -41,7 +41,7 @@ from cell.dwell_round import (
 )
 from cell.episode_plan import AIM_MM, RegionPlan
 from controllers.raster import reversed_path
-from models.gauge_map import smoothing_operator
+from models.gauge_map import planning_points, smoothing_operator
 from models.process import FEED_RANGE_MM_S, SPINDLE_RANGE_RPM
 from models.region_map import RegionMap
 from policy.zone_dynamics import action_to_process, process_to_action
@@ -70,6 +70,11 @@ MIN_DEPTH_MM = 0.003
 but whose high points still lie above the band: the schedule takes those)."""
 RIPPLE_SIGMA = 0.6
 """Width of the smoothing that separates the ripple of the raster lines from the map, in line spacings."""
+PLANNING_CELL_MM = 1.0
+"""The region's map and feed schedule are kept at no more than one point per square of this side
+[mm] (models.gauge_map.planning_points): every vertex of a mesh with 2 mm spacing such as the
+generated default, a fifth of a 1M-vertex scan's, whose planning would otherwise grow with the
+square of its density."""
 
 
 def best_phase(fine: np.ndarray, uniform: list[np.ndarray], smooth, on: np.ndarray) -> int:
@@ -130,9 +135,15 @@ class RegionRun:
         bridge = episode.bridge
         self.exponent = bridge.catalogue.pressure_exponent(self.region.coating, self.region.grit)
         field = episode.field
+        at = np.full(len(field.vertices_mm), -1)
+        at[rp.vertices] = np.arange(len(rp.vertices))
+        gauged = at[np.concatenate([z.gauge for z in self.zones])]
+        kept, self.areas = planning_points(rp.uv_mm, field.areas_mm2[rp.vertices], PLANNING_CELL_MM, gauged)
+        self.vertices, self.uv = rp.vertices[kept], rp.uv_mm[kept]
+        """The region's planning points: field vertices (P,) and their surface coordinates [mm] (P, 2)."""
         self.rows = np.full(len(field.vertices_mm), -1)
-        self.rows[rp.vertices] = np.arange(len(rp.vertices))
-        self.zone_of = np.searchsorted(np.array([z.label for z in self.zones]), field.zone[rp.vertices])
+        self.rows[self.vertices] = np.arange(len(self.vertices))
+        self.zone_of = np.searchsorted(np.array([z.label for z in self.zones]), field.zone[self.vertices])
         self.gauge_rows = [self.rows[z.gauge] for z in self.zones]
         self.readings = [episode.read_gauge(z) for z in self.zones]
         self.meas = np.array([r.mean() for r in self.readings])
@@ -143,14 +154,14 @@ class RegionRun:
         groups = np.concatenate([np.full(len(z.gauge), i) for i, z in enumerate(self.zones)])
         cfg = episode.cfg
         self.map = RegionMap(
-            rp.uv_mm,
+            self.uv,
             np.concatenate(self.gauge_rows),
             np.concatenate(self.readings),
             groups,
             cfg.gauge_sigma_mm,
             cfg.gauge_interpolation,
         )
-        self.smooth = smoothing_operator(rp.uv_mm, RIPPLE_SIGMA * self.zones[0].path.spacing_mm)
+        self.smooth = smoothing_operator(self.uv, RIPPLE_SIGMA * self.zones[0].path.spacing_mm)
         self.capability = episode.capability(self.region)
         self.done = np.zeros(n, bool)
         self.finishing = False
@@ -208,7 +219,7 @@ class RegionRun:
             ep.pending = (buffered, self.meas.copy(), self.zones)
         # what each zone's points were planned to lose (its own pass and its neighbours'), relative to
         # its own pass at the uniform feed: the intensity the zone effectively got
-        planned = sum((r for _, r in removals), np.zeros(len(self.rp.vertices)))
+        planned = sum((r for _, r in removals), np.zeros(len(self.vertices)))
         share = np.array([planned[rows].mean() for rows in self.gauge_rows]) / uniform
         before = self.meas.copy()
         for i in active:
@@ -283,7 +294,7 @@ class RegionRun:
             f, rs, ms = (float(x) for x in process[i])
             unit = float(np.asarray(ep.plan.zone_model.depth_mm(1.0, f, rs, ms, self.exponent)).ravel()[0])
             table = pass_table(f, rs, ms, self.exponent, ep.disc)
-            chords = zone_chords(path, ep.field, table, depth[i] / unit, self.rows, len(self.rp.vertices))
+            chords = zone_chords(path, ep.field, table, depth[i] / unit, self.rows, len(self.vertices))
             out.append((i, path, q, chords))
         return out
 
@@ -299,7 +310,7 @@ class RegionRun:
         chords = [p[3] for p in passes]
         zone_excess = self._zone_excess()
         target, wclass, share = round_map(chords, process[active], excess, self.zone_of, active, depth, zone_excess)
-        weights = self.ep.field.areas_mm2[self.rp.vertices] * wclass
+        weights = self.areas * wclass
         over = 1.0 + OVER_WEIGHT * share**2  # the nearer the band, the less a point may lose too much
         return schedule(chords, process[active], target, weights, cfg.feed_mode == "resolved", over)
 

@@ -60,6 +60,40 @@ def grid_points(uv_mm: np.ndarray, grid_mm: float, inset_mm: float = 0.0) -> np.
     return np.unique(idx[keep])
 
 
+def planning_points(uv_mm: np.ndarray, areas_mm2: np.ndarray, cell_mm: float, keep: np.ndarray):
+    """A region's points thinned to at most one per ``cell_mm`` square, the ``keep`` points all kept.
+
+    The map, the feed schedule and the ripple filter work on a region's points; their cost
+    grows with the points (the ripple filter's with their square per area), while what they
+    resolve is set by the footprint and the line spacing (millimetres). On a mesh coarser than
+    the cell nothing is dropped: two points in one square lie at most ``sqrt(2) cell_mm`` apart.
+    On a dense scan each square keeps the point nearest its centre, and every dropped point's
+    area goes to the nearest kept one, so the area weights still sum to the region's area.
+
+    Args:
+        uv_mm: Region points in surface coordinates [mm], (M, 2).
+        areas_mm2: Area each point represents [mm^2], (M,).
+        cell_mm: Side of the squares [mm].
+        keep: Indices into ``uv_mm`` that must stay (the gauge points).
+
+    Returns:
+        Sorted indices of the kept points into ``uv_mm`` (P,), and the area each represents
+        [mm^2] (P,).
+    """
+    check_range("planning cell_mm", cell_mm, 1e-3, 100.0, "mm")
+    uv = np.asarray(uv_mm, dtype=float)
+    cell = np.floor((uv - uv.min(axis=0)) / cell_mm).astype(np.int64)
+    key = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
+    off = np.linalg.norm(uv - (uv.min(axis=0) + (cell + 0.5) * cell_mm), axis=1)
+    order = np.lexsort((off, key))  # by square, nearest to its centre first
+    first = order[np.r_[True, key[order][1:] != key[order][:-1]]]
+    kept = np.union1d(first, np.asarray(keep, dtype=np.intp))
+    if len(kept) == len(uv):
+        return kept, np.asarray(areas_mm2, dtype=float).copy()
+    owner = cKDTree(uv[kept]).query(uv)[1]
+    return kept, np.bincount(owner, weights=np.asarray(areas_mm2, dtype=float), minlength=len(kept))
+
+
 def interpolate(uv_points: np.ndarray, values: np.ndarray, uv_query: np.ndarray, method: str = "rbf") -> np.ndarray:
     """Gauge readings at points, interpolated at query points.
 
@@ -126,4 +160,4 @@ def smoothing_operator(uv_mm: np.ndarray, sigma_mm: float) -> sparse.csr_matrix:
     return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), (len(uv), len(uv)))
 
 
-__all__ = ["INTERPOLATIONS", "grid_points", "interpolate", "smoothing_operator"]
+__all__ = ["INTERPOLATIONS", "grid_points", "interpolate", "planning_points", "smoothing_operator"]

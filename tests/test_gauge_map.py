@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from models.gauge_filter import ThicknessFilter
-from models.gauge_map import grid_points, interpolate, smoothing_operator
+from models.gauge_map import grid_points, interpolate, planning_points, smoothing_operator
 
 
 def _region():
@@ -59,3 +59,20 @@ def test_smoothing_keeps_a_constant_and_removes_line_ripple():
     ripple = np.cos(2 * np.pi * uv[:, 0] / 12.2)
     inner = (uv[:, 0] > 30) & (uv[:, 0] < 130)
     assert np.abs((s @ ripple)[inner]).max() < 0.03
+
+
+def test_planning_points_thin_a_dense_region_and_keep_a_coarse_one_whole():
+    coarse = _region()  # 2 mm spacing
+    areas = np.full(len(coarse), 4.0)
+    kept, a = planning_points(coarse, areas, 1.0, np.array([5, 17]))
+    assert np.array_equal(kept, np.arange(len(coarse))) and np.array_equal(a, areas)
+    u, v = np.meshgrid(np.arange(0.0, 40.0, 0.25), np.arange(0.0, 30.0, 0.25), indexing="ij")
+    dense = np.column_stack([u.ravel(), v.ravel()])
+    areas = np.full(len(dense), 0.0625)
+    gauge = np.array([0, 1, 2, 777])  # three of them in one square: all stay
+    kept, a = planning_points(dense, areas, 1.0, gauge)
+    assert set(gauge) <= set(kept.tolist())
+    assert 40 * 30 <= len(kept) <= 40 * 30 + len(gauge)  # one per square, and the gauge points
+    assert a.sum() == pytest.approx(areas.sum(), rel=1e-12) and a.min() > 0.0
+    cells = {tuple(c) for c in np.floor(dense[kept]).astype(int).tolist()}
+    assert len(cells) == 40 * 30  # every square is represented
