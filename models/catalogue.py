@@ -12,7 +12,7 @@ from typing import Any
 
 from models.errors import CatalogueError, unknown_name
 from models.process import GRIT_RANGE
-from models.schema import Count, Name, Real, check_tables, read_toml, schema, validate
+from models.schema import Count, Name, Real, check_tables, read_toml, read_toml_digest, schema, validate
 
 CATALOGUE_DIR = Path(__file__).resolve().parent.parent / "assets" / "catalogues"
 """Shipped catalogue files: ``coatings.toml`` and ``sandpapers.toml``."""
@@ -154,7 +154,9 @@ class Catalogue:
 
     A user catalogue file (``extended``) adds coatings and grits to the shipped ones or
     overrides them by name; its path is kept in ``user_file`` so that a name neither file
-    defines is reported with both.
+    defines is reported with both, and the SHA-256 of the bytes it was read from in
+    ``user_sha256``, so that a run can record which content it used (an edited file is another
+    catalogue).
     """
 
     coatings: dict[str, Coating]
@@ -165,6 +167,8 @@ class Catalogue:
     """The sandpaper catalogue file the entries were read from (for messages)."""
     user_file: str = ""
     """The user catalogue file that extends them, or ``""``."""
+    user_sha256: str = ""
+    """SHA-256 (hex) of the user file's bytes as they were read, or ``""`` without one."""
 
     @classmethod
     def load(cls, coatings_path: str | Path | None = None, sandpapers_path: str | Path | None = None) -> Catalogue:
@@ -199,13 +203,13 @@ class Catalogue:
             path: The user catalogue TOML file.
 
         Returns:
-            The combined catalogue (``user_file`` set to ``path``).
+            The combined catalogue (``user_file`` set to ``path``, ``user_sha256`` to its content's digest).
 
         Raises:
             CatalogueError: naming the file, the table, the key, the value and what is allowed.
         """
         source = f"catalogue file {str(path)!r}"
-        data = read_toml(path, "catalogue", CatalogueError)
+        data, sha = read_toml_digest(path, "catalogue", CatalogueError)
         check_tables(data, USER_TABLES, source, CatalogueError)
         if not data:
             raise CatalogueError(f"{source} holds no table; allowed: {' and/or '.join(USER_TABLES.values())} tables")
@@ -214,7 +218,7 @@ class Catalogue:
             coatings.update(parse_coatings({"coating": data["coating"]}, source, self.coatings))
         if "sandpaper" in data:
             papers.update(parse_sandpapers({"sandpaper": data["sandpaper"]}, source, self.sandpapers))
-        return Catalogue(coatings, papers, self.coatings_file, self.sandpapers_file, str(path))
+        return Catalogue(coatings, papers, self.coatings_file, self.sandpapers_file, str(path), sha)
 
     def _neither(self, base: str) -> str:
         """``; neither 'shipped' nor 'user' defines it`` when a user file extends the catalogue."""

@@ -25,6 +25,7 @@ dependency, so models/ keeps free of MuJoCo and torch.
 import dataclasses
 import difflib
 import functools
+import hashlib
 import tomllib
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -188,6 +189,20 @@ def read_toml(path: str | Path, kind: str, error: type[ConfigError] = ConfigErro
     Returns:
         The parsed document.
     """
+    return read_toml_digest(path, kind, error)[0]
+
+
+def read_toml_digest(path: str | Path, kind: str, error: type[ConfigError] = ConfigError) -> tuple[dict, str]:
+    """``read_toml``, with the SHA-256 (hex) of the very bytes parsed: what a run records of an input file.
+
+    Args:
+        path: The file.
+        kind: What it holds, for messages.
+        error: ConfigError subclass to raise.
+
+    Returns:
+        The parsed document and the digest of the file's bytes as read.
+    """
     p = Path(path)
     where = f"{kind} file {str(p)!r}"
     try:
@@ -210,7 +225,7 @@ def read_toml(path: str | Path, kind: str, error: type[ConfigError] = ConfigErro
     if "\x00" in text:
         raise error(f"{where} is binary (it holds NUL bytes), not TOML text")
     try:
-        return tomllib.loads(text)
+        return tomllib.loads(text), hashlib.sha256(raw).hexdigest()
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{where} is not valid TOML: {exc}") from None
 
@@ -257,6 +272,7 @@ __all__ = [
     "describe",
     "format_errors",
     "read_toml",
+    "read_toml_digest",
     "schema",
     "split_annotation",
     "unit_of",

@@ -1,4 +1,4 @@
-"""Training checkpoints: atomic writes, run identity (config, seed, code version) and RNG states.
+"""Training checkpoints: atomic writes, run identity (config, seed, catalogue, code version) and RNG states.
 
 A checkpoint is one ``torch.save`` file written to a temporary name in the target folder,
 flushed, fsync'ed and renamed over the old one (``os.replace`` is atomic on POSIX), so a kill at
@@ -23,6 +23,7 @@ import torch
 
 from models.errors import CheckpointError
 from models.outputs import temp_path
+from policy.run_catalogue import UNRECORDED, check_same_catalogue
 
 FORMAT = 1
 """Checkpoint format version; a file of another version is refused."""
@@ -113,8 +114,24 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def check_same_run(saved: dict[str, Any], algo: str, seed: int, config: dict[str, Any]) -> None:
-    """Refuse to resume a checkpoint of another algorithm, seed or configuration."""
+def check_same_run(
+    saved: dict[str, Any],
+    algo: str,
+    seed: int,
+    config: dict[str, Any],
+    catalogue: dict[str, str] | None = None,
+    path: str | Path = "",
+) -> None:
+    """Refuse to resume a checkpoint of another algorithm, seed, configuration or catalogue.
+
+    Args:
+        saved: The loaded checkpoint.
+        algo: Learner name of the run asked for.
+        seed: Its seed.
+        config: Its config dataclass as a dict.
+        catalogue: Its catalogue's record (policy.run_catalogue.catalogue_record; None: the shipped one).
+        path: The checkpoint file (for messages).
+    """
     if saved.get("algo") != algo:
         raise CheckpointError(f"checkpoint is of algorithm {saved.get('algo')!r}; requested {algo!r}")
     if saved.get("seed") != seed:
@@ -125,3 +142,9 @@ def check_same_run(saved: dict[str, Any], algo: str, seed: int, config: dict[str
             raise CheckpointError(
                 f"checkpoint config {key} = {old.get(key)!r} differs from requested {config.get(key)!r}"
             )
+    check_same_catalogue(
+        saved.get("catalogue", UNRECORDED),
+        catalogue,
+        f"checkpoint {str(path)!r}",
+        "a new run folder (--out)",
+    )

@@ -29,6 +29,7 @@ from policy.maml_ppo_be import MAMLPPOBEConfig, make_maml_ppo_be
 from policy.maml_vpg import MAMLVPGConfig, make_maml_vpg
 from policy.ppo import PPOConfig, make_ppo
 from policy.ppo_be import PPOBEConfig, make_ppo_be
+from policy.run_catalogue import catalogue_record
 from policy.tasks import training_tasks
 
 
@@ -138,13 +139,15 @@ def train(
         seed: Seed of everything the run draws.
         tasks: Training tasks; the 24 of ``policy.tasks.training_tasks`` if None.
         env_factory: Batched-env factory; the zone MDP of ``learner_env_config`` if None.
-        resume: Continue from ``out_dir``'s checkpoint if there is one (same algo, seed, config).
+        resume: Continue from ``out_dir``'s checkpoint if there is one (same algo, seed, config and
+            catalogue content; CheckpointError naming both catalogues otherwise).
         checkpoint_every: Iterations between checkpoints (the last one is always written).
         stop_after: Stop after this many iterations of this call (for tests and time limits).
         progress: Show a tqdm progress bar.
         catalogue: Catalogue of the tasks' coatings and grits for the default env factory
             (policy.tasks.TaskSet.catalogue); the shipped one when None. A given
-            ``env_factory`` brings its own.
+            ``env_factory`` brings its own; the run records this one's user file and content
+            digest either way (in ``run.json`` and the checkpoint).
 
     Returns:
         The learner and where its files are.
@@ -165,9 +168,10 @@ def train(
         tasks = training_tasks(seed)
     env_factory = env_factory or zone_env_factory(learner_env_config(learner.cfg), catalogue=catalogue)
     ckpt_path = out / CHECKPOINT_NAME
+    used = catalogue_record(catalogue)
     if resume and ckpt_path.exists():
         saved = load_checkpoint(ckpt_path)
-        check_same_run(saved, algo, seed, cfg)
+        check_same_run(saved, algo, seed, cfg, used, ckpt_path)
         if saved["code_version"] != code_version():
             warnings.warn(f"resuming {ckpt_path} written by code {saved['code_version']}", stacklevel=2)
         workspace = saved["workspace"]
@@ -184,7 +188,8 @@ def train(
         "config": cfg,
         "code_version": code_version(),
         "tasks": [getattr(t, "name", str(t)) for t in tasks],
-        "catalogue": getattr(catalogue, "user_file", "") or None,
+        "catalogue": used["file"] if used else None,
+        "catalogue_sha256": used["sha256"] if used else None,
         "iterations": n_iter,
     }
     atomic_write(out / "run.json", lambda p: p.write_text(json.dumps(info, indent=2, default=str)))
@@ -206,6 +211,7 @@ def train(
                         "algo": algo,
                         "seed": seed,
                         "config": cfg,
+                        "catalogue": used,
                         "iteration": learner.iteration,
                         "learner": learner.state_dict(),
                         "workspace": workspace,

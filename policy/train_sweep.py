@@ -13,10 +13,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from models.catalogue import load_catalogue
-from models.errors import ConfigError
+from policy.run_catalogue import file_record, job_catalogue
 from policy.sweep import Job, SweepOptions, run_sweep
-from policy.sweep.job import file_sha256
 from policy.tasks import resolve_task_set
 
 
@@ -42,9 +40,7 @@ def train_job(
     from policy.train import train
 
     torch.set_num_threads(1)
-    if catalogue is not None and file_sha256(catalogue) != catalogue_sha256:
-        raise ConfigError(f"catalogue file {catalogue!r} changed while the sweep ran; run the sweep again")
-    task_set = resolve_task_set(tasks, seed, load_catalogue(catalogue) if catalogue else None)
+    task_set = resolve_task_set(tasks, seed, job_catalogue(catalogue, catalogue_sha256))
     run = train(
         algo,
         config,
@@ -106,8 +102,8 @@ def train_seeds(
     task_spec = str(Path(tasks).resolve()) if Path(tasks).suffix == ".toml" else tasks
     common = {"algo": algo, "config": config, "tasks": task_spec, "checkpoint_every": checkpoint_every}
     if catalogue is not None:  # only then, so that the specs of sweeps without one stay as they were
-        path = str(Path(catalogue).resolve())
-        common.update(catalogue=path, catalogue_sha256=file_sha256(path))
+        record = file_record(catalogue)
+        common.update(catalogue=record["file"], catalogue_sha256=record["sha256"])
     jobs = [Job(keys[s], train_job, {**common, "seed": s}, f"{algo} seed {s}") for s in seeds]
     done = run_sweep(jobs, root, sweep, progress=progress, desc=f"train {algo}")
     return [Path(done.records[j.key]["metrics"]["checkpoint"]) for j in jobs if j.key in done.records]
