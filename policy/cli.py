@@ -92,9 +92,9 @@ CATALOGUE_HELP = (
 )
 
 
-def add_catalogue_argument(parser: argparse.ArgumentParser) -> None:
-    """Add ``--catalogue FILE`` (train, evaluate, calibrate, episode)."""
-    parser.add_argument("--catalogue", type=cli.catalogue_file, default=None, metavar="FILE", help=CATALOGUE_HELP)
+def add_catalogue_argument(parser: argparse.ArgumentParser, help_text: str = CATALOGUE_HELP) -> None:
+    """Add ``--catalogue FILE`` (train, evaluate, calibrate, episode, report)."""
+    parser.add_argument("--catalogue", type=cli.catalogue_file, default=None, metavar="FILE", help=help_text)
 
 
 def user_catalogue(args: argparse.Namespace):

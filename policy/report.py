@@ -17,6 +17,11 @@ fresh zones (policy.evaluate), and the same on the shipped generalisation task s
 and SAC train multi-task (one policy over the 24 tasks) and adapt by fine-tuning; FLC and the
 model-based controller do not train. The 95 % bootstrap intervals resample the per-seed means
 (the seeds are the independent replications).
+
+A user catalogue (``grindcell report --catalogue FILE``) reaches every env, learner and
+evaluation of both analogues: the report's task sets stay the shipped ones (TR-48 and the four
+shipped coatings on shipped grits), with the removal properties the file gives them, so a file
+that overrides TR-48 or a grit changes the figures and one that only adds coatings does not.
 """
 
 from __future__ import annotations
@@ -172,7 +177,7 @@ def t5_task(target_mm: float, seed: int) -> Task:
     )
 
 
-def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False):
+def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False, catalogue=None):
     """Train ``algo`` on ``tasks``, or reuse the finished run in ``out_dir``.
 
     Args:
@@ -182,26 +187,28 @@ def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False
         seed: Seed of the run.
         tasks: Training tasks.
         record: Log every training episode (``RecordingEnv``).
+        catalogue: Catalogue of the tasks' coatings and grits (models.catalogue.Catalogue); the
+            shipped one when None. A run in ``out_dir`` made with another is refused.
 
     Returns:
         ``(decision maker, records (E, 4): transitions so far, return, abs(mean d) [mm], share in band)``.
     """
-    base = zone_env_factory(learner_env_config(config) if algo not in ("trpo", "sac") else None)
+    base = zone_env_factory(learner_env_config(config) if algo not in ("trpo", "sac") else None, catalogue=catalogue)
     factory = (lambda t, n, s: RecordingEnv(base(t, n, s))) if record else base
     if algo in ("trpo", "sac"):
-        dm, env = train_sb3(algo, config, out_dir, seed, tasks, factory)
+        dm, env = train_sb3(algo, config, out_dir, seed, tasks, factory, catalogue=catalogue)
         path = out_dir / "records.npy"
         if env is not None and record:
             np.save(path, np.asarray(env.records, dtype=float).reshape(-1, 4))
         return dm, (np.load(path) if record and path.is_file() else np.zeros((0, 4)))
-    run = train(algo, config, out_dir, seed, tasks, factory, checkpoint_every=25, progress=False)
+    run = train(algo, config, out_dir, seed, tasks, factory, checkpoint_every=25, progress=False, catalogue=catalogue)
     if not record:
         return run.learner, np.zeros((0, 4))
     workspace = load_checkpoint(run.checkpoint)["workspace"]
     return run.learner, np.asarray(workspace.env.records, dtype=float).reshape(-1, 4)
 
 
-def run_t5_cell(cfg: ReportConfig, algo: str, target: float, seed: int, root: Path) -> dict:
+def run_t5_cell(cfg: ReportConfig, algo: str, target: float, seed: int, root: Path, catalogue=None) -> dict:
     """One learner on one TR-48 target and seed of the Table 5 analogue (one job of the report's sweep).
 
     Args:
@@ -210,6 +217,7 @@ def run_t5_cell(cfg: ReportConfig, algo: str, target: float, seed: int, root: Pa
         target: Target [mm].
         seed: Seed of the task's hidden factors, the training and the test zones.
         root: Folder of the training runs.
+        catalogue: Catalogue of training and test (models.catalogue.Catalogue); the shipped one when None.
 
     Returns:
         Convergence [episodes] and [transitions], final abs(d) [mm], share in band, curves.
@@ -217,8 +225,8 @@ def run_t5_cell(cfg: ReportConfig, algo: str, target: float, seed: int, root: Pa
     task = t5_task(target, seed)
     conf = learner_config(algo, cfg.t5_steps, cfg, single_task=True)
     run_dir = root / f"t5-{cfg.t5_steps}" / algo / f"H{target:g}" / f"seed{seed}"
-    dm, rec = fit(algo, conf, run_dir, seed, [task], record=True)
-    row = evaluate(dm, [task], zones=cfg.t5_test_zones, seed=seed, adapt_samples=0)[0]
+    dm, rec = fit(algo, conf, run_dir, seed, [task], record=True, catalogue=catalogue)
+    row = evaluate(dm, [task], zones=cfg.t5_test_zones, seed=seed, adapt_samples=0, catalogue=catalogue)[0]
     k_ret, k_dev = convergence_episode(rec[:, 1]), convergence_episode(rec[:, 2])
     return {
         "reward_convergence": k_ret,
@@ -233,19 +241,20 @@ def run_t5_cell(cfg: ReportConfig, algo: str, target: float, seed: int, root: Pa
     }
 
 
-def run_table5(cfg: ReportConfig, seed: int, root: Path) -> dict:
+def run_table5(cfg: ReportConfig, seed: int, root: Path, catalogue=None) -> dict:
     """One seed of the Table 5 analogue: ``{algo: {target: run_t5_cell(...)}}``."""
-    return {a: {f"{t:g}": run_t5_cell(cfg, a, t, seed, root) for t in cfg.t5_targets} for a in T5_ALGOS}
+    return {a: {f"{t:g}": run_t5_cell(cfg, a, t, seed, root, catalogue) for t in cfg.t5_targets} for a in T5_ALGOS}
 
 
-def make_decision_maker(algo: str, cfg: ReportConfig, seed: int, root: Path):
-    """The trained (or rule-based) decision maker of ``algo`` for the Table 7 analogue."""
+def make_decision_maker(algo: str, cfg: ReportConfig, seed: int, root: Path, catalogue=None):
+    """The trained (or rule-based) decision maker of ``algo`` for the Table 7 analogue (trained with ``catalogue``)."""
     if algo == "flc":
         return FuzzyController()
     if algo == "model-based":
         return ModelBasedController()
     conf = learner_config(algo, cfg.t7_steps, cfg)
-    return fit(algo, conf, root / f"t7-{cfg.t7_steps}" / algo / f"seed{seed}", seed, training_tasks(seed))[0]
+    run_dir = root / f"t7-{cfg.t7_steps}" / algo / f"seed{seed}"
+    return fit(algo, conf, run_dir, seed, training_tasks(seed), catalogue=catalogue)[0]
 
 
 def trained_transitions(dm) -> int | None:
@@ -275,7 +284,7 @@ def budget_of(algo: str, cfg: ReportConfig, dm, train_wall_s: float) -> dict:
     }
 
 
-def run_t7_cell(cfg: ReportConfig, algo: str, seed: int, root: Path) -> dict:
+def run_t7_cell(cfg: ReportConfig, algo: str, seed: int, root: Path, catalogue=None) -> dict:
     """One decision maker and seed of the Table 7 analogue (one job of the report's sweep).
 
     Args:
@@ -283,6 +292,8 @@ def run_t7_cell(cfg: ReportConfig, algo: str, seed: int, root: Path) -> dict:
         algo: Decision maker (``T7_ALGOS``).
         seed: Seed of the task sets' hidden factors, the training and the evaluation.
         root: Folder of the training runs.
+        catalogue: Catalogue of training, adaptation and evaluation (models.catalogue.Catalogue);
+            the shipped one when None.
 
     Returns:
         ``{"summary", "tasks", "zones" (raw per zone), "adapt_curve", "train_summary",
@@ -292,23 +303,24 @@ def run_t7_cell(cfg: ReportConfig, algo: str, seed: int, root: Path) -> dict:
     tests, trains = test_tasks(seed), training_tasks(seed)[:: cfg.gap_every]
     general = load_tasks(GENERALISATION_TASKS)
     t0 = time.perf_counter()
-    dm = make_decision_maker(algo, cfg, seed, root)
+    dm = make_decision_maker(algo, cfg, seed, root, catalogue)
     budget = budget_of(algo, cfg, dm, time.perf_counter() - t0)
     rec = Recorder(dm)
-    rows = evaluate(rec, tests, zones=cfg.zones, seed=seed, adapt_samples=cfg.adapt_samples)
+    rows = evaluate(rec, tests, zones=cfg.zones, seed=seed, adapt_samples=cfg.adapt_samples, catalogue=catalogue)
     res = {"summary": summary(rows), "tasks": [asdict(r) for r in rows], "zones": rec.sink}
     if algo in GRADIENT_ALGOS:
         res["adapt_curve"] = [
-            summary(evaluate(dm, tests, cfg.curve_zones, seed + 100, None, cfg.adapt_samples, k))
+            summary(evaluate(dm, tests, cfg.curve_zones, seed + 100, None, cfg.adapt_samples, k, catalogue))
             for k in range(cfg.adapt_curve_steps + 1)
         ]
-    res["train_summary"] = summary(evaluate(dm, trains, cfg.curve_zones, seed + 200, None, cfg.adapt_samples))
-    rows = evaluate(dm, general, cfg.zones, seed + 300, None, cfg.adapt_samples)
+    train_rows = evaluate(dm, trains, cfg.curve_zones, seed + 200, None, cfg.adapt_samples, catalogue=catalogue)
+    res["train_summary"] = summary(train_rows)
+    rows = evaluate(dm, general, cfg.zones, seed + 300, None, cfg.adapt_samples, catalogue=catalogue)
     res["generalisation"] = {"summary": summary(rows), "tasks": [asdict(r) for r in rows]}
     res["budget"] = budget
     return res
 
 
-def run_table7(cfg: ReportConfig, seed: int, root: Path, algos=T7_ALGOS) -> dict:
+def run_table7(cfg: ReportConfig, seed: int, root: Path, algos=T7_ALGOS, catalogue=None) -> dict:
     """One seed of the Table 7 analogue: ``{algo: run_t7_cell(...)}``."""
-    return {algo: run_t7_cell(cfg, algo, seed, root) for algo in algos}
+    return {algo: run_t7_cell(cfg, algo, seed, root, catalogue) for algo in algos}

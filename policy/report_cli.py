@@ -11,15 +11,17 @@ from pathlib import Path
 import torch
 
 from models import args as cli
-from models.errors import ConfigError
+from models.errors import ConfigError, UsageError
 from models.outputs import atomic_write, prepare_out_dir
 from models.schema import check_config
 from policy import report
 from policy.checkpoint import code_version
+from policy.cli import add_catalogue_argument
 from policy.fuzzy import rules_text
 from policy.report_compare import default_dm_lines, table5_lines, table7_lines
-from policy.report_jobs import assemble, job_times, report_jobs
-from policy.report_write import budget_section, t5_section, t7_aggregate, t7_section
+from policy.report_jobs import assemble, check_runs_catalogue, job_times, report_jobs
+from policy.report_write import budget_section, catalogue_lines, t5_section, t7_aggregate, t7_section
+from policy.run_catalogue import file_record
 from policy.sweep import SweepOptions, add_sweep_arguments, run_sweep, sweep_options
 
 
@@ -30,6 +32,7 @@ def run_report(
     progress: bool = True,
     runs_dir=None,
     sweep: SweepOptions | None = None,
+    catalogue: str | Path | None = None,
 ) -> Path | None:
     """Run (or reuse) every job of the comparison, fanned out as ``sweep`` says, and write the report.
 
@@ -44,16 +47,21 @@ def run_report(
         progress: Show a progress bar over the jobs.
         runs_dir: Folder of the jobs (checkpoints and results, reused when present); ``out_dir/runs`` if None.
         sweep: Where the jobs run; a local Ray sized to the machine (or in process) if None.
+        catalogue: User catalogue file every job's envs read (policy.report: the shipped task
+            sets with its values), or None. Recorded in the runs folder: a runs folder made with
+            another catalogue is refused (CheckpointError naming both).
 
     Returns:
         The path of ``report.md``, or None when jobs are left (``sweep.max_jobs``).
     """
     check_config(cfg, "report")
     torch.set_num_threads(1)
+    used = file_record(catalogue)  # a bad file fails here, before any folder is touched
     out = prepare_out_dir(out_dir, "report folder")
     runs = prepare_out_dir(runs_dir if runs_dir is not None else out / "runs", "runs folder")
+    check_runs_catalogue(runs, used)
     version = code_version()  # of the code this process runs (the tree may change while it runs)
-    jobs = report_jobs(cfg, runs)
+    jobs = report_jobs(cfg, runs, used)
     done = run_sweep(jobs, runs, sweep, progress=progress, desc="report")
     if not done.complete:
         print(f"report: {len(done.records)} of {len(jobs)} jobs finished; the same command runs the rest")
@@ -63,8 +71,9 @@ def run_report(
     data = {"config": asdict(cfg), "command": command, "t5": t5, "t7": t7, "wall_s": done.wall_s, "times": times}
     data["runs_reused"] = bool(done.reused)
     data["code_version"] = version
+    data["catalogue"] = used
     atomic_write(out / "results.json", lambda p: p.write_text(json.dumps(data)))
-    return write_markdown(cfg, t5, t7, out, command, done.wall_s, bool(done.reused), version, times)
+    return write_markdown(cfg, t5, t7, out, command, done.wall_s, bool(done.reused), version, times, used)
 
 
 def write_markdown(
@@ -77,6 +86,7 @@ def write_markdown(
     reused: bool = False,
     version: dict | None = None,
     times: dict | None = None,
+    catalogue: dict | None = None,
 ) -> Path:
     """Write ``report.md`` (and the PNGs) from the experiments' results.
 
@@ -90,6 +100,7 @@ def write_markdown(
         reused: Whether earlier training runs were reused (then ``wall_s`` excludes their training).
         version: ``code_version()`` of the code that made the results; the current one if None.
         times: The sweep's job times and backend (``report_jobs.job_times``); None for older results.
+        catalogue: The user catalogue's record (policy.run_catalogue.file_record); None: the shipped one.
 
     Returns:
         The path of ``report.md``.
@@ -107,6 +118,7 @@ def write_markdown(
         f"{', QUICK budgets: a smoke test, not a result' if cfg.quick else ''}); code "
         f"{version['package']}, source {version['source_sha256']}.",
         "",
+        *catalogue_lines(catalogue),
         *wall_lines(wall_s, reused, times),
         "",
         "Settings: " + ", ".join(f"{k} = {v}" for k, v in asdict(cfg).items()) + ".",
@@ -160,9 +172,9 @@ def render(out_dir: str | Path, command: str = "", reused: bool | None = None) -
     data, cfg = read_results(path)
     cmd = command or data.get("command", "")
     reused = data.get("runs_reused", False) if reused is None else reused
-    version, times = data.get("code_version"), data.get("times")
+    version, times, catalogue = data.get("code_version"), data.get("times"), data.get("catalogue")
     try:
-        return write_markdown(cfg, data["t5"], data["t7"], out, cmd, data["wall_s"], reused, version, times)
+        return write_markdown(cfg, data["t5"], data["t7"], out, cmd, data["wall_s"], reused, version, times, catalogue)
     except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:  # a results file of another shape
         why = f"{type(exc).__name__} {exc}"
         raise ConfigError(f"results file {str(path)!r} does not hold a report's results: {why}") from None
@@ -230,6 +242,11 @@ def budget_note(cfg: report.ReportConfig) -> list[str]:
 
 
 def _report(args: argparse.Namespace) -> int:
+    if args.render_only and args.catalogue is not None:
+        raise UsageError(
+            f"--catalogue {args.catalogue} cannot be combined with --render-only: a report is rendered with the "
+            "catalogue its results were made with (recorded in results.json); run the report to use another"
+        )
     if args.render_only:
         path = render(args.out)
         print(f"report: {path}")
@@ -239,13 +256,22 @@ def _report(args: argparse.Namespace) -> int:
     cfg = replace(cfg, **over)
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in over.items())
     quick = " --quick" if args.quick else ""
-    command = f"grindcell report{quick} {flags} --out {args.out} --runs {args.runs}".replace("  ", " ")
-    path = run_report(cfg, args.out, command, progress=args.progress, runs_dir=args.runs, sweep=sweep_options(args))
+    cat = f" --catalogue {args.catalogue}" if args.catalogue is not None else ""
+    command = f"grindcell report{quick} {flags} --out {args.out} --runs {args.runs}{cat}".replace("  ", " ")
+    sweep = sweep_options(args)
+    path = run_report(cfg, args.out, command, args.progress, args.runs, sweep, args.catalogue)
     if path is None:
         return 0
     print(f"report: {path}")
     print(f"plots and results: {path.parent}/*.png, {path.parent / 'results.json'}")
     return 0
+
+
+REPORT_CATALOGUE_HELP = (
+    "user catalogue TOML of [coating.NAME] and [sandpaper.GRIT] tables that adds to or overrides the shipped "
+    "one: the report's shipped task sets are trained and evaluated with its values (a runs folder keeps one "
+    "catalogue: give a new --runs for another)"
+)
 
 
 def register(subparsers) -> None:
@@ -268,6 +294,7 @@ def register(subparsers) -> None:
         default="runs/report",
         help="folder of the jobs: checkpoints and results, reused (a stopped report resumes from them)",
     )
+    add_catalogue_argument(p, REPORT_CATALOGUE_HELP)
     p.add_argument("--render-only", action="store_true", help="rewrite report.md from OUT/results.json, no runs")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
     add_sweep_arguments(p)

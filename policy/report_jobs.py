@@ -5,15 +5,22 @@ A job's folder is its training run's folder under the runs folder
 beside its ``result.json``. A job's spec holds only the settings its result depends on
 (``T5_SETTINGS`` or ``T7_SETTINGS``), so a report with more seeds reuses the finished
 seeds' jobs, and a change of, say, the evaluation zones re-runs the Table 7 jobs (their
-training is reused from the checkpoints) but not the Table 5 ones.
+training is reused from the checkpoints) but not the Table 5 ones. A user catalogue goes to
+every job by its absolute path and content digest (``catalogue``, ``catalogue_sha256``; only
+when there is one, so that the specs of reports without one stay as they were); each job
+refuses a file that changed since the report began.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, fields
 from pathlib import Path
 
+from models.errors import ConfigError
+from models.outputs import atomic_write
 from policy import report
+from policy.run_catalogue import check_same_catalogue, job_catalogue
 from policy.sweep import Job, SweepResult
 
 T5_SETTINGS = ("t5_steps", "t5_test_zones", "quick")
@@ -22,45 +29,108 @@ T7_SETTINGS = ("t7_steps", "zones", "adapt_samples", "adapt_curve_steps", "curve
 """ReportConfig fields a Table 7 job's result depends on (besides its decision maker and seed)."""
 LAYOUT_SETTINGS = ("seeds", "t5_targets")
 """ReportConfig fields that say which jobs there are, not what one of them gives."""
+RUNS_CATALOGUE_NAME = "catalogue.json"
+"""In a report's runs folder: the user catalogue its jobs are made with (policy.run_catalogue's record)."""
 
 
 def _config(settings: dict) -> report.ReportConfig:
     return report.ReportConfig(**settings)
 
 
-def t5_job(folder: Path, settings: dict, algo: str, target: float, seed: int, runs: str) -> dict:
-    """Sweep job: ``report.run_t5_cell`` (the folder is its run folder under ``runs``)."""
-    row = report.run_t5_cell(_config(settings), algo, target, seed, Path(runs))
+def t5_job(
+    folder: Path,
+    settings: dict,
+    algo: str,
+    target: float,
+    seed: int,
+    runs: str,
+    catalogue: str | None = None,
+    catalogue_sha256: str = "",
+) -> dict:
+    """Sweep job: ``report.run_t5_cell``  in its run folder under ``runs``, with the user catalogue if any."""
+    cat = job_catalogue(catalogue, catalogue_sha256)
+    row = report.run_t5_cell(_config(settings), algo, target, seed, Path(runs), cat)
     return {**row, "line": f"final abs(d) {1e3 * row['final_deviation_mm']:.1f} um"}
 
 
-def t7_job(folder: Path, settings: dict, algo: str, seed: int, runs: str) -> dict:
-    """Sweep job: ``report.run_t7_cell`` (the folder is its run folder under ``runs``)."""
-    res = report.run_t7_cell(_config(settings), algo, seed, Path(runs))
+def t7_job(
+    folder: Path,
+    settings: dict,
+    algo: str,
+    seed: int,
+    runs: str,
+    catalogue: str | None = None,
+    catalogue_sha256: str = "",
+) -> dict:
+    """Sweep job: ``report.run_t7_cell``  in its run folder under ``runs``, with the user catalogue if any."""
+    res = report.run_t7_cell(_config(settings), algo, seed, Path(runs), job_catalogue(catalogue, catalogue_sha256))
     s = res["summary"]
     line = f"{100 * s['points_in_band']:.1f} % in band, {100 * s['zones_overground']:.2f} % zones over-ground"
     return {**res, "line": line}
 
 
-def report_jobs(cfg: report.ReportConfig, runs: Path) -> list[Job]:
-    """The report's jobs, Table 7's first (the long training runs), seed by seed."""
+def report_jobs(cfg: report.ReportConfig, runs: Path, catalogue: dict | None = None) -> list[Job]:
+    """The report's jobs, Table 7's first (the long training runs), seed by seed.
+
+    Args:
+        cfg: Budgets and sizes.
+        runs: Folder of the jobs.
+        catalogue: The user catalogue's record (policy.run_catalogue.file_record: absolute path and
+            content digest), or None for the shipped catalogue alone.
+    """
     conf = asdict(cfg)
     t5 = {k: conf[k] for k in T5_SETTINGS}
     t7 = {k: conf[k] for k in T7_SETTINGS}
     runs_text = str(Path(runs).resolve())
+    common = {"runs": runs_text}
+    if catalogue is not None:
+        common.update(catalogue=catalogue["file"], catalogue_sha256=catalogue["sha256"])
     jobs = []
     for seed in range(cfg.seeds):
         for algo in report.T7_ALGOS:
             key = f"t7-{cfg.t7_steps}/{algo}/seed{seed}"
-            kwargs = {"settings": t7, "algo": algo, "seed": seed, "runs": runs_text}
+            kwargs = {"settings": t7, "algo": algo, "seed": seed, **common}
             jobs.append(Job(key, t7_job, kwargs, f"Table 7 {report.LABELS[algo]} seed {seed}"))
     for seed in range(cfg.seeds):
         for target in cfg.t5_targets:
             for algo in report.T5_ALGOS:
                 key = f"t5-{cfg.t5_steps}/{algo}/H{target:g}/seed{seed}"
-                kwargs = {"settings": t5, "algo": algo, "target": target, "seed": seed, "runs": runs_text}
+                kwargs = {"settings": t5, "algo": algo, "target": target, "seed": seed, **common}
                 jobs.append(Job(key, t5_job, kwargs, f"Table 5 {report.LABELS[algo]} H{target:g} seed {seed}"))
     return jobs
+
+
+def check_runs_catalogue(runs: Path, catalogue: dict | None) -> None:
+    """Refuse a runs folder whose jobs were made with another catalogue; record the catalogue in a new one.
+
+    The jobs' run folders (and their checkpoints) do not depend on the catalogue, so a report
+    resumed with another one would mix two catalogues' training in one report: the folder
+    records its catalogue in ``RUNS_CATALOGUE_NAME`` before its first job. A folder that holds
+    files but no record was made by a report before ``--catalogue``: the shipped catalogue.
+
+    Args:
+        runs: The report's runs folder (it exists).
+        catalogue: The record of the catalogue asked for (policy.run_catalogue.file_record), None for none.
+
+    Raises:
+        CheckpointError: naming the record (or the folder), both catalogues and the two ways on.
+    """
+    path = Path(runs) / RUNS_CATALOGUE_NAME
+    fix = "a new runs folder (--runs)"
+    if path.is_file():
+        try:
+            saved = json.loads(path.read_text())["catalogue"]
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(
+                f"runs folder record {str(path)!r} is unreadable ({type(exc).__name__} {exc}); allowed: the JSON "
+                f'object {{"catalogue": ...}} that `grindcell report` writes, or {fix}'
+            ) from None
+        check_same_catalogue(saved, catalogue, f"runs folder record {str(path)!r}", fix)
+        return
+    if any(Path(runs).iterdir()):
+        where = f"runs folder {str(runs)!r} (no {RUNS_CATALOGUE_NAME}: made before reports recorded their catalogue)"
+        check_same_catalogue(None, catalogue, where, fix)
+    atomic_write(path, lambda p: p.write_text(json.dumps({"catalogue": catalogue}, indent=1)))
 
 
 def _row(metrics: dict) -> dict:
@@ -95,4 +165,4 @@ def check_settings_classified() -> list[str]:
     return [f.name for f in fields(report.ReportConfig) if f.name not in known]
 
 
-__all__ = ["assemble", "job_times", "report_jobs", "t5_job", "t7_job"]
+__all__ = ["RUNS_CATALOGUE_NAME", "assemble", "check_runs_catalogue", "job_times", "report_jobs", "t5_job", "t7_job"]

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from policy.report import LABELS, T5_ALGOS
+from policy.run_catalogue import describe
 from policy.stats import bootstrap_ci
 
 PAPER_T5 = {"ppo-be": (100, 41, 0.017), "ppo": (135, 61, 0.028), "trpo": (145, 81, 0.027)}
@@ -176,6 +177,22 @@ def t7_section(agg: dict, out: Path) -> list[str]:
         "## Deviation histograms (paper Figs. 12-16)",
         "",
         *(f"![{LABELS[a]}](deviation_{a}.png)" for a in agg),
+    ]
+
+
+def catalogue_lines(catalogue: dict | None) -> list[str]:
+    """The header's catalogue: the shipped one, or the user file (path and content digest) over it.
+
+    Args:
+        catalogue: The record of ``policy.run_catalogue.file_record``; None (also for results
+            made before reports took a catalogue): the shipped catalogue alone.
+    """
+    if catalogue is None:
+        return ["Catalogue: the shipped coatings and sandpapers (assets/catalogues), no user catalogue.", ""]
+    return [
+        f"Catalogue: the user catalogue {describe(catalogue)} over the shipped one; the report's shipped task "
+        "sets were trained and evaluated with its coatings' and grits' values.",
+        "",
     ]
 
 

@@ -29,6 +29,7 @@ from torch import nn
 from models.errors import ConfigError
 from policy.checkpoint import code_version
 from policy.env import OBS_BOUND, zone_env_factory
+from policy.run_catalogue import catalogue_record, check_same_catalogue
 from policy.sb3_vecenv import ZoneVecEnv
 from policy.tasks import training_tasks
 
@@ -233,7 +234,9 @@ class SB3DecisionMaker:
         return {"samples": n, "updates": steps}
 
 
-def train_sb3(algo: str, config=None, out_dir=None, seed: int = 0, tasks=None, env_factory=None, resume=True):
+def train_sb3(
+    algo: str, config=None, out_dir=None, seed: int = 0, tasks=None, env_factory=None, resume=True, catalogue=None
+):
     """Train an SB3 baseline on ``tasks`` (or reuse the finished run in ``out_dir``).
 
     Args:
@@ -242,8 +245,11 @@ def train_sb3(algo: str, config=None, out_dir=None, seed: int = 0, tasks=None, e
         out_dir: Run folder for ``model.zip`` and ``run.json``; nothing is written if None.
         seed: Seed of the model and the env.
         tasks: Training tasks; the 24 training tasks if None.
-        env_factory: (tasks, num_envs, seed) -> batched env; the zone MDP if None.
-        resume: Reuse a finished run of the same algo, seed, config and tasks in ``out_dir``.
+        env_factory: (tasks, num_envs, seed) -> batched env; the zone MDP (of ``catalogue``) if None.
+        resume: Reuse a finished run of the same algo, seed, config and tasks in ``out_dir``; a
+            finished run there made with another catalogue is refused (CheckpointError naming both).
+        catalogue: Catalogue of the tasks' coatings and grits (models.catalogue.Catalogue); the
+            shipped one when None. Recorded in ``run.json`` (user file and content digest).
 
     Returns:
         ``(decision maker, the training env or None when reused)``.
@@ -252,16 +258,19 @@ def train_sb3(algo: str, config=None, out_dir=None, seed: int = 0, tasks=None, e
         raise ConfigError(f"unknown SB3 baseline {algo!r}; known: {', '.join(sorted(CONFIGS))}")
     cfg = config if config is not None else CONFIGS[algo]()
     tasks = list(tasks) if tasks is not None else training_tasks(seed)
-    factory = env_factory or zone_env_factory()
+    factory = env_factory or zone_env_factory(catalogue=catalogue)
     info = {
         "algo": algo,
         "seed": int(seed),
         "config": asdict(cfg),
         "tasks": [getattr(t, "name", str(t)) for t in tasks],
+        "catalogue": catalogue_record(catalogue),
     }
     out = Path(out_dir) if out_dir is not None else None
     if out is not None and resume and (out / "model.zip").is_file() and (out / "run.json").is_file():
         saved = json.loads((out / "run.json").read_text())
+        where, fix = f"finished run {str(out / 'run.json')!r}", "a new run folder"
+        check_same_catalogue(saved.get("catalogue"), info["catalogue"], where, fix)  # absent: shipped (older runs)
         if {k: saved.get(k) for k in info} == json.loads(json.dumps(info)):
             cls = _trpo_cls() if algo == "trpo" else SAC
             return SB3DecisionMaker(algo, cfg, _quiet(cls.load(out / "model.zip", device="cpu")), seed), None
