@@ -166,21 +166,24 @@ class _Draft:
     strips: tuple[tuple[np.ndarray, float, float], ...]
 
 
-def _draft_region(r: RegionSpec, index: int, rv, uv, thickness, cfg, model, spacing, rng) -> _Draft:
-    """Spray a region, draw its hidden factor, gauge it, check it and cut it into zone strips."""
+def _draft_region(r: RegionSpec, index: int, rv, uv, xyz, thickness, cfg, model, spacing, rng) -> _Draft:
+    """Spray a region, draw its hidden factor, gauge it, check it and cut it into zone strips.
+
+    ``uv`` are the region's surface coordinates [mm], ``xyz`` its vertices in the part's frame [mm]
+    (what the checks' messages name)."""
     thickness[rv] = sprayed(r, uv, rng)
     k_factor = float(rng.uniform(*cfg.k_factor_range))
     local = grid_points(uv, cfg.gauge_grid_mm)
     readings = measure(thickness[rv[local]], rng, cfg.gauge_sigma_mm)
     estimate = interpolate(uv[local], readings, uv, cfg.gauge_interpolation)
     origin = line_grid_origin(uv[:, 0], spacing)
-    check_region(r, uv, uv[local], readings, model, cfg, spacing)
+    check_region(r, uv, xyz[local], readings, model, cfg, spacing)
     excess = estimate - r.target_mm - AIM_MM
     tiles = tile_region(uv, excess, cfg.zone_max_ratio, cfg.zone_min_size_mm, origin, spacing, axes=(0,))
     gauge_mask = np.zeros(len(rv), bool)
     gauge_mask[local] = True
     for t in tiles:
-        check_zone(r, t, uv, gauge_mask)
+        check_zone(r, t, uv, gauge_mask, xyz, cfg.mesh)
     strips = tuple((t.members, t.lo_mm[0], t.hi_mm[0]) for t in tiles)
     return _Draft(r, index, rv, uv, rv[local], k_factor, origin, strips)
 
@@ -215,7 +218,7 @@ def plan_episode(scene, robot, cfg: EpisodeConfig, rng: np.random.Generator, par
             raise ConfigError(f"region.{r.name} overlaps region.{cfg.regions[int(owner[rv].max())].name}")
         owner[rv] = ri
         target[rv] = r.target_mm
-        drafts.append(_draft_region(r, ri, rv, part.uv(ri)[rv], thickness, cfg, model, spacing, rng))
+        drafts.append(_draft_region(r, ri, rv, part.uv(ri)[rv], v[rv], thickness, cfg, model, spacing, rng))
     field = ThicknessField(v, mesh.vertex_normals, thickness, np.full(len(v), -1), vertex_areas(mesh))
     ik = cell_path_ik(scene, robot)
     zones, regions, q = [], [], Q_GUESS

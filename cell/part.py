@@ -44,6 +44,51 @@ def unrolled(vertices_mm: np.ndarray) -> np.ndarray:
     return np.column_stack([v[:, 0], np.arctan2(v[:, 1], v[:, 2]) * r])
 
 
+def _mm(x: float) -> str:
+    """A coordinate to the millimetre, without a ``-0``."""
+    return f"{round(float(x))}"
+
+
+def point_words(point_mm, mesh: str | None) -> str:
+    """Where a point of the part lies, in the coordinates the episode file gives its regions in.
+
+    Args:
+        point_mm: The point in the part's frame [mm], (3,).
+        mesh: The user mesh file (``episode.mesh``), or None for the generated section.
+
+    Returns:
+        ``axial A mm, arc S mm`` (the unroll of region ``axial_mm`` and ``arc_mm``) on the generated
+        section; ``x X, y Y, z Z mm in the frame of mesh file 'part.stl'`` (the coordinates of
+        region ``box_mm`` and ``polygon_mm``) on a user mesh.
+    """
+    p = np.asarray(point_mm, dtype=float).reshape(3)
+    if mesh is None:
+        axial, arc = unrolled(p[None])[0]
+        return f"axial {_mm(axial)} mm, arc {_mm(arc)} mm"
+    return f"x {_mm(p[0])}, y {_mm(p[1])}, z {_mm(p[2])} mm in the frame of mesh file {str(mesh)!r}"
+
+
+def span_words(points_mm, mesh: str | None) -> str:
+    """The extent of a set of the part's points, in the coordinates of ``point_words``.
+
+    Args:
+        points_mm: Points in the part's frame [mm], (N, 3), N >= 1.
+        mesh: The user mesh file, or None for the generated section.
+
+    Returns:
+        ``axial A0 to A1 mm, arc S0 to S1 mm``, or ``x X0 to X1, y Y0 to Y1, z Z0 to Z1 mm in the
+        frame of mesh file 'part.stl'``.
+    """
+    p = np.asarray(points_mm, dtype=float).reshape(-1, 3)
+    c = unrolled(p) if mesh is None else p
+    lo, hi = c.min(axis=0), c.max(axis=0)
+    names = ("axial", "arc") if mesh is None else ("x", "y", "z")
+    parts = [f"{n} {_mm(a)} to {_mm(b)}" for n, a, b in zip(names, lo, hi, strict=True)]
+    if mesh is None:
+        return ", ".join(f"{q} mm" for q in parts)
+    return f"{', '.join(parts)} mm in the frame of mesh file {str(mesh)!r}"
+
+
 def in_box(uv_mm: np.ndarray, r) -> np.ndarray:
     """Whether each unrolled point lies inside a region's axial and arc ranges."""
     u, v = uv_mm[:, 0], uv_mm[:, 1]
@@ -185,4 +230,4 @@ def episode_part(cfg) -> tuple[CellScene, CabinPart | MeshPart]:
     return scene, MeshPart(scene, cfg.mesh, cfg.regions, labels)
 
 
-__all__ = ["AXIS", "CabinPart", "MeshPart", "episode_part", "in_box", "unrolled"]
+__all__ = ["AXIS", "CabinPart", "MeshPart", "episode_part", "in_box", "point_words", "span_words", "unrolled"]

@@ -7,7 +7,10 @@ is moved along the straight line towards the cell's work point (WORK_POINT_DISTA
 robot base at the zone's own bearing, at WORK_POINT_HEIGHT_M, where the shipped default part
 lies), first all the way, then by bisection towards the smallest move along that line that is
 still reached, each step a full path IK of the zone with the part moved. The part keeps its
-orientation; the message gives the move and the setting with the new placement.
+orientation; the message gives the move and the setting with the new placement. It also says
+where the zone lies on the part, in the coordinates the episode file gives its regions in
+(cell.part.span_words: axial and arc on the generated section, the mesh's x, y, z on a user mesh),
+since the failing waypoint is named in the cell's frame.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import math
 
 import numpy as np
 
+from cell.part import span_words
 from controllers.raster import KIND_GRIND, ZonePath
 from models.errors import UnreachablePose
 
@@ -28,7 +32,7 @@ BISECTIONS = 3
 
 
 def solve_reachable(ik, path: ZonePath, scene, robot, q_start: np.ndarray, cfg) -> np.ndarray:
-    """The zone path's joint angles, or UnreachablePose naming the waypoint and a placement that reaches it.
+    """The zone path's joint angles, or UnreachablePose naming the waypoint, the zone and a placement that reaches it.
 
     Args:
         ik: The cell's path IK (controllers.ik.PathIK).
@@ -44,7 +48,15 @@ def solve_reachable(ik, path: ZonePath, scene, robot, q_start: np.ndarray, cfg) 
     try:
         return ik.solve_path(path, scene.to_world_m, scene.rotation, q_start, robot)
     except UnreachablePose as exc:
-        raise UnreachablePose(f"{exc}; {suggest_placement(ik, path, scene, robot, q_start, cfg)}") from None
+        where = (
+            f"zone {path.zone} covers {span_words(_grind_points(path), cfg.mesh)} (the waypoint is in the cell's frame)"
+        )
+        raise UnreachablePose(f"{exc}; {where}; {suggest_placement(ik, path, scene, robot, q_start, cfg)}") from None
+
+
+def _grind_points(path: ZonePath) -> np.ndarray:
+    """The path's grinding waypoints (all of them if it has none) [mm], part frame."""
+    return path.points_mm[path.kinds == KIND_GRIND] if np.any(path.kinds == KIND_GRIND) else path.points_mm
 
 
 def suggest_placement(ik, path: ZonePath, scene, robot, q_start: np.ndarray, cfg) -> str:
@@ -61,8 +73,7 @@ def suggest_placement(ik, path: ZonePath, scene, robot, q_start: np.ndarray, cfg
     Returns:
         The sentence to add to the error: the move [m] and the new setting, or that none was found.
     """
-    grind = path.points_mm[path.kinds == KIND_GRIND] if np.any(path.kinds == KIND_GRIND) else path.points_mm
-    centre = scene.to_world_m(grind).mean(axis=0)
+    centre = scene.to_world_m(_grind_points(path)).mean(axis=0)
     bearing = math.atan2(centre[1], centre[0])
     goal = np.array(
         [WORK_POINT_DISTANCE_M * math.cos(bearing), WORK_POINT_DISTANCE_M * math.sin(bearing), WORK_POINT_HEIGHT_M]

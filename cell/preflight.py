@@ -11,6 +11,10 @@ region and the reason (the reach checks of the raster come after, in controllers
     so the last pass cannot land in it;
   * a zone strip that cannot be cut narrower holds an excess that varies more than the feed
     range can shape in one pass (removal scales as 1 / feed: 10 / 2 = 5:1), or no gauge point.
+
+A point or strip is named in the coordinates the episode file gives its regions in
+(cell.part.point_words): axial and arc on the generated section, the mesh's own x, y, z on a
+user mesh (``episode.mesh``), where axial and arc do not exist.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import math
 
 import numpy as np
 
+from cell.part import point_words, span_words
 from models.errors import ConfigError
 from models.process import BAND_MM, FEED_RANGE_MM_S, FORCE_RANGE_N, SPINDLE_RANGE_RPM
 from models.sandpaper import SandpaperState, work_for_usage_kj
@@ -28,20 +33,16 @@ SHAPE_RATIO = FEED_RANGE_MM_S[1] / FEED_RANGE_MM_S[0]
 """Largest ratio of removal along a line that the feed range can shape in one pass [-]."""
 
 
-def _where(uv: np.ndarray) -> str:
-    return f"axial {uv[0]:.0f} mm, arc {uv[1]:.0f} mm"
-
-
-def check_region(r, uv_mm, gauge_uv_mm, readings_mm, zone_model, cfg, spacing_mm: float) -> None:
+def check_region(r, uv_mm, gauge_mm, readings_mm, zone_model, cfg, spacing_mm: float) -> None:
     """Raise ConfigError if the region's coat cannot be ground into band with the cell's limits.
 
     Args:
         r: The region (cell.episode_config.RegionSpec).
         uv_mm: Surface coordinates of its vertices [mm], (M, 2).
-        gauge_uv_mm: Surface coordinates of its gauge points [mm], (G, 2).
+        gauge_mm: Its gauge points in the part's frame [mm], (G, 3) (named in the messages).
         readings_mm: The first gauge readings [mm], (G,).
         zone_model: The zone pass model (models.zone_pass.ZonePassModel).
-        cfg: The episode config (its max_passes, paper conditioning and catalogue).
+        cfg: The episode config (its max_passes, paper conditioning, catalogue and mesh).
         spacing_mm: Raster line spacing [mm].
     """
     name = f"region {r.name!r}"
@@ -56,7 +57,7 @@ def check_region(r, uv_mm, gauge_uv_mm, readings_mm, zone_model, cfg, spacing_mm
     if allowance[low] < 0.0:
         raise ConfigError(
             f"{name} cannot be ground into band: the gauge reads {readings_mm[low]:.3f} mm at "
-            f"{_where(gauge_uv_mm[low])}, below the target {r.target_mm:g} mm"
+            f"{point_words(gauge_mm[low], cfg.mesh)}, below the target {r.target_mm:g} mm"
         )
     cat = cfg.loaded_catalogue()
     paper = SandpaperState(r.grit, cfg.paper_conditioning_s, float(work_for_usage_kj(cfg.paper_conditioning_s)))
@@ -69,9 +70,9 @@ def check_region(r, uv_mm, gauge_uv_mm, readings_mm, zone_model, cfg, spacing_mm
     if need > cfg.max_passes:
         raise ConfigError(
             f"{name} cannot be ground into band within max_passes = {cfg.max_passes}: its largest allowance "
-            f"{allowance[high]:.3f} mm (at {_where(gauge_uv_mm[high])}) needs at least {need} passes even at the "
-            f"strongest setting ({FORCE_RANGE_N[1]:g} N, {SPINDLE_RANGE_RPM[1]:g} rpm, {FEED_RANGE_MM_S[0]:g} mm/s: "
-            f"{1e3 * strongest:.0f} um per pass on {r.coating} with P{r.grit})"
+            f"{allowance[high]:.3f} mm (at {point_words(gauge_mm[high], cfg.mesh)}) needs at least {need} passes "
+            f"even at the strongest setting ({FORCE_RANGE_N[1]:g} N, {SPINDLE_RANGE_RPM[1]:g} rpm, "
+            f"{FEED_RANGE_MM_S[0]:g} mm/s: {1e3 * strongest:.0f} um per pass on {r.coating} with P{r.grit})"
         )
     if gentlest > BAND_MM:
         raise ConfigError(
@@ -81,7 +82,9 @@ def check_region(r, uv_mm, gauge_uv_mm, readings_mm, zone_model, cfg, spacing_mm
         )
 
 
-def check_zone(r, tile: Tile, uv_mm: np.ndarray, gauge_mask: np.ndarray) -> None:
+def check_zone(
+    r, tile: Tile, uv_mm: np.ndarray, gauge_mask: np.ndarray, vertices_mm=None, mesh: str | None = None
+) -> None:
     """Raise ConfigError if a zone strip cannot be shaped in one pass or holds no gauge point.
 
     Args:
@@ -89,8 +92,15 @@ def check_zone(r, tile: Tile, uv_mm: np.ndarray, gauge_mask: np.ndarray) -> None
         tile: The zone strip (models.tiles.Tile).
         uv_mm: Surface coordinates of the region's vertices [mm], (M, 2).
         gauge_mask: Which of the region's vertices are gauge points, (M,).
+        vertices_mm: The region's vertices in the part's frame [mm], (M, 3); needed on a user mesh.
+        mesh: The user mesh file (``episode.mesh``), or None on the generated section, where the
+            strip is named by its axial borders.
     """
-    where = f"region {r.name!r}, zone strip at axial {tile.lo_mm[0]:.0f} to {tile.hi_mm[0]:.0f} mm"
+    if mesh is None:
+        strip = f"at axial {tile.lo_mm[0]:.0f} to {tile.hi_mm[0]:.0f} mm"
+    else:
+        strip = f"over {span_words(np.asarray(vertices_mm)[tile.members], mesh)}"
+    where = f"region {r.name!r}, zone strip {strip}"
     if tile.ratio > SHAPE_RATIO:
         raise ConfigError(
             f"{where} cannot be ground into band: its excess over the band's middle varies {tile.ratio:.1f}:1, "

@@ -78,7 +78,8 @@ def test_same_seed_gives_an_identical_recording(short_episode, tmp_path):
 
 def test_unreachable_zone_fails_before_motion_naming_zone_line_and_position(tmp_path):
     pattern = r"^zone 0, line -?\d+, waypoint \d+ at \(-?\d+\.\d, -?\d+\.\d, -?\d+\.\d\) mm: "
-    with pytest.raises(UnreachablePose, match=pattern):
+    place = r".*; zone 0 covers axial -?\d+ to -?\d+ mm, arc -?\d+ to -?\d+ mm \(the waypoint is in the cell's frame\)"
+    with pytest.raises(UnreachablePose, match=pattern + place):
         Episode(_config(tmp_path, cabin_apex_m=(1.4, 0.0, 0.05)), progress=False)  # beyond the arm's reach
 
 

@@ -275,7 +275,33 @@ def test_a_zone_out_of_reach_names_a_placement_that_reaches_it(tmp_path):
         r"; moving the part by \((.*)\) m, .* within reach: set episode\.mesh_position_m = \[(.*)\]$", msg
     )
     assert found, msg
+    place = re.search(
+        r"; zone 0 covers x (-?\d+) to (-?\d+), y (-?\d+) to (-?\d+), z -?\d+ to -?\d+ mm in the frame of mesh file "
+        rf"{re.escape(repr(str(tmp_path / 'panel.stl')))} \(the waypoint is in the cell's frame\); moving",
+        msg,
+    )
+    assert place and "axial" not in msg, msg  # where the zone lies in the coordinates of its box_mm
+    x0, x1, y0, y1 = (int(g) for g in place.groups())
+    assert -60 < x0 < -20 and 0 < x1 < 40 and -20 < y0 < 20 and 40 < y1 < 80  # the box, and the raster's run-off
     move, new = (np.array([float(x) for x in g.split(",")]) for g in found.groups())
     np.testing.assert_allclose(new, np.array([1.2, 0.3, 0.05]) + move, atol=1e-3)
     assert move[0] < -0.1 and move[1] < 0.0  # towards the robot base at the origin
     Episode(dataclasses.replace(far, mesh_position_m=tuple(new)), progress=False)  # the named placement plans
+
+
+def test_a_preflight_failure_on_a_user_mesh_names_the_point_in_the_mesh_frame(tmp_path):
+    mesh, _ = _dome()
+    path = tmp_path / "dome.stl"
+    mesh.export(path)
+    box = ((-20.0, -20.0, -50.0), (20.0, 20.0, 50.0))
+    thick = RegionSpec("P", "TR-42A", 0.5, 800, (2.4, 2.6), patches=1, box_mm=box)  # 2 mm at ~0.11 mm a pass
+    with pytest.raises(ConfigError) as caught:
+        Episode(_config(path, thick, max_passes=6), progress=False)
+    msg = str(caught.value)
+    found = re.search(
+        rf"\(at x (-?\d+), y (-?\d+), z (-?\d+) mm in the frame of mesh file {re.escape(repr(str(path)))}\) needs", msg
+    )
+    assert msg.startswith("region 'P' cannot be ground into band within max_passes = 6: its largest") and found, msg
+    x, y, z = (int(g) for g in found.groups())
+    assert -20 <= x <= 20 and -20 <= y <= 20 and x % 4 == y % 4 == 0 and z == 0  # a vertex of the box, as box_mm reads
+    assert "axial" not in msg and "arc" not in msg
