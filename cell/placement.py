@@ -91,10 +91,14 @@ def suggest_placement(ik, path: ZonePath, scene, robot, q_start: np.ndarray, cfg
         return True
 
     if not reaches(1.0):
+        turn = (
+            "turn the part so that the zone faces up (episode.mesh_rotation_deg)"
+            if cfg.mesh is not None
+            else "move the region towards the section's apex (its arc range)"
+        )
         return (
             f"no placement found: even with its centre moved to {WORK_POINT_DISTANCE_M:g} m from the robot base at "
-            f"z = {WORK_POINT_HEIGHT_M:g} m the zone is out of reach; turn the part so that the zone faces up "
-            "(episode.mesh_rotation_deg) or make the region smaller"
+            f"z = {WORK_POINT_HEIGHT_M:g} m the zone is out of reach; {turn} or make the region smaller"
         )
     lo, hi = 0.0, 1.0
     for _ in range(BISECTIONS):
