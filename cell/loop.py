@@ -203,8 +203,8 @@ class CellLoop:
             hw = plant.backend(removal)
         self.hardware = hw
         """The boundary the controllers talk to."""
-        self.compiled = bool(compiled) and isinstance(hw, PlantBackend) and isinstance(hw.plant, CellPlant)
-        self.compiled = self.compiled and fast_cycle.available()
+        simulated = isinstance(hw, PlantBackend) and isinstance(hw.plant, CellPlant)
+        self.compiled = bool(compiled) and simulated and fast_cycle.available()
         """Whether ``run`` steps through the compiled cycle."""
         self.robot = robot or controller_model()
         self.limits = limits or SetpointLimits()
@@ -279,7 +279,7 @@ class CellLoop:
             arr = np.asarray(force_scale, dtype=float)
             if arr.shape != (len(q_ref),) or not np.all((arr >= 0.0) & (arr <= 1.0)):
                 raise ConfigError(f"force_scale must be (N,) = ({len(q_ref)},) values in [0, 1], got {arr.shape}")
-            scale = arr.tolist()
+            scale = arr
         spin = None
         if spindle_scale is not None:
             arr = np.asarray(spindle_scale, dtype=float)
@@ -293,7 +293,7 @@ class CellLoop:
                 speeds[at], arr = end, np.where(at, end / rpm, arr)
             self.limits.check_spindle(float(speeds.max()))
             self.limits.check_spindle(float(speeds.min()))
-            spin = (arr * self.spindle.command_rad_s).tolist()
+            spin = arr * self.spindle.command_rad_s
         self.check_path(q_ref, v_ref)
         if force_n is not None:
             self.force.set_force(force_n)
@@ -303,9 +303,7 @@ class CellLoop:
         # the compiled cycle knows the removal hook's bookkeeping; any other step observer (a
         # live viewer's tap, a probe) is called every step from Python
         if self.compiled and (self.removal is None or type(self.removal) is RemovalInLoop):
-            shares = None if scale is None else np.array(scale)
-            speeds = None if spin is None else np.array(spin)
-            log, tcp, q_log = fast_cycle.run_compiled(self, q_ref, v_ref, shares, speeds)
+            log, tcp, q_log = fast_cycle.run_compiled(self, q_ref, v_ref, scale, spin)
         else:
             log, tcp, q_log = self._run_python(q_ref, v_ref, scale, spin)
         n = len(q_ref)
@@ -314,13 +312,19 @@ class CellLoop:
         # the set-point and the clock follow from the run's inputs: the force loop's command
         # does not change within a run, and a simulated backend's clock advances dt per write
         command = force.command_n if force.active else 0.0
-        setpoint = command * (np.ones(n) if scale is None else np.array(scale, dtype=float))
+        setpoint = command * (np.ones(n) if scale is None else scale)
         time_s = t0 + hw.dt * np.arange(1, n + 1)
         return LoopLog(time_s, setpoint, *log.T, tcp_m=tcp, q_error_rad=np.abs(q_ref - q_log).max(axis=1))
 
-    def _run_python(self, q_ref: np.ndarray, v_ref: np.ndarray, scale: list | None, spin: list | None) -> tuple:
-        """The steps of ``run`` through the boundary in Python: log rows (N, 4), TCP (N, 3), arm angles (N, 6)."""
+    def _run_python(self, q_ref: np.ndarray, v_ref: np.ndarray, scale, spin) -> tuple:
+        """The steps of ``run`` through the boundary in Python: log rows (N, 4), TCP (N, 3), arm angles (N, 6).
+
+        ``scale`` and ``spin`` (force share and spindle speed [rad/s] per step, or None) are read
+        as Python floats: a numpy scalar costs more to index than the step's arithmetic.
+        """
         hw, force, spindle = self.hardware, self.force, self.spindle
+        scale = None if scale is None else scale.tolist()
+        spin = None if spin is None else spin.tolist()
         # bound methods and views fetched once; log rows as Python floats (a numpy row costs
         # more to make than the scalar arithmetic of a step)
         read, write = hw.read_slots, hw.write_slots

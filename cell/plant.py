@@ -149,7 +149,8 @@ class CellPlant:
         self._spindle_b = int(m.body(names.SPINDLE_BODY).id)
         self._disc_b = int(m.body(names.DISC_BODY).id)
         self._xmat_spindle = d.xmat[self._spindle_b]
-        self._xfrc_disc = d.xfrc_applied[self._disc_b]
+        self.xfrc_disc = d.xfrc_applied[self._disc_b]
+        """The disc's applied wrench, world frame (a view of ``xfrc_applied``)."""
         self._mocap = int(m.body_mocapid[m.body(names.PROXY_BODY).id])
         self._mocap_pos, self._mocap_quat = d.mocap_pos[self._mocap], d.mocap_quat[self._mocap]
         self._plane_key: tuple | None = None  # (vertex, on_surface) the proxy plane sits at
@@ -170,8 +171,6 @@ class CellPlant:
         """World wrench on the disc per newton of friction, (6,), updated with the proxy plane."""
         self.friction_consts = np.array([self.mu, self._spin_smoothing])
         """What ``friction_wrench`` reads: mu, smoothing speed [rad/s]."""
-        self.xfrc_disc = self._xfrc_disc
-        """The disc's applied wrench, world frame (a view of ``xfrc_applied``)."""
         self.steps_since_refresh = 0
         """Control periods since the proxy plane last followed the tool."""
         self.refresh_steps = cfg.refresh_steps

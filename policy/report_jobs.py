@@ -47,7 +47,7 @@ def t5_job(
     catalogue: str | None = None,
     catalogue_sha256: str = "",
 ) -> dict:
-    """Sweep job: ``report.run_t5_cell``  in its run folder under ``runs``, with the user catalogue if any."""
+    """Sweep job: ``report.run_t5_cell`` in its run folder under ``runs``, with the user catalogue if any."""
     cat = job_catalogue(catalogue, catalogue_sha256)
     row = report.run_t5_cell(_config(settings), algo, target, seed, Path(runs), cat)
     return {**row, "line": f"final abs(d) {1e3 * row['final_deviation_mm']:.1f} um"}
@@ -62,7 +62,7 @@ def t7_job(
     catalogue: str | None = None,
     catalogue_sha256: str = "",
 ) -> dict:
-    """Sweep job: ``report.run_t7_cell``  in its run folder under ``runs``, with the user catalogue if any."""
+    """Sweep job: ``report.run_t7_cell`` in its run folder under ``runs``, with the user catalogue if any."""
     res = report.run_t7_cell(_config(settings), algo, seed, Path(runs), job_catalogue(catalogue, catalogue_sha256))
     s = res["summary"]
     line = f"{100 * s['points_in_band']:.1f} % in band, {100 * s['zones_overground']:.2f} % zones over-ground"

@@ -47,8 +47,7 @@ def file_record(path: str | Path | None) -> dict[str, str] | None:
     """
     if path is None:
         return None
-    record = catalogue_record(load_catalogue(Path(path).resolve()))
-    return {"file": record["file"], "sha256": record["sha256"]}
+    return catalogue_record(load_catalogue(Path(path).resolve()))
 
 
 def job_catalogue(path: str | None, sha256: str = ""):
