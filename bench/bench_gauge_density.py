@@ -1,7 +1,7 @@
 """How the gauge's density and its interpolation change an episode's result.
 
 Run from the repository root:  python bench/bench_gauge_density.py [CONFIG] [--seed N]
-    [--grids 10 20 30] [--interpolations rbf linear]
+    [--grids 10 20 30] [--interpolations kriging rbf]
 Grinds the same part (same seed: same coat, same hidden factors) in the MuJoCo cell once per
 gauge grid spacing and interpolation, and prints per run the gauge points, the passes, the
 gauging time the points cost, and the whole-surface figures (area in band, below target,
@@ -46,7 +46,7 @@ def main() -> None:
     parser.add_argument("config", nargs="?", default=None, help="episode TOML (default: the shipped default)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed")
     parser.add_argument("--grids", type=float, nargs="+", default=[10.0, 20.0, 30.0], help="gauge grid spacings [mm]")
-    parser.add_argument("--interpolations", nargs="+", default=["rbf"], choices=INTERPOLATIONS)
+    parser.add_argument("--interpolations", nargs="+", default=["kriging"], choices=INTERPOLATIONS)
     parser.add_argument("--out", default="runs/bench_gauge_density", help="output folder of the episodes")
     args = parser.parse_args()
     runs = [(g, m) for m in args.interpolations for g in args.grids]

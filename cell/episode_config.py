@@ -190,7 +190,7 @@ class EpisodeConfig:
     (1.5 mm on TR-48) a removal there a few tenths of a percent off the plan adds up, pass after
     pass, to more than the band's margin without a reading to show it. A probe that cannot sit
     at a masked edge needs its foot's radius here."""
-    gauge_interpolation: Literal["rbf", "linear", "nearest"] = "rbf"
+    gauge_interpolation: Literal["kriging", "rbf", "linear", "nearest"] = "kriging"
     """How the readings are interpolated over a region (models.gauge_map)."""
     gauge_sigma_mm: Real[0.0, 0.05] = GAUGE_SIGMA_MM
     """Gauge noise [mm]."""

@@ -175,7 +175,7 @@ def _draft_region(r: RegionSpec, index: int, rv, uv, xyz, thickness, cfg, model,
     k_factor = float(rng.uniform(*cfg.k_factor_range))
     local = grid_points(uv, cfg.gauge_grid_mm, cfg.gauge_edge_inset_mm)
     readings = measure(thickness[rv[local]], rng, cfg.gauge_sigma_mm)
-    estimate = interpolate(uv[local], readings, uv, cfg.gauge_interpolation)
+    estimate = interpolate(uv[local], readings, uv, cfg.gauge_interpolation, cfg.gauge_sigma_mm)
     origin = line_grid_origin(uv[:, 0], spacing)
     check_region(r, uv, xyz[local], readings, model, cfg, spacing)
     excess = estimate - r.target_mm - AIM_MM

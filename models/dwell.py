@@ -110,6 +110,26 @@ def _difference_operator(chains: tuple[np.ndarray, ...], n: int) -> sparse.csr_m
     return sparse.csr_matrix((vals, (rows, cols)), shape=(k, n))
 
 
+NORM_FLOOR = 0.05
+"""Smallest chord norm the regularisation is scaled to, relative to the mean chord's [-]."""
+
+
+def _chord_norms(wa: sparse.spmatrix) -> np.ndarray:
+    """Each chord's squared weighted column norm, floored at NORM_FLOOR of the mean, (J,).
+
+    The smoothing and the prior are scaled chord by chord to these, so that every chord's
+    dwell is held as firmly relative to what its own removal counts in the fit. Scaled to the
+    mean chord instead, a chord whose footprint covers few of the region's points (at a
+    region's corner a quarter of the footprint, at its edges half) is held several times more
+    firmly to its neighbours and to g = 1 than one inside, and such chords fell 15-30 % short of
+    the corner's wanted removal round after round. The floor keeps chords beyond the region
+    (norm 0) settled at g = 1.
+    """
+    norm2 = np.asarray(wa.multiply(wa).sum(axis=0)).ravel()
+    mean = float(norm2.mean()) if norm2.size and norm2.mean() > 0 else 1.0
+    return np.maximum(norm2, NORM_FLOOR * mean)
+
+
 def solve_dwell(
     problem: DwellProblem, smoothing: float = 0.3, prior: float = 0.01, over_weight: float = 1.0, rounds: int = 3
 ) -> np.ndarray:
@@ -147,10 +167,11 @@ def solve_dwell(
     for _ in range(max(1, rounds) if over_weight > 1.0 else 1):
         w = np.sqrt(weight * factor)
         wa = sparse.diags(w) @ a
-        norm2 = float(np.mean(np.asarray(wa.multiply(wa).sum(axis=0)).ravel()))
-        norm2 = norm2 if norm2 > 0 else 1.0
-        blocks = [wa, np.sqrt(smoothing * norm2) * d, np.sqrt(prior * norm2) * sparse.identity(j)]
-        b = np.concatenate([w * wanted, np.zeros(d.shape[0]), np.full(j, np.sqrt(prior * norm2))])
+        norm2 = _chord_norms(wa)
+        pair = np.exp(0.5 * (abs(d) @ np.log(norm2)))  # geometric mean of the two chords' norms
+        smooth = sparse.diags(np.sqrt(smoothing * pair)) @ d
+        blocks = [wa, smooth, sparse.diags(np.sqrt(prior * norm2))]
+        b = np.concatenate([w * wanted, np.zeros(d.shape[0]), np.sqrt(prior * norm2)])
         res = lsq_linear(
             sparse.vstack(blocks).tocsr(), b, bounds=(lo, hi + 1e-12), method="trf", lsmr_tol="auto", max_iter=200
         )

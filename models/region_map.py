@@ -21,13 +21,13 @@ import numpy as np
 
 from models.errors import ConfigError
 from models.gauge_filter import ThicknessFilter
-from models.gauge_map import interpolate
+from models.gauge_map import interpolation_weights
 
 
 class RegionMap:
     """Estimated thickness at every point of a region [mm]."""
 
-    def __init__(self, uv_mm, gauge_rows, readings_mm, groups, sigma_mm: float, method: str = "rbf"):
+    def __init__(self, uv_mm, gauge_rows, readings_mm, groups, sigma_mm: float, method: str = "kriging"):
         """Start from the first readings, interpolated.
 
         Args:
@@ -45,7 +45,11 @@ class RegionMap:
             raise ConfigError("region map: gauge rows, readings and groups must have one entry per gauge point")
         self.method = method
         self.filter = ThicknessFilter(readings_mm, sigma_mm)
-        self.values = interpolate(self.uv[self.rows], self.filter.x, self.uv, method)
+        self.weights = interpolation_weights(self.uv[self.rows], self.filter.x, self.uv, method, sigma_mm)
+        """The interpolation as a matrix (M, G) (models.gauge_map.interpolation_weights), fitted
+        to the first readings: the map is the first readings through it, and every correction
+        goes through the same one."""
+        self.values = self.weights @ self.filter.x
 
     def factors(self, planned_mm: np.ndarray, readings: dict) -> dict:
         """Measured over planned removal of the round, per measured group (zone) [-].
@@ -80,7 +84,7 @@ class RegionMap:
         for g, y in readings.items():
             self.filter.update(np.asarray(y, dtype=float), self.groups == g)
         misfit = self.filter.x - self.values[self.rows]
-        self.values = self.values + interpolate(self.uv[self.rows], misfit, self.uv, self.method)
+        self.values = self.values + self.weights @ misfit
         return self.values
 
     def at_gauge(self, group) -> np.ndarray:

@@ -126,3 +126,38 @@ def test_segments_entered_faster_than_their_feed_sample_as_ruckig_itself_samples
         np.testing.assert_allclose(p, p_ref, atol=1e-9)
         np.testing.assert_allclose(v, v_ref, atol=1e-9)
     assert braking > 50  # the case this test is about did occur
+
+
+def test_the_feed_solver_gives_a_region_corner_its_wanted_removal():
+    """A map made by a schedule that dwells up to 2.9 times as long at one corner of the region.
+
+    The chords at a corner cover a quarter of their footprint's worth of region points, those
+    at an edge half: the fit must hold their dwell as loosely as an inner chord's, or the
+    corner gets less than it needs round after round (models.dwell._chord_norms). Solved as the
+    cell's last passes are, with over-removal weighted 10 times; scaled to the mean chord, the
+    regularisation left the corner 8 % short on average and 12 % at worst.
+    """
+    a, pts, chains = _plate_problem()
+    lo, hi = np.full(a.shape[1], 0.3), np.full(a.shape[1], 3.0)
+    _, x1, _, y1 = REGION
+    col = a.tocsc()
+    centre = np.array(  # where each chord removes: the depth-weighted centre of its column
+        [
+            np.average(
+                pts[col.indices[col.indptr[j] : col.indptr[j + 1]], :2],
+                axis=0,
+                weights=col.data[col.indptr[j] : col.indptr[j + 1]],
+            )
+            if col.indptr[j + 1] > col.indptr[j]
+            else [1e6, 1e6]
+            for j in range(a.shape[1])
+        ]
+    )
+    g_true = 1.0 + 1.9 * np.exp(-0.5 * (np.linalg.norm(centre - [x1, y1], axis=1) / 12.0) ** 2)
+    b = a @ g_true
+    g = solve_dwell(DwellProblem(a, np.zeros(len(b)), b, np.ones(len(b)), lo, hi, chains), over_weight=10.0)
+    err = (a @ g - b) / b
+    corner = np.linalg.norm(pts[:, :2] - [x1, y1], axis=1) < 10.0
+    assert b[corner].mean() > 1.5 * np.median(b)
+    assert np.abs(err[corner]).max() < 0.04
+    assert np.sqrt(np.mean(err**2)) < 0.01

@@ -3,8 +3,17 @@
 import numpy as np
 import pytest
 
+from models.gauge import measure
 from models.gauge_filter import ThicknessFilter
-from models.gauge_map import grid_points, interpolate, planning_points, smoothing_operator
+from models.gauge_map import (
+    grid_points,
+    interpolate,
+    interpolation_weights,
+    kriging_fit,
+    planning_points,
+    smoothing_operator,
+)
+from models.spray import SprayModel, spray_field
 
 
 def _region():
@@ -26,7 +35,7 @@ def test_gauge_points_reach_the_edges_at_most_a_grid_apart():
     assert len(finer) > 3 * len(idx)
 
 
-@pytest.mark.parametrize("method", ["rbf", "linear"])
+@pytest.mark.parametrize("method", ["kriging", "rbf", "linear"])
 def test_interpolation_reproduces_a_linear_field(method):
     uv = _region()
     idx = grid_points(uv, 20.0)
@@ -34,6 +43,45 @@ def test_interpolation_reproduces_a_linear_field(method):
     est = interpolate(uv[idx], field[idx], uv, method)
     hull = np.all((uv >= uv[idx].min(axis=0)) & (uv <= uv[idx].max(axis=0)), axis=1)
     assert np.abs(est - field)[hull].max() < 1e-6  # linear: the nearest reading outside the points' hull
+
+
+def test_kriging_maps_a_sprayed_coat_closer_to_the_truth_than_the_thin_plate_spline():
+    """A sprayed coat (Gaussian build differences, models.spray) read on a 20 mm grid with gauge noise.
+
+    Kriging is the best linear predictor of such a field once its covariance is known; fitted
+    from the 63 readings alone it must beat the spline in rms and in the tail that decides
+    whether a point between the readings ends below the target (the map's largest overestimate).
+    """
+    uv = _region()
+    idx = grid_points(uv, 20.0)
+    errors = {"kriging": [], "rbf": []}
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        truth = spray_field(uv, (2.12, 3.37), rng, SprayModel(build_length_mm=50.0))
+        readings = measure(truth[idx], rng, 0.005)
+        krig = interpolate(uv[idx], readings, uv, "kriging", 0.005) - truth
+        tps = interpolate(uv[idx], readings, uv, "rbf") - truth
+        assert krig.std() < tps.std()
+        errors["kriging"].append(krig)
+        errors["rbf"].append(tps)
+        fit = kriging_fit(uv[idx], readings, 0.005)
+        assert 25.0 < fit.length_mm < 100.0  # the coat's build length is 50 mm
+        assert fit.noise_mm == 0.005
+    pooled = {m: np.concatenate(e) for m, e in errors.items()}
+    assert pooled["kriging"].std() < 0.85 * pooled["rbf"].std()
+    assert np.quantile(pooled["kriging"], 0.999) < 0.9 * np.quantile(pooled["rbf"], 0.999)
+
+
+def test_interpolation_weights_are_the_interpolation_as_a_matrix():
+    uv = _region()
+    idx = grid_points(uv, 20.0)
+    rng = np.random.default_rng(4)
+    y = 2.0 + 0.1 * np.sin(uv[idx, 0] / 30.0) + rng.normal(0.0, 0.005, len(idx))
+    for method in ("kriging", "rbf", "linear", "nearest"):
+        w = interpolation_weights(uv[idx], y, uv, method, 0.005)
+        assert w.shape == (len(uv), len(idx))
+        assert np.allclose(w @ y, interpolate(uv[idx], y, uv, method, 0.005), atol=1e-12)
+        assert np.allclose(w.sum(axis=1), 1.0, atol=1e-9)  # a constant field stays constant
 
 
 def test_the_point_filter_averages_the_gauge_noise_over_passes():
