@@ -28,7 +28,7 @@ def _refused(tmp_path, text, message: str) -> None:
     ("old", "new", "message"),
     [
         (
-            "max_passes = 12",
+            "max_passes = 16",
             "max_passes = 1.5",
             "episode.max_passes = 1.5 is not a whole number; allowed: a whole number in [1, 200]",
         ),
