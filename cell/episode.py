@@ -38,6 +38,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from cell.decision_bridge import DecisionBridge
@@ -93,6 +94,18 @@ class LiveTap:
         self.live.update(self.field.thickness_mm, plant.q_arm, self.process, self.hook.paper, plant.data.time)
 
 
+def one_blas_thread():
+    """The linear algebra of an episode on one thread (threadpoolctl), wherever it runs.
+
+    An episode's decisions follow from its map and schedule fits, and a multi-threaded BLAS
+    sums in an order that depends on its thread count: the same seed gave 99.8 % of the area in
+    band in process (several threads) and 99.9 % as a Ray job (one thread), which grew from
+    such rounding differences through the rounds. On one thread everywhere a seed gives one
+    result, and a sweep's jobs on a 2-core machine do not contend for threads.
+    """
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 class Episode:
     """One full-cell episode; ``run()`` does it and writes the outputs."""
 
@@ -112,7 +125,8 @@ class Episode:
         self.scene, self.part = episode_part(self.cfg)  # a user mesh is loaded and checked here
         self.robot = controller_model()
         self.disc = DiscGeometry()
-        self.plan = plan_episode(self.scene, self.robot, self.cfg, self.rng, self.part)
+        with one_blas_thread():
+            self.plan = plan_episode(self.scene, self.robot, self.cfg, self.rng, self.part)
         self.field: ThicknessField = self.plan.field
 
     def run(self) -> EpisodeResult:
@@ -122,6 +136,10 @@ class Episode:
             Interrupted: Ctrl-C or SIGTERM stopped it; the files written (a partial recording
                 marked ``complete = false``, its summary and plots) are listed in ``kept``.
         """
+        with one_blas_thread():
+            return self._run()
+
+    def _run(self) -> EpisodeResult:
         cfg, plan = self.cfg, self.plan
         prepare_out_dir(cfg.seed_dir)
         self.plant = CellPlant(self.scene)
