@@ -16,9 +16,11 @@ from pathlib import Path
 
 from models.errors import ConfigError
 
-TEMP_PATTERN = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)(?:\.[0-9a-f]{8})?\.tmp(?:\.\w+)?$")
+TEMP_PATTERN = re.compile(r"^\.(?P<name>.+?)\.(?P<pid>\d+)(?:\.[0-9a-f]{8})?\.tmp(?:\.\w+)?$")
 """Temporary files of an atomic write (``temp_path``); they carry the writer's pid (the dry run's
-of earlier versions, ``.dry_run.h5.<pid>.tmp``, carry no token)."""
+of earlier versions, ``.dry_run.h5.<pid>.tmp``, carry no token). The name is matched lazily: a
+token of eight decimal digits would otherwise be read as the pid, with the real pid taken into
+the name, and a live writer's file removed as stale."""
 LEGACY_TEMP = re.compile(r"^\.episode-seed\d+\.h5\.[a-z0-9_]{8}\.tmp$")
 """Recording temporary files of grindcell before the pid was in the name (always stale)."""
 

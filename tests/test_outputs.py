@@ -83,6 +83,13 @@ def test_stale_temporaries_of_a_killed_run_are_removed_and_live_ones_kept(tmp_pa
     assert mine.exists() and user.exists()
 
 
+def test_a_live_temporary_whose_token_is_all_digits_is_kept(tmp_path):
+    """secrets.token_hex(4) is all decimal digits about once in 43 draws; the pid must still be read as the pid."""
+    mine = tmp_path / f".deviations.png.{os.getpid()}.28405865.tmp.png"
+    mine.write_text("x")
+    assert remove_stale_temps(tmp_path) == [] and mine.exists()
+
+
 def test_atomic_write_leaves_the_old_file_when_the_writer_fails(tmp_path):
     path = atomic_write(tmp_path / "a.txt", lambda p: p.write_text("first"))
 
