@@ -130,6 +130,11 @@ def _trend(uv: np.ndarray, centre: np.ndarray, scale: float) -> np.ndarray:
     return np.column_stack([np.ones(len(uv)), x])
 
 
+def _cholesky_solve(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``K^-1 x`` for ``K = c c^T`` (c lower triangular)."""
+    return np.linalg.solve(c.T, np.linalg.solve(c, x))
+
+
 def _reml(log_params: np.ndarray, d2: np.ndarray, y: np.ndarray, h: np.ndarray, noise2: float) -> float:
     """Minus twice the restricted log likelihood of the readings (constant dropped)."""
     length, signal = np.exp(log_params)
@@ -138,8 +143,7 @@ def _reml(log_params: np.ndarray, d2: np.ndarray, y: np.ndarray, h: np.ndarray, 
         c = np.linalg.cholesky(k)
     except np.linalg.LinAlgError:
         return 1e30
-    ki_h = np.linalg.solve(c.T, np.linalg.solve(c, h))
-    ki_y = np.linalg.solve(c.T, np.linalg.solve(c, y))
+    ki_h, ki_y = _cholesky_solve(c, h), _cholesky_solve(c, y)
     m = h.T @ ki_h
     try:
         cm = np.linalg.cholesky(m)
@@ -147,7 +151,7 @@ def _reml(log_params: np.ndarray, d2: np.ndarray, y: np.ndarray, h: np.ndarray, 
         return 1e30
     beta = np.linalg.solve(m, h.T @ ki_y)
     r = y - h @ beta
-    quad = float(r @ np.linalg.solve(c.T, np.linalg.solve(c, r)))
+    quad = float(r @ _cholesky_solve(c, r))
     return float(2.0 * np.log(np.diag(c)).sum() + 2.0 * np.log(np.diag(cm)).sum() + quad)
 
 
@@ -198,7 +202,7 @@ def kriging_weights(model: KrigingModel, uv_points: np.ndarray, uv_query: np.nda
     h_p, h_q = _trend(p, centre, scale), _trend(q, centre, scale)
     k = model.covariance(p, p) + model.noise_mm**2 * np.eye(len(p))
     c = np.linalg.cholesky(k)
-    ki = np.linalg.solve(c.T, np.linalg.solve(c, np.eye(len(p))))
+    ki = _cholesky_solve(c, np.eye(len(p)))
     a = np.linalg.solve(h_p.T @ ki @ h_p, h_p.T @ ki)
     rest = ki @ (np.eye(len(p)) - h_p @ a)
     out = h_q @ a
@@ -249,18 +253,7 @@ def interpolation_weights(
 def interpolate(
     uv_points: np.ndarray, values: np.ndarray, uv_query: np.ndarray, method: str = "kriging", noise_mm: float = 0.0
 ) -> np.ndarray:
-    """Gauge readings at points, interpolated at query points.
-
-    Args:
-        uv_points: Gauge point coordinates [mm], (G, 2).
-        values: Readings [mm], (G,).
-        uv_query: Where the map is wanted [mm], (M, 2).
-        method: One of INTERPOLATIONS.
-        noise_mm: Standard deviation of one reading [mm] (kriging's nugget).
-
-    Returns:
-        Interpolated values [mm], (M,).
-    """
+    """Gauge readings at points, interpolated at query points [mm], (M,): ``interpolation_weights`` applied to them."""
     y = np.asarray(values, dtype=float)
     return interpolation_weights(uv_points, y, uv_query, method, noise_mm) @ y
 
