@@ -16,6 +16,14 @@ a zone start the filter from the prior N(0, s0^2); when s0 is not given it is se
 readings themselves (empirical Bayes: their spread less the gauge's share, at least
 ``prior_floor_mm``), so the same filter serves a 4 um spread in the zone MDP and a 25 um
 allowance spread in a zone of the cell.
+
+The floor is 3 um. Ten readings with 5 um of noise estimate a few um of spread as a difference
+of two variances with about 47 % relative error, so the estimate of a 4 um spread falls below
+3 um in about a third of the zones. A prior much below that holds every offset near zero with
+a std of about the prior's, and the lowest point then reads several of its stated std too high
+just where a finishing pass is planned on it (tests/test_decision_bridge.py measures the tail).
+No sprayed coat is even to less than a few um, so the floor costs nothing where the spread is
+real.
 """
 
 from __future__ import annotations
@@ -43,7 +51,7 @@ class PointFilterConfig:
     gauge_sigma_mm: float = GAUGE_SIGMA_MM
     point_cv: float = POINT_CV
     prior_sigma_mm: float | None = None
-    prior_floor_mm: float = 0.001
+    prior_floor_mm: float = 0.003
 
     def __post_init__(self) -> None:
         if not self.gauge_sigma_mm > 0.0:

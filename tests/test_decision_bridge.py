@@ -73,6 +73,30 @@ def test_point_filter_knows_a_persistent_offset_better_than_one_reading():
     assert np.sqrt(np.mean(f.var)) == pytest.approx(rms, rel=0.1)  # and the filter knows how well
 
 
+def test_point_filter_states_its_lowest_point_honestly_on_a_nearly_even_coat():
+    """A 4 um coat read with 5 um of noise: the lowest point's estimate is not overconfident.
+
+    The spread estimated from the first ten readings is often below the truth; with a prior
+    held at 1 um the filter shrank every offset to zero and read the lowest point too high,
+    more than 2.88 of its stated std in 22 % of the zones at the first reading and 2-5 % after
+    the passes (a calibrated estimate: 0.2 %; the lowest of ten estimates a little more).
+    """
+    rng = np.random.default_rng(3)
+    n, p = 20000, 10
+    truth = rng.normal(0.0, 0.004, (n, p))
+    f = PointFilter(n, p, PointFilterConfig(gauge_sigma_mm=0.005, point_cv=0.01))
+    f.start(truth + rng.normal(0.0, 0.005, truth.shape))
+    tails = []
+    for depth in (0.0, 0.2, 0.1, 0.05):
+        if depth:
+            truth = truth - depth * rng.normal(0.0, 0.01, truth.shape)  # the pass's per-point variation
+            f.after_pass(truth + rng.normal(0.0, 0.005, truth.shape), depth_mm=depth)
+        low, low_sd, _, _ = f.extremes()
+        true_low = (truth - truth.mean(1, keepdims=True)).min(axis=1)
+        tails.append(np.mean((low - true_low) / low_sd > 2.88))
+    assert tails[0] < 0.02 and max(tails[1:]) < 0.006, tails
+
+
 def test_point_filter_moves_the_offsets_by_a_planned_uneven_pass():
     f = PointFilter(1, 4, PointFilterConfig(point_cv=0.0, prior_sigma_mm=0.01))
     f.start([[1.0, 1.0, 1.0, 1.0]])
