@@ -25,6 +25,7 @@ from models.sandpaper import SandpaperState
 from models.zone_pass import ZonePassModel
 from policy.decision import load_decision_maker
 from policy.env import default_config, rate_normaliser
+from policy.shield import ShieldedPolicy
 from policy.tasks import Task
 from policy.zone_dynamics import REFERENCE_ACTION, update_rate
 from policy.zone_state import ZoneState, fold_offsets
@@ -158,7 +159,7 @@ class DecisionBridge:
 
         Args:
             spec: ``"model-based"``, ``"maml-ppo-be"`` (the shipped checkpoint) or a checkpoint
-                path (policy.decision.load_decision_maker).
+                path, either with ``+shield`` (policy.decision.load_decision_maker).
             zone_model: Zone pass model on the cell's raster spacing.
             gauge_sigma_mm: Gauge noise the cell has [mm].
             obs: Observation mode; the decision maker's own (a learner's ``obs``) when None.
@@ -188,7 +189,9 @@ class DecisionBridge:
             obs = self._obs or getattr(getattr(dm, "cfg", None), "obs", None) or self.env_cfg.obs
             cfg = replace(self.env_cfg, obs=obs, n_points=int(n_points or self.env_cfg.n_points))
             dm.bind(ZoneContext([region_task(region)], cfg, self.m0, int(zones), self.catalogue))
-            if self.spec != "model-based":
+            if isinstance(dm, ShieldedPolicy):  # the shield's controller reads the offsets as they are
+                dm.learned = LearnedView(dm.learned, cfg.ha0_mm)
+            elif self.spec != "model-based":
                 dm = LearnedView(dm, cfg.ha0_mm)
             self._makers[key], self._config[key] = dm, cfg
         return self._makers[key]

@@ -104,7 +104,8 @@ def register(sub) -> None:
         "--decision",
         type=decision_spec,
         default=None,
-        help="'model-based', 'maml-ppo-be' (shipped) or a checkpoint from `grindcell train`",
+        help="'model-based', 'maml-ppo-be' (shipped) or a checkpoint from `grindcell train`; either learned one "
+        "with '+shield' behind the model-based shield (policy/shield.py)",
     )
     p.add_argument(
         "--out", type=cli.text, default=None, help="output folder (default: the config's out_dir); seed N in OUT/seedN/"

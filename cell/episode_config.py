@@ -28,7 +28,7 @@ from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE
 from models.realism import GAUGE_SIGMA_MM, K_FACTOR_RANGE, PASS_CV
 from models.schema import Count, Flag, Invalid, Name, Range, Real, Vector, check_tables, read_toml, schema, validate
 from models.spray import PATCH_BLEND_MM, SprayModel
-from policy.decision import SHIPPED
+from policy.decision import check_decision
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 DEFAULT_EPISODE = ASSETS / "episodes" / "default.toml"
@@ -139,10 +139,10 @@ class RegionSpec:
 
 
 def _decision(value: str) -> str:
-    if value != "model-based" and value not in SHIPPED and not Path(value).is_file():
-        names = ", ".join(repr(n) for n in ("model-based", *SHIPPED))
-        raise ValueError(f"no checkpoint file {value!r}; allowed: {names} or a checkpoint from `grindcell train`")
-    return value
+    try:
+        return check_decision(value)
+    except ConfigError as exc:
+        raise ValueError(f"{exc}; a checkpoint comes from `grindcell train`") from None
 
 
 @schema("episode", {"regions": "region"})
@@ -154,7 +154,8 @@ class EpisodeConfig:
     regions: tuple[RegionSpec, ...] = ()
     """The coated regions, one ``[[region]]`` table each (at least one)."""
     decision: Name = "model-based"
-    """``"model-based"``, a shipped decision maker (``"maml-ppo-be"``) or a ``grindcell train`` checkpoint's path."""
+    """``"model-based"``, a shipped decision maker (``"maml-ppo-be"``) or a ``grindcell train`` checkpoint's path,
+    either with ``+shield`` (policy.shield)."""
     max_passes: Count[1, 200] = 12
     """Pass limit per zone."""
     stop_rule: Literal["all_points", "mean"] = "all_points"

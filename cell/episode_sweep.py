@@ -87,12 +87,13 @@ def episode_jobs(
         prepare_out_dir(out_dir / f"seed{s}", "output folder")
     choice = cfg.decision
     if choice != "model-based":  # a checkpoint that does not load fails here, not in every job
-        from policy.decision import SHIPPED, load_decision_maker
+        from policy.decision import SHIELD_SUFFIX, load_decision_maker, resolve_decision, split_shield
 
         # a shipped name stands for its file (the jobs carry that file's digest); a path is made absolute
-        choice = str(SHIPPED[choice] if choice in SHIPPED else Path(choice).resolve())
+        base, shielded = split_shield(resolve_decision(choice))
+        choice = str(Path(base).resolve()) + (SHIELD_SUFFIX if shielded else "")
         load_decision_maker(choice)
-    digest = "" if choice == "model-based" else file_sha256(choice)
+    digest = "" if choice == "model-based" else file_sha256(split_shield(choice)[0])
     common = {"config": path, "config_sha256": file_sha256(path), "decision": choice, "decision_sha256": digest}
     if cfg.catalogue is not None:  # only then, so that the specs of sweeps without one stay as they were
         cat = str(Path(cfg.catalogue).resolve())

@@ -46,6 +46,21 @@ def calibration_rows(
     return rows
 
 
+def max_pass_depth_mm(
+    catalogue: Catalogue, coating: str, grit: int, usage_s: float, line_spacing_mm: float = 12.0
+) -> float:
+    """Nominal depth of one pass at the hardest setting on paper used for ``usage_s`` [mm].
+
+    The most a pass can take off a zone of this coating and grit by the catalogue; a task
+    whose allowance needs many times this cannot be finished in a zone's pass limit.
+    """
+    paper = catalogue.sandpaper(grit)
+    cap = SandpaperState.used(grit, usage_s).capability(paper, catalogue.coating(coating))
+    k = catalogue.preston_k(coating, grit) * cap
+    hard = (FORCE_RANGE_N[1], SPINDLE_RANGE_RPM[1], FEED_RANGE_MM_S[0])
+    return float(ZonePassModel(line_spacing_mm).depth_mm(k, *hard, catalogue.pressure_exponent(coating, grit)))
+
+
 def format_calibration(rows: list[dict]) -> str:
     """Markdown table of calibration_rows."""
     lines = [

@@ -62,27 +62,27 @@ def config_from_args(cls: type, args: argparse.Namespace):
     return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})
 
 
-TASKS_HELP = "'train', 'test', a shipped task set (assets/tasks: generalisation, ...) or a task TOML file"
+TASKS_HELP = "'train', 'test', 'envelope', a shipped task set (assets/tasks: generalisation, ...) or a task TOML file"
 
 
 def tasks_spec(text: str) -> str:
     """``--tasks``: ``train``, ``test``, a shipped task set by name or an existing .toml task file (argparse type)."""
-    if text in ("train", "test") or text in shipped_task_sets():
+    if text in ("train", "test", "envelope") or text in shipped_task_sets():
         return text
     if Path(text).suffix != ".toml":
-        names = ", ".join(repr(n) for n in ("train", "test", *shipped_task_sets()))
+        names = ", ".join(repr(n) for n in ("train", "test", "envelope", *shipped_task_sets()))
         raise argparse.ArgumentTypeError(f"{text!r} is not a task set; allowed: {names} or a .toml task file")
     return cli.existing_file("a task TOML file")(text)
 
 
 def decision_spec(text: str) -> str:
-    """A decision maker: ``model-based``, a shipped name (``maml-ppo-be``) or a checkpoint file (argparse type)."""
-    from policy.decision import SHIPPED
+    """A decision maker: model-based, a shipped name or a checkpoint file, either with +shield (argparse type)."""
+    from policy.decision import check_decision
 
-    if text == "model-based" or text in SHIPPED:
-        return text
-    names = ", ".join(repr(n) for n in ("model-based", *SHIPPED))
-    return cli.existing_file(f"{names} or a checkpoint file")(text)
+    try:
+        return check_decision(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 tasks_spec.annotation = decision_spec.annotation = Path  # checked argparse types (tests read it)
@@ -261,7 +261,8 @@ def register(subparsers) -> None:
     ev.add_argument(
         "decision_maker",
         type=decision_spec,
-        help="'model-based', 'maml-ppo-be' (the shipped checkpoint) or a checkpoint.pt of a learner",
+        help="'model-based', 'maml-ppo-be' (the shipped checkpoint) or a checkpoint.pt of a learner; "
+        "a learner's with '+shield' runs behind the model-based shield (policy/shield.py)",
     )
     ev.add_argument("--tasks", type=tasks_spec, default="test", help=TASKS_HELP)
     add_catalogue_argument(ev)

@@ -16,6 +16,8 @@ import numpy as np
 
 from models.errors import ConfigError
 from policy.model_based import ModelBasedController
+from policy.shield import SUFFIX as SHIELD_SUFFIX
+from policy.shield import ShieldedPolicy
 
 
 @runtime_checkable
@@ -43,9 +45,31 @@ SHIPPED = {"maml-ppo-be": Path(__file__).resolve().parent.parent / "assets" / "p
 """Trained decision makers shipped with grindcell, by name (``assets/policies/``; README: how each was made)."""
 
 
+def split_shield(spec: str) -> tuple[str, bool]:
+    """``(base, shielded)`` of a decision spec: ``"maml-ppo-be+shield"`` is ``("maml-ppo-be", True)``."""
+    if spec.endswith(SHIELD_SUFFIX) and spec != "model-based" + SHIELD_SUFFIX:
+        return spec[: -len(SHIELD_SUFFIX)], True
+    return spec, False
+
+
 def resolve_decision(spec: str) -> str:
-    """The checkpoint path a shipped name stands for, or ``spec`` itself (a path or ``"model-based"``)."""
-    return str(SHIPPED[spec]) if spec in SHIPPED else spec
+    """The checkpoint path a shipped name stands for (``+shield`` kept), or ``spec`` itself (path, model-based)."""
+    base, shielded = split_shield(spec)
+    return (str(SHIPPED[base]) if base in SHIPPED else base) + (SHIELD_SUFFIX if shielded else "")
+
+
+def check_decision(spec: str) -> str:
+    """``spec`` if it names a decision maker, else ConfigError listing what is allowed.
+
+    Allowed: ``model-based``, a shipped name or an existing checkpoint file, the last two also
+    with ``+shield`` (policy.shield).
+    """
+    base, _ = split_shield(spec)
+    if (base == "model-based" and spec == base) or base in SHIPPED or Path(base).is_file():
+        return spec
+    names = ", ".join(repr(n) for n in ("model-based", *SHIPPED, *(f"{n}{SHIELD_SUFFIX}" for n in SHIPPED)))
+    allowed = f"{names} or an existing checkpoint file (CHECKPOINT or CHECKPOINT{SHIELD_SUFFIX})"
+    raise ConfigError(f"decision maker {spec!r} is not one of {allowed}")
 
 
 def load_decision_maker(spec: str) -> DecisionMaker:
@@ -53,17 +77,17 @@ def load_decision_maker(spec: str) -> DecisionMaker:
 
     Args:
         spec: ``"model-based"``, ``"maml-ppo-be"`` (the shipped checkpoint) or the path of a
-            ``checkpoint.pt`` written by ``policy.train``.
+            ``checkpoint.pt`` written by ``policy.train``; either with ``+shield`` appended puts
+            the learned policy behind the model-based shield (policy.shield).
 
     Returns:
         The decision maker.
     """
     if spec == "model-based":
         return ModelBasedController()
+    check_decision(spec)
     from policy.train import load_learner  # torch and the learners load only when a checkpoint is asked for
 
-    path = resolve_decision(spec)
-    if not Path(path).exists():
-        names = ", ".join(["model-based", *SHIPPED])
-        raise ConfigError(f"decision maker {spec!r} is neither one of {names} nor an existing checkpoint")
-    return load_learner(path)
+    base, shielded = split_shield(resolve_decision(spec))
+    learned = load_learner(base)
+    return ShieldedPolicy(learned) if shielded else learned

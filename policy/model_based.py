@@ -193,6 +193,7 @@ class ModelBasedController:
         safe = np.exp(-self.z * s)
         direct = self.cfg.aim_mm / (1.0 - safe)  # largest allowance one safe pass can finish
         stage = np.where(allowance <= direct, self.cfg.aim_mm, self.cfg.stage_fraction * direct)
+        self.last_safe = allowance * safe
         return np.minimum(allowance - stage, allowance * safe)
 
     def _point_plan(self, allowance, low, low_sd, s) -> np.ndarray:
@@ -215,6 +216,7 @@ class ModelBasedController:
             ok = lowest - mid >= np.hypot(mid * over, known)
             lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
         finish = lo
+        self.last_safe = finish
         # the lowest landing any finishing pass allows is known - low (d -> 0); aim for finish_max
         # or a little above that floor, and stage first when this pass would finish higher
         goal = np.maximum(self.cfg.finish_max_mm, known - low + self.cfg.finish_slack_mm)
@@ -222,6 +224,25 @@ class ModelBasedController:
         direct = goal + reach  # largest allowance a finishing pass takes to the goal
         stage = allowance - self.cfg.stage_fraction * direct
         return np.where(allowance - finish <= goal, finish, np.minimum(stage, finish))
+
+    def safe_depth_mm(self) -> np.ndarray:
+        """Largest depth of the pass ``act`` just planned for that keeps over-grinding within ``p_over`` [mm], (N,).
+
+        On the gauge's state: the lowest point lands at or above target at the (1 - p_over)
+        quantile; on the paper's: the mean does. What a shield (policy.shield) holds a learned
+        pass to.
+        """
+        return np.maximum(self.last_safe, 1e-5)
+
+    def predicted_depth_mm(self, actions) -> np.ndarray:
+        """Depth of the zone mean that the Kalman filter predicts for ``actions`` (N, 3), at this pass [mm], (N,)."""
+        proc = action_to_process(np.asarray(actions, dtype=float).reshape(self.n, 3))
+        shape = np.array([self._shape(proc[i : i + 1], self.exponent[t])[0] for i, t in enumerate(self.task_index)])
+        return np.exp(self.x[:, 0]) * shape / self.ref_d[self.task_index]
+
+    def action_for_depth(self, depth_mm) -> np.ndarray:
+        """The controller's action (N, 3) for a planned mean depth [mm] per zone (``predicted_depth_mm`` inverted)."""
+        return self._action_for(np.maximum(np.asarray(depth_mm, dtype=float), 1e-5))
 
     def _action_for(self, plan: np.ndarray) -> np.ndarray:
         """The grid action whose predicted removal is nearest ``plan`` [mm], feed refined."""

@@ -18,6 +18,7 @@ from typing import NamedTuple
 import numpy as np
 from pydantic import model_validator
 
+from models.calibration import max_pass_depth_mm
 from models.catalogue import Catalogue, default_catalogue, load_catalogue
 from models.errors import CatalogueError, ConfigError
 from models.process import BAND_MM, GRIT_RANGE, TARGET_RANGE_MM, THICKNESS_RANGE_MM
@@ -149,6 +150,62 @@ def test_tasks(seed: int = 0, k_range: tuple[float, float] = K_FACTOR_RANGE) -> 
     ]
 
 
+ENVELOPE_K_RANGE = (0.5, 1.8)
+"""Hidden removal factors of the envelope task set: wider than the realism floor's range, so that
+a policy trained on it has met removal rates beyond any one catalogue entry's error [-]."""
+ENVELOPE_WEAR_RANGE = (0.6, 1.6)
+"""Hidden wear factors of the envelope task set [-]."""
+ENVELOPE_USAGE_S = (0.0, 600.0)
+"""Usage time of the paper at an envelope task's start, fresh to well worn [s]."""
+ENVELOPE_TARGET_MM = (0.35, 2.0)
+"""Targets of the envelope task set: the paper's minimum to a thick residual coat [mm]."""
+ENVELOPE_ALLOWANCE_MM = (0.25, 3.5)
+"""Range from which an envelope task's lowest and highest initial allowance are drawn [mm]."""
+ENVELOPE_HARD_PASSES = 8
+"""An envelope task's largest allowance is at most this many of its hardest nominal passes
+(models.calibration.max_pass_depth_mm times its hidden factor), so that every task can be
+finished within a zone's pass limit as the paper dulls, as a process engineer would set it."""
+
+
+def envelope_tasks(seed: int = 0, n: int = 48, catalogue: Catalogue | None = None) -> list[Task]:
+    """``n`` tasks drawn over the whole operating envelope of a catalogue (domain randomisation).
+
+    The paper's 24 training tasks use three grits, fresh papers and hidden factors within the
+    catalogue's error; a cell meets every grit and coating of its catalogue, papers worn for
+    minutes, thick allowances and lots that remove far faster or slower than listed. Each task
+    here draws its coating and grit uniformly from the catalogue, its target, usage time and
+    allowance range from the ``ENVELOPE_*`` ranges (the allowance capped by
+    ``ENVELOPE_HARD_PASSES``) and its hidden factors from ``ENVELOPE_K_RANGE`` and
+    ``ENVELOPE_WEAR_RANGE``. ``grindcell train --tasks envelope`` trains on
+    them; the shipped MAML-PPO-BE checkpoint is trained so (assets/policies/README.md).
+
+    Args:
+        seed: Seed of the draws.
+        n: Number of tasks.
+        catalogue: Catalogue whose coatings and grits are drawn; the shipped one if None.
+
+    Returns:
+        The tasks, in draw order.
+    """
+    cat = catalogue or default_catalogue()
+    coatings, grits = sorted(cat.coatings), sorted(cat.sandpapers)
+    rng = np.random.default_rng([seed, 48])
+    tasks = []
+    for i in range(n):
+        coating = coatings[i % len(coatings)]
+        grit = int(grits[int(rng.integers(len(grits)))])
+        target = float(np.round(rng.uniform(*ENVELOPE_TARGET_MM), 2))
+        usage = float(np.round(rng.uniform(*ENVELOPE_USAGE_S), 1))
+        k, wear = float(rng.uniform(*ENVELOPE_K_RANGE)), float(rng.uniform(*ENVELOPE_WEAR_RANGE))
+        cap = ENVELOPE_HARD_PASSES * k * max_pass_depth_mm(cat, coating, grit, usage)
+        a, b = np.sort(rng.uniform(ENVELOPE_ALLOWANCE_MM[0], max(min(ENVELOPE_ALLOWANCE_MM[1], cap), 0.6), size=2))
+        lo = float(np.round(target + max(a, BAND_MM + 0.05), 2))
+        hi = float(np.round(max(target + b, lo + 0.3), 2))
+        name = f"env{i + 1}:{coating}/H{target:g}/P{grit}"
+        tasks.append(Task(name, coating, target, grit, usage, (lo, hi), k, wear))
+    return tasks
+
+
 class TaskSet(NamedTuple):
     """Tasks and the catalogue they were checked against (the one their envs must read)."""
 
@@ -217,7 +274,8 @@ def resolve_task_set(spec: str, seed: int, catalogue: Catalogue | None = None) -
     """The tasks of ``spec`` and their catalogue.
 
     Args:
-        spec: ``train`` (24 tasks), ``test`` (5 tasks), a shipped task file by name, or a TOML task file.
+        spec: ``train`` (24 tasks), ``test`` (5 tasks), ``envelope`` (48 tasks over the catalogue's
+            envelope, ``envelope_tasks``), a shipped task file by name, or a TOML task file.
         seed: Seed of the paper's task sets' hidden factors.
         catalogue: Catalogue in place of a task file's own (``--catalogue``); the task file's,
             or the shipped one, if None.
@@ -225,8 +283,10 @@ def resolve_task_set(spec: str, seed: int, catalogue: Catalogue | None = None) -
     Returns:
         The tasks, checked against the catalogue, and the catalogue.
     """
-    if spec in ("train", "test"):
+    if spec in ("train", "test", "envelope"):
         cat = catalogue or default_catalogue()
+        if spec == "envelope":
+            return TaskSet([t.validate(cat) for t in envelope_tasks(seed, catalogue=cat)], cat)
         tasks = training_tasks(seed) if spec == "train" else test_tasks(seed)
         return TaskSet([t.validate(cat) for t in tasks], cat)
     if Path(spec).suffix == ".toml":
@@ -234,7 +294,8 @@ def resolve_task_set(spec: str, seed: int, catalogue: Catalogue | None = None) -
     shipped = shipped_task_sets()
     if spec in shipped:
         return load_task_set(TASK_DIR / f"{spec}.toml", catalogue)
-    raise ConfigError(f"tasks {spec!r} must be 'train', 'test', one of {', '.join(shipped)} or a .toml task file")
+    allowed = f"'train', 'test', 'envelope', one of {', '.join(shipped)} or a .toml task file"
+    raise ConfigError(f"tasks {spec!r} must be {allowed}")
 
 
 def resolve_tasks(spec: str, seed: int, catalogue: Catalogue | None = None) -> list[Task]:

@@ -2,10 +2,19 @@
 
 import pytest
 
+from models.calibration import max_pass_depth_mm
 from models.catalogue import Catalogue, default_catalogue
 from models.errors import CatalogueError, ConfigError
 from models.process import ProcessParams
-from policy.tasks import Task, load_tasks, test_tasks, training_tasks
+from policy.tasks import (
+    ENVELOPE_HARD_PASSES,
+    Task,
+    envelope_tasks,
+    load_tasks,
+    resolve_task_set,
+    test_tasks,
+    training_tasks,
+)
 
 COATING = """
 [coating.TR-60]
@@ -79,6 +88,19 @@ def test_paper_task_sets_have_24_and_5_tasks_that_validate():
     for t in train + test:
         t.validate()
         assert 0.7 <= t.k_factor <= 1.3
+
+
+def test_envelope_tasks_cover_the_catalogue_and_can_each_be_finished():
+    """Every coating and grit of the catalogue; allowances within the task's hardest passes; one seed, one set."""
+    cat = default_catalogue()
+    tasks = envelope_tasks(3, n=48)
+    assert {t.coating for t in tasks} == set(cat.coatings) and {t.grit for t in tasks} == set(cat.sandpapers)
+    for t in tasks:
+        t.validate(cat)
+        cap = ENVELOPE_HARD_PASSES * t.k_factor * max_pass_depth_mm(cat, t.coating, t.grit, t.usage_s)
+        assert t.thickness_mm[1] - t.target_mm <= max(cap, 0.6) + 0.31, t
+    assert [t.name for t in resolve_task_set("envelope", 3).tasks] == [t.name for t in tasks]
+    assert envelope_tasks(3) == tasks and envelope_tasks(4) != tasks
 
 
 def test_invalid_task_value_names_field_value_and_range(tmp_path):

@@ -148,3 +148,29 @@ def test_a_learned_decision_maker_sees_folded_offsets_and_the_model_based_contro
     np.testing.assert_array_equal(mb[2], mb[1])  # the model-based controller reads the offsets as they are
     assert mb[1][0, 3] < -LEARNED_OFFSET_BOUND  # the raw lowest offset lies beyond the bound
     assert learned[2][0, 3] == pytest.approx(-LEARNED_OFFSET_BOUND)
+
+
+def test_behind_the_shield_the_policy_sees_folded_offsets_and_the_shield_the_raw_ones():
+    from cell.decision_bridge import LEARNED_OFFSET_BOUND, LearnedView
+    from models.zone_pass import ZonePassModel
+    from policy.shield import ShieldedPolicy
+
+    region = RegionSpec("A", "TR-48", 1.5, 240, (2.1, 3.4), (-100.0, 0.0), (-100.0, 0.0))
+    readings = 2.6 + np.linspace(-0.2, 0.2, 12)
+    bridge = DecisionBridge("maml-ppo-be+shield", ZonePassModel(12.0), 0.005)
+    obs = bridge.start_zone(region, readings, SandpaperState(240, 0.0, 0.0, 0.0)).observe(0.0)
+    dm = bridge.maker(region, 1, readings.size)
+    assert isinstance(dm, ShieldedPolicy) and isinstance(dm.learned, LearnedView)
+    seen = {}
+    for name, inner in (("policy", dm.learned.dm), ("shield", dm.shield.guard)):
+        original = inner.act
+
+        def spy(o, info=None, _orig=original, _name=name):
+            seen[_name] = np.array(o)
+            return _orig(o, info)
+
+        inner.act = spy
+    action = dm.act(obs)
+    assert action.shape == (1, 3) and np.all(np.abs(action) <= 1.0)
+    np.testing.assert_array_equal(seen["shield"], obs)  # the shield's controller reads the offsets as they are
+    assert seen["policy"][0, 3] == pytest.approx(-LEARNED_OFFSET_BOUND) and obs[0, 3] < -LEARNED_OFFSET_BOUND
