@@ -16,6 +16,7 @@ from models import args as cli
 from models.errors import UsageError
 from models.outputs import prepare_out_dir
 from policy.cli import add_catalogue_argument, decision_spec
+from policy.decision import load_decision_maker
 from policy.sweep.options import add_sweep_arguments
 
 
@@ -47,8 +48,6 @@ def _episode(args: argparse.Namespace) -> int:
     if args.view:
         check_bind(args.host, args.port)
     if cfg.decision != "model-based":  # a checkpoint that does not load fails here, not after planning
-        from policy.decision import load_decision_maker
-
         load_decision_maker(cfg.decision)
     from cell.episode import Episode
 

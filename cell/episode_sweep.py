@@ -17,6 +17,7 @@ from cell.episode_config import DEFAULT_EPISODE, load_episode_config
 from cell.seeds_summary import SUMMARY_NAME, read_seed_summary, write_seeds_summary
 from models.errors import ConfigError
 from models.outputs import prepare_out_dir
+from policy.decision import SHIELD_SUFFIX, load_decision_maker, resolve_decision, split_shield
 from policy.sweep import Job, SweepOptions, run_sweep
 from policy.sweep.job import file_sha256
 
@@ -85,15 +86,14 @@ def episode_jobs(
     out_dir = prepare_out_dir(Path(cfg.out_dir).resolve(), "output folder")
     for s in seeds:
         prepare_out_dir(out_dir / f"seed{s}", "output folder")
-    choice = cfg.decision
+    choice, digest = cfg.decision, ""
     if choice != "model-based":  # a checkpoint that does not load fails here, not in every job
-        from policy.decision import SHIELD_SUFFIX, load_decision_maker, resolve_decision, split_shield
-
         # a shipped name stands for its file (the jobs carry that file's digest); a path is made absolute
         base, shielded = split_shield(resolve_decision(choice))
-        choice = str(Path(base).resolve()) + (SHIELD_SUFFIX if shielded else "")
+        base = str(Path(base).resolve())
+        choice = base + (SHIELD_SUFFIX if shielded else "")
         load_decision_maker(choice)
-    digest = "" if choice == "model-based" else file_sha256(split_shield(choice)[0])
+        digest = file_sha256(base)
     common = {"config": path, "config_sha256": file_sha256(path), "decision": choice, "decision_sha256": digest}
     if cfg.catalogue is not None:  # only then, so that the specs of sweeps without one stay as they were
         cat = str(Path(cfg.catalogue).resolve())

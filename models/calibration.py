@@ -9,6 +9,15 @@ from models.process import FEED_RANGE_MM_S, FORCE_RANGE_N, SPINDLE_RANGE_RPM
 from models.sandpaper import SandpaperState
 from models.zone_pass import ZonePassModel
 
+HARDEST = (FORCE_RANGE_N[1], SPINDLE_RANGE_RPM[1], FEED_RANGE_MM_S[0])
+"""The hardest setting (force, spindle speed, feed): most force and speed, slowest feed."""
+
+
+def _pass_law(cat: Catalogue, coating: str, grit: int, usage_s: float) -> tuple[float, float, float]:
+    """(capability, effective removal coefficient, pressure exponent) of a pair on paper used ``usage_s``."""
+    cap = SandpaperState.used(grit, usage_s).capability(cat.sandpaper(grit), cat.coating(coating))
+    return cap, cat.preston_k(coating, grit) * cap, cat.pressure_exponent(coating, grit)
+
 
 def calibration_rows(
     catalogue: Catalogue | None = None, line_spacing_mm: float = 12.0, usage_s: float = 30.0
@@ -26,13 +35,10 @@ def calibration_rows(
     cat = catalogue or default_catalogue()
     zone = ZonePassModel(line_spacing_mm)
     gentle = (FORCE_RANGE_N[0], SPINDLE_RANGE_RPM[0], FEED_RANGE_MM_S[1])
-    hard = (FORCE_RANGE_N[1], SPINDLE_RANGE_RPM[1], FEED_RANGE_MM_S[0])
     rows = []
-    for name, coating in sorted(cat.coatings.items()):
-        for grit, paper in sorted(cat.sandpapers.items()):
-            cap = SandpaperState.used(grit, usage_s).capability(paper, coating)
-            k = cat.preston_k(name, grit) * cap
-            a = cat.pressure_exponent(name, grit)
+    for name in sorted(cat.coatings):
+        for grit in sorted(cat.sandpapers):
+            cap, k, a = _pass_law(cat, name, grit, usage_s)
             rows.append(
                 {
                     "coating": name,
@@ -40,7 +46,7 @@ def calibration_rows(
                     "capability": cap,
                     "min_mm": float(zone.depth_mm(k, *gentle, a)),
                     "ref_mm": float(zone.depth_mm(k, 40.0, 350.0, 6.0, a)),
-                    "max_mm": float(zone.depth_mm(k, *hard, a)),
+                    "max_mm": float(zone.depth_mm(k, *HARDEST, a)),
                 }
             )
     return rows
@@ -54,11 +60,8 @@ def max_pass_depth_mm(
     The most a pass can take off a zone of this coating and grit by the catalogue; a task
     whose allowance needs many times this cannot be finished in a zone's pass limit.
     """
-    paper = catalogue.sandpaper(grit)
-    cap = SandpaperState.used(grit, usage_s).capability(paper, catalogue.coating(coating))
-    k = catalogue.preston_k(coating, grit) * cap
-    hard = (FORCE_RANGE_N[1], SPINDLE_RANGE_RPM[1], FEED_RANGE_MM_S[0])
-    return float(ZonePassModel(line_spacing_mm).depth_mm(k, *hard, catalogue.pressure_exponent(coating, grit)))
+    _, k, a = _pass_law(catalogue, coating, grit, usage_s)
+    return float(ZonePassModel(line_spacing_mm).depth_mm(k, *HARDEST, a))
 
 
 def format_calibration(rows: list[dict]) -> str:

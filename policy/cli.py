@@ -14,6 +14,7 @@ from models import args as cli
 from models.errors import ConfigError, UsageError
 from models.outputs import prepare_out_dir
 from models.schema import Count
+from policy.decision import check_decision, load_decision_maker
 from policy.sweep.options import add_sweep_arguments
 from policy.tasks import resolve_task_set, shipped_task_sets
 
@@ -77,8 +78,6 @@ def tasks_spec(text: str) -> str:
 
 def decision_spec(text: str) -> str:
     """A decision maker: model-based, a shipped name or a checkpoint file, either with +shield (argparse type)."""
-    from policy.decision import check_decision
-
     try:
         return check_decision(text)
     except ConfigError as exc:
@@ -187,7 +186,6 @@ def _train_seeds(args: argparse.Namespace, cfg) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from policy.decision import load_decision_maker
     from policy.evaluate import evaluate, format_table, write_metrics
 
     _one_thread()

@@ -47,7 +47,7 @@ SHIPPED = {"maml-ppo-be": Path(__file__).resolve().parent.parent / "assets" / "p
 
 def split_shield(spec: str) -> tuple[str, bool]:
     """``(base, shielded)`` of a decision spec: ``"maml-ppo-be+shield"`` is ``("maml-ppo-be", True)``."""
-    if spec.endswith(SHIELD_SUFFIX) and spec != "model-based" + SHIELD_SUFFIX:
+    if spec.endswith(SHIELD_SUFFIX):
         return spec[: -len(SHIELD_SUFFIX)], True
     return spec, False
 
@@ -65,7 +65,7 @@ def check_decision(spec: str) -> str:
     with ``+shield`` (policy.shield).
     """
     base, _ = split_shield(spec)
-    if (base == "model-based" and spec == base) or base in SHIPPED or Path(base).is_file():
+    if spec == "model-based" or base in SHIPPED or Path(base).is_file():
         return spec
     names = ", ".join(repr(n) for n in ("model-based", *SHIPPED, *(f"{n}{SHIELD_SUFFIX}" for n in SHIPPED)))
     allowed = f"{names} or an existing checkpoint file (CHECKPOINT or CHECKPOINT{SHIELD_SUFFIX})"

@@ -154,6 +154,11 @@ class ModelBasedController:
     def _shape(self, process: np.ndarray, exponent) -> np.ndarray:
         return self.model.depth_mm(1.0, process[..., 0], process[..., 1], process[..., 2], exponent)
 
+    def _depth_ratio(self, process: np.ndarray) -> np.ndarray:
+        """D(x) / D(x_ref) of each zone's process (N, 3) with its task's exponent, (N,)."""
+        t = self.task_index
+        return self._shape(process.reshape(self.n, 3), self.exponent[t]) / self.ref_d[t]
+
     def _start_zone(self, envs: np.ndarray, obs: np.ndarray) -> None:
         """Priors of zones ``envs`` from the task's memory, relative to the nominal Ma they start at."""
         c = self.cfg
@@ -171,6 +176,10 @@ class ModelBasedController:
 
     def act(self, obs, info=None) -> np.ndarray:
         """Normalised actions (N, 3) in [-1, 1] for the observations (N, obs_dim)."""
+        return self._action_for(self.plan_mm(obs))
+
+    def plan_mm(self, obs) -> np.ndarray:
+        """Planned mean depth of this pass per zone [mm], (N,); ``safe_depth_mm`` is set beside it."""
         if self._env is None:
             raise ConfigError("model-based controller is not bound to an env; call bind(env) first")
         obs = np.asarray(obs, dtype=float).reshape(self.n, -1)
@@ -185,8 +194,7 @@ class ModelBasedController:
             plan = self._point_plan(allowance, obs[:, 3] * OFFSET0_MM, obs[:, 5] * OFFSET0_MM, s)
         else:
             plan = self._mean_plan(allowance, s)
-        self.last_plan = np.maximum(plan, 1e-5)
-        return self._action_for(self.last_plan)
+        return np.maximum(plan, 1e-5)
 
     def _mean_plan(self, allowance: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Planned removal on the paper's state [mm] (module docstring)."""
@@ -194,7 +202,7 @@ class ModelBasedController:
         direct = self.cfg.aim_mm / (1.0 - safe)  # largest allowance one safe pass can finish
         stage = np.where(allowance <= direct, self.cfg.aim_mm, self.cfg.stage_fraction * direct)
         self.last_safe = allowance * safe
-        return np.minimum(allowance - stage, allowance * safe)
+        return np.minimum(allowance - stage, self.last_safe)
 
     def _point_plan(self, allowance, low, low_sd, s) -> np.ndarray:
         """Planned removal on the gauge's state [mm]: safe for the zone's lowest point (module docstring).
@@ -226,7 +234,7 @@ class ModelBasedController:
         return np.where(allowance - finish <= goal, finish, np.minimum(stage, finish))
 
     def safe_depth_mm(self) -> np.ndarray:
-        """Largest depth of the pass ``act`` just planned for that keeps over-grinding within ``p_over`` [mm], (N,).
+        """Largest depth of the pass ``plan_mm`` just planned for that keeps over-grinding within ``p_over`` [mm].
 
         On the gauge's state: the lowest point lands at or above target at the (1 - p_over)
         quantile; on the paper's: the mean does. What a shield (policy.shield) holds a learned
@@ -236,9 +244,7 @@ class ModelBasedController:
 
     def predicted_depth_mm(self, actions) -> np.ndarray:
         """Depth of the zone mean that the Kalman filter predicts for ``actions`` (N, 3), at this pass [mm], (N,)."""
-        proc = action_to_process(np.asarray(actions, dtype=float).reshape(self.n, 3))
-        shape = np.array([self._shape(proc[i : i + 1], self.exponent[t])[0] for i, t in enumerate(self.task_index)])
-        return np.exp(self.x[:, 0]) * shape / self.ref_d[self.task_index]
+        return np.exp(self.x[:, 0]) * self._depth_ratio(action_to_process(np.asarray(actions, dtype=float)))
 
     def action_for_depth(self, depth_mm) -> np.ndarray:
         """The controller's action (N, 3) for a planned mean depth [mm] per zone (``predicted_depth_mm`` inverted)."""
@@ -264,8 +270,7 @@ class ModelBasedController:
         post = np.where(done[:, None], post, np.asarray(next_obs, dtype=float))
         removed = self.last_meas - post[:, 1] * self.ha0
         proc = action_to_process(actions)
-        ratio = np.array([self._shape(proc[i : i + 1], self.exponent[t])[0] for i, t in enumerate(self.task_index)])
-        ratio = ratio / self.ref_d[self.task_index]
+        ratio = self._depth_ratio(proc)
         ok = removed > 2.0 * self.sigma_diff
         y = np.log(np.where(ok, removed, 1.0) / ratio)
         r = c.pass_cv**2 + (self.sigma_diff / np.where(ok, removed, 1.0)) ** 2

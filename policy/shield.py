@@ -54,7 +54,7 @@ class Shield:
     def filter(self, obs, actions) -> tuple[np.ndarray, np.ndarray]:
         """``(actions, unsafe)``: the actions with those the shield cannot show safe replaced, and which."""
         actions = np.array(actions, dtype=np.float32)
-        self.guard.act(np.asarray(obs))
+        self.guard.plan_mm(obs)
         safe = self.guard.safe_depth_mm()
         unsafe = self.guard.predicted_depth_mm(actions) > safe
         if unsafe.any():

@@ -172,12 +172,12 @@ def envelope_tasks(seed: int = 0, n: int = 48, catalogue: Catalogue | None = Non
 
     The paper's 24 training tasks use three grits, fresh papers and hidden factors within the
     catalogue's error; a cell meets every grit and coating of its catalogue, papers worn for
-    minutes, thick allowances and lots that remove far faster or slower than listed. Each task
-    here draws its coating and grit uniformly from the catalogue, its target, usage time and
-    allowance range from the ``ENVELOPE_*`` ranges (the allowance capped by
-    ``ENVELOPE_HARD_PASSES``) and its hidden factors from ``ENVELOPE_K_RANGE`` and
-    ``ENVELOPE_WEAR_RANGE``. ``grindcell train --tasks envelope`` trains on
-    them; the shipped MAML-PPO-BE checkpoint is trained so (assets/policies/README.md).
+    minutes, thick allowances and lots that remove far faster or slower than listed. The tasks
+    take the catalogue's coatings in turn; each draws its grit uniformly from the catalogue, its
+    target, usage time and allowance range from the ``ENVELOPE_*`` ranges (the allowance capped
+    by ``ENVELOPE_HARD_PASSES``) and its hidden factors from ``ENVELOPE_K_RANGE`` and
+    ``ENVELOPE_WEAR_RANGE``. ``grindcell train --tasks envelope`` trains on them; the shipped
+    MAML-PPO-BE checkpoint is trained so (assets/policies/README.md).
 
     Args:
         seed: Seed of the draws.

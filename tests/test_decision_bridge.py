@@ -162,14 +162,14 @@ def test_behind_the_shield_the_policy_sees_folded_offsets_and_the_shield_the_raw
     dm = bridge.maker(region, 1, readings.size)
     assert isinstance(dm, ShieldedPolicy) and isinstance(dm.learned, LearnedView)
     seen = {}
-    for name, inner in (("policy", dm.learned.dm), ("shield", dm.shield.guard)):
-        original = inner.act
+    for name, inner, method in (("policy", dm.learned.dm, "act"), ("shield", dm.shield.guard, "plan_mm")):
+        original = getattr(inner, method)
 
-        def spy(o, info=None, _orig=original, _name=name):
+        def spy(o, *rest, _orig=original, _name=name):
             seen[_name] = np.array(o)
-            return _orig(o, info)
+            return _orig(o, *rest)
 
-        inner.act = spy
+        setattr(inner, method, spy)
     action = dm.act(obs)
     assert action.shape == (1, 3) and np.all(np.abs(action) <= 1.0)
     np.testing.assert_array_equal(seen["shield"], obs)  # the shield's controller reads the offsets as they are
