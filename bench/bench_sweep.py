@@ -1,7 +1,8 @@
 """The same small CPU-bound sweep in process, on 1 local Ray worker and on 2: wall times and Ray's overheads.
 
-Each job adapts and evaluates the model-based controller on one test task over ``--zones``
-fresh zones (policy.evaluate: the zone MDP, numpy; a few seconds of one core). Every mode
+Each job adapts and evaluates the model-based controller on the five test tasks of its seed,
+``--zones`` fresh zones in all (policy.evaluate: the zone MDP, numpy; a few seconds of one
+core), so that every job does the same work. Every mode
 runs the same jobs into a fresh folder: in process through ``policy.sweep.run_sweep`` with
 ``--workers 1``, on Ray through the sweep's own local Ray (``connect``, ``run_on_ray``) with
 1 and 2 CPUs; a mode's wall time includes starting and stopping Ray. ``jobs_wall_s`` is the
@@ -10,7 +11,7 @@ workers can share; start-up and shutdown are given beside it. The goal: 2 worker
 1.7x faster than 1 on a 2-core machine. Run it on an idle machine: other load takes the
 second core.
 
-    PYTHONPATH=. python bench/bench_sweep.py [--jobs 8] [--zones 3000]
+    PYTHONPATH=. python bench/bench_sweep.py [--jobs 16] [--zones 15000]
 """
 
 from __future__ import annotations
@@ -26,18 +27,18 @@ from pathlib import Path
 from policy.sweep import Job, SweepOptions, run_sweep
 
 
-def evaluate_job(folder: Path, task_index: int, zones: int, seed: int) -> dict:
-    """One task's model-based evaluation (the sweep's unit of CPU work)."""
-    import torch
+def evaluate_job(folder: Path, zones: int, seed: int) -> dict:
+    """The model-based evaluation of the five test tasks of ``seed`` (the sweep's unit of CPU work).
 
+    Every job does the same work (all five tasks, ``zones`` zones in all), so the two workers'
+    shares are even and the bench measures the scaling, not how the jobs happen to split.
+    """
     from policy.evaluate import evaluate
     from policy.model_based import ModelBasedController
     from policy.tasks import test_tasks
 
-    torch.set_num_threads(1)
-    task = test_tasks(seed)[task_index]
-    row = evaluate(ModelBasedController(), [task], zones=zones, seed=seed)[0]
-    return {"points_in_band": row.points_in_band, "mean_abs_dev_mm": row.mean_abs_dev_mm}
+    rows = evaluate(ModelBasedController(), test_tasks(seed), zones=max(1, zones // 5), seed=seed)
+    return {"points_in_band": [r.points_in_band for r in rows], "mean_abs_dev_mm": [r.mean_abs_dev_mm for r in rows]}
 
 
 def _fresh(run) -> dict:
@@ -84,14 +85,16 @@ def on_local_ray(jobs: list[Job], workers: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--jobs", type=int, default=8, help="jobs in the sweep")
-    parser.add_argument("--zones", type=int, default=3000, help="zones per job (about 1.3 ms of CPU each)")
+    parser.add_argument("--jobs", type=int, default=16, help="jobs in the sweep")
+    parser.add_argument(
+        "--zones", type=int, default=15000, help="zones per job, over the five test tasks (about 0.25 ms of CPU each)"
+    )
     args = parser.parse_args()
     from policy.sweep.ray_backend import ray_available, usable_cpus
 
     if not ray_available():
         raise SystemExit("bench_sweep needs Ray: pip install -e '.[cluster]'")
-    kwargs = [{"task_index": i % 5, "zones": args.zones, "seed": i // 5} for i in range(args.jobs)]
+    kwargs = [{"zones": args.zones, "seed": i} for i in range(args.jobs)]
     jobs = [Job(f"job{i}", evaluate_job, kw) for i, kw in enumerate(kwargs)]
     load = os.getloadavg()[0]
     modes = {"in_process": in_process(jobs), "ray1": on_local_ray(jobs, 1), "ray2": on_local_ray(jobs, 2)}

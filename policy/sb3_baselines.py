@@ -10,6 +10,13 @@ trust-region steps on it; SAC stores them in a fresh replay buffer and takes ``a
 gradient steps (one per transition, its standard update-to-data ratio). A trained model is
 kept as SB3's zip bytes, so copies are cheap and ``adapt`` can re-load it onto an env with
 another number of parallel zones (the way SB3 documents for that).
+
+Training runs in chunks of ``CHECKPOINT_EVERY`` transitions (whole rollouts for TRPO). After
+each, the unfinished run is checkpointed atomically: the model's zip (networks, optimisers,
+step counters, its last observations), SAC's replay buffer, the env with its RNG and open
+zones, and the global RNGs. A run that is killed or stopped goes on from its last chunk and
+ends where an uninterrupted run ends (SB3's ``learn(..., reset_num_timesteps=False)`` continues
+a run; loading with ``force_reset=False`` keeps the open zones), losing at most one chunk.
 """
 
 from __future__ import annotations
@@ -27,7 +34,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from models.errors import ConfigError
-from policy.checkpoint import code_version
+from models.outputs import atomic_write
+from policy.checkpoint import capture_rng, code_version, load_checkpoint, restore_rng, save_checkpoint
 from policy.env import OBS_BOUND, zone_env_factory
 from policy.run_catalogue import catalogue_record, check_same_catalogue
 from policy.sb3_vecenv import ZoneVecEnv
@@ -161,6 +169,11 @@ def _build_model(algo: str, config, venv: VecEnv, seed: int):
     raise ConfigError(f"unknown SB3 baseline {algo!r}; known: sac, trpo")
 
 
+CHECKPOINT_EVERY = 50_000
+"""Transitions between the checkpoints of an unfinished SB3 run (about 6 min of SAC on one core)."""
+PARTIAL_NAME = "partial.pt"
+"""In an SB3 run folder: the unfinished run's checkpoint (policy.checkpoint's atomic file)."""
+
 CONFIGS = {"trpo": TRPOConfig, "sac": SACConfig}
 """Config dataclass of each SB3 baseline."""
 
@@ -235,7 +248,16 @@ class SB3DecisionMaker:
 
 
 def train_sb3(
-    algo: str, config=None, out_dir=None, seed: int = 0, tasks=None, env_factory=None, resume=True, catalogue=None
+    algo: str,
+    config=None,
+    out_dir=None,
+    seed: int = 0,
+    tasks=None,
+    env_factory=None,
+    resume=True,
+    catalogue=None,
+    checkpoint_every: int = CHECKPOINT_EVERY,
+    stop_after: int | None = None,
 ):
     """Train an SB3 baseline on ``tasks`` (or reuse the finished run in ``out_dir``).
 
@@ -250,6 +272,9 @@ def train_sb3(
             finished run there made with another catalogue is refused (CheckpointError naming both).
         catalogue: Catalogue of the tasks' coatings and grits (models.catalogue.Catalogue); the
             shipped one when None. Recorded in ``run.json`` (user file and content digest).
+        checkpoint_every: Transitions between the unfinished run's checkpoints (``PARTIAL_NAME``
+            in ``out_dir``); rounded to whole steps of the envs.
+        stop_after: Stop after this many chunks of ``checkpoint_every`` (tests of kill-and-resume).
 
     Returns:
         ``(decision maker, the training env or None when reused)``.
@@ -275,11 +300,58 @@ def train_sb3(
             cls = _trpo_cls() if algo == "trpo" else SAC
             return SB3DecisionMaker(algo, cfg, _quiet(cls.load(out / "model.zip", device="cpu")), seed), None
     torch.set_num_threads(1)
-    env = factory(tasks, cfg.n_envs, seed)
-    model = build_model(algo, cfg, ZoneVecEnv(env), seed)
-    model.learn(cfg.total_steps)
+    partial = out / PARTIAL_NAME if out is not None else None
+    resumed = _resume(algo, partial, info) if partial is not None and resume else None
+    if resumed is None:
+        venv = ZoneVecEnv(factory(tasks, cfg.n_envs, seed))
+        model = build_model(algo, cfg, venv, seed)
+    else:
+        model, venv = resumed
+    unit = venv.num_envs * (cfg.n_steps if algo == "trpo" else 1)  # one step of the envs, or TRPO's rollout
+    chunk = max(1, checkpoint_every // unit) * unit
+    chunks = 0
+    while model.num_timesteps < cfg.total_steps:
+        if stop_after is not None and chunks >= stop_after:
+            return SB3DecisionMaker(algo, cfg, model, seed), venv.env
+        model.learn(min(chunk, cfg.total_steps - model.num_timesteps), reset_num_timesteps=False)
+        chunks += 1
+        if partial is not None and model.num_timesteps < cfg.total_steps:
+            _save_partial(partial, model, venv, info)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        model.save(out / "model.zip")
-        (out / "run.json").write_text(json.dumps({**info, "code_version": code_version()}, indent=2))
-    return SB3DecisionMaker(algo, cfg, model, seed), env
+        atomic_write(out / "model.zip", model.save)
+        record = json.dumps({**info, "code_version": code_version()}, indent=2)
+        atomic_write(out / "run.json", lambda p: p.write_text(record))
+        partial.unlink(missing_ok=True)
+    return SB3DecisionMaker(algo, cfg, model, seed), venv.env
+
+
+def _save_partial(path: Path, model, venv: ZoneVecEnv, info: dict) -> None:
+    """Everything the next chunk depends on: the model's zip (networks, optimisers, step counters,
+    last observations), its replay buffer, the env with its RNG and open zones, the global RNGs."""
+    buf = io.BytesIO()
+    model.save(buf)
+    replay = getattr(model, "replay_buffer", None)
+    payload = {"info": json.loads(json.dumps(info)), "model": buf.getvalue(), "replay": replay, "venv": venv}
+    save_checkpoint(path, {**payload, "rng": capture_rng()})
+
+
+def _resume(algo: str, path: Path, info: dict):
+    """``(model, venv)`` of an unfinished run of the same identity in ``path``, or None to start afresh.
+
+    A partial run of another identity (config, seed, tasks or catalogue) is started afresh:
+    its folder is the finished run's, which is refused or replaced the same way.
+    """
+    if not path.is_file():
+        return None
+    saved = load_checkpoint(path)
+    if saved["info"] != json.loads(json.dumps(info)):
+        return None
+    venv = saved["venv"]
+    cls = _trpo_cls() if algo == "trpo" else SAC
+    # force_reset=False keeps the saved last observations: the next chunk goes on from the open zones
+    model = _quiet(cls.load(io.BytesIO(saved["model"]), env=venv, device="cpu", force_reset=False))
+    if saved["replay"] is not None:
+        model.replay_buffer = saved["replay"]
+    restore_rng(saved["rng"])  # load re-seeded the globals
+    return model, venv

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from policy import sb3_baselines
 from policy.buffers import Batch
 from policy.env import zone_env_factory
 from policy.evaluate import evaluate
@@ -42,6 +43,26 @@ def test_sb3_baseline_trains_adapts_and_evaluates_without_nan(algo, tmp_path, mo
     assert reused_env is None
     np.testing.assert_array_equal(again.act(obs), dm.act(obs))
     assert list(temp.glob("SB3-*")) == []  # training, adapting and loading left no logger folder behind
+
+
+@pytest.mark.parametrize("algo", sorted(TINY_SB3))
+def test_stopped_sb3_run_resumes_to_the_uninterrupted_result(algo, tmp_path, monkeypatch):
+    cfg = TINY_SB3[algo]
+    kw = {"seed": 2, "tasks": training_tasks(2)[:2], "checkpoint_every": 100}
+    full, _ = train_sb3(algo, cfg, tmp_path / "full", **kw)
+    part, _ = train_sb3(algo, cfg, tmp_path / "part", stop_after=1, **kw)
+    assert (tmp_path / "part" / "partial.pt").is_file() and not (tmp_path / "part" / "model.zip").exists()
+    assert 0 < part.model.num_timesteps < cfg.total_steps
+    torch.manual_seed(99)  # a new process's global RNGs
+    np.random.seed(99)  # noqa: NPY002 - SB3 samples its replay buffer from the legacy global state
+    monkeypatch.setattr(sb3_baselines, "build_model", lambda *a: pytest.fail("the stopped run started afresh"))
+    resumed, env = train_sb3(algo, cfg, tmp_path / "part", **kw)
+    assert env is not None and resumed.model.num_timesteps == full.model.num_timesteps
+    assert not (tmp_path / "part" / "partial.pt").exists()
+    a, b = full.model.policy.state_dict(), resumed.model.policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    obs = zone_env_factory()(test_tasks(2)[:1], 3, 5).reset()
+    np.testing.assert_array_equal(resumed.act(obs), full.act(obs))
 
 
 def test_sb3_adaptation_spends_at_most_fifty_samples():

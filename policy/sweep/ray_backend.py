@@ -4,10 +4,11 @@ The local Ray gets one CPU per usable core (or ``--workers``), no dashboard and 
 object store (``OBJECT_STORE_BYTES``: the tasks return only short briefs, their results are
 files), kept in /dev/shm when that has room and on disk (the temporary folder) when it does
 not, so a container with Docker's 64 MiB /dev/shm runs as well. Every task asks for one CPU.
-Workers import grindcell from the same source tree as the driver (``PYTHONPATH`` in the
-job's runtime environment); job functions of modules outside it (tests, bench scripts) are
-shipped by value. A task whose worker or node dies is retried by Ray (``max_retries``); an
-error raised by the job itself is not retried: the sweep stops and names the job.
+Workers import grindcell from the same source tree as the driver (``PYTHONPATH``: inherited
+from the command by the local Ray, in the job's runtime environment on a cluster); job
+functions of modules outside it (tests, bench scripts) are shipped by value. A task whose
+worker or node dies is retried by Ray (``max_retries``); an error raised by the job itself is
+not retried: the sweep stops and names the job.
 
 Ray's servers listen on every interface of the machine (Ray has no setting that binds them
 to loopback); Ray 2.60's token authentication refuses peers without the cluster's token.
@@ -24,6 +25,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 from models.errors import GrindcellError, SweepError
@@ -80,9 +82,30 @@ def local_ray_settings(workers: int | None, shm_free_bytes: int | None = None) -
     return kw, f"a local Ray with {cpus} worker{'s' if cpus > 1 else ''} (1 CPU per job, {store})"
 
 
-def _runtime_env() -> dict:
+def _worker_env() -> dict[str, str]:
+    """What every worker's environment must hold: grindcell's source tree first, one BLAS thread."""
     path = os.pathsep.join(p for p in (str(SOURCE_ROOT), os.environ.get("PYTHONPATH", "")) if p)
-    return {"env_vars": {"PYTHONPATH": path, "OMP_NUM_THREADS": "1"}}
+    return {"PYTHONPATH": path, "OMP_NUM_THREADS": "1"}
+
+
+@contextmanager
+def _inherited(env: dict[str, str]):
+    """``env`` in this process's environment while the local Ray starts, as it was afterwards.
+
+    The local Ray's servers are this process's children and its workers theirs, so they inherit
+    it. That keeps the workers Ray starts with the node (before the first task) usable: a
+    runtime environment would make Ray start fresh workers for the first tasks instead.
+    """
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _ship_job_modules(ray, jobs: Sequence[Job]) -> None:
@@ -122,15 +145,16 @@ def connect(address: str | None, workers: int | None) -> tuple[object, bool, str
         check_reachable(address)
     old_term = signal.getsignal(signal.SIGTERM)  # ray.init installs its own SIGTERM handler
     t0 = time.perf_counter()
-    common = {"runtime_env": _runtime_env(), "log_to_driver": False, "logging_level": logging.WARNING}
+    common = {"log_to_driver": False, "logging_level": logging.WARNING}
     try:
-        if address is not None:
-            ray.init(address=address, **common)
+        if address is not None:  # the cluster's workers get the environment through the job's runtime env
+            ray.init(address=address, runtime_env={"env_vars": _worker_env()}, **common)
             cpus = int(ray.cluster_resources().get("CPU", 0))
             what = f"the Ray cluster at {address} ({cpus} CPUs on {len(ray.nodes())} nodes)"
         else:
             kw, what = local_ray_settings(workers)
-            ray.init(**kw, **common)
+            with _inherited(_worker_env()):
+                ray.init(**kw, **common)
     except (ConnectionError, RuntimeError, ValueError) as exc:
         if ray.is_initialized():
             ray.shutdown()
