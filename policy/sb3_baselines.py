@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from stable_baselines3 import SAC
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
@@ -39,6 +40,7 @@ from policy.checkpoint import capture_rng, code_version, load_checkpoint, restor
 from policy.env import OBS_BOUND, zone_env_factory
 from policy.run_catalogue import catalogue_record, check_same_catalogue
 from policy.sb3_vecenv import ZoneVecEnv
+from policy.sweep.job import ProgressNote
 from policy.tasks import training_tasks
 
 
@@ -310,11 +312,14 @@ def train_sb3(
     unit = venv.num_envs * (cfg.n_steps if algo == "trpo" else 1)  # one step of the envs, or TRPO's rollout
     chunk = max(1, checkpoint_every // unit) * unit
     chunks = 0
+    note = _NoteProgress(out, cfg.total_steps) if out is not None else None
     while model.num_timesteps < cfg.total_steps:
         if stop_after is not None and chunks >= stop_after:
             return SB3DecisionMaker(algo, cfg, model, seed), venv.env
-        model.learn(min(chunk, cfg.total_steps - model.num_timesteps), reset_num_timesteps=False)
+        model.learn(min(chunk, cfg.total_steps - model.num_timesteps), callback=note, reset_num_timesteps=False)
         chunks += 1
+        if note is not None:
+            note.note(model.num_timesteps, force=True)
         if partial is not None and model.num_timesteps < cfg.total_steps:
             _save_partial(partial, model, venv, info)
     if out is not None:
@@ -324,6 +329,18 @@ def train_sb3(
         atomic_write(out / "run.json", lambda p: p.write_text(record))
         partial.unlink(missing_ok=True)
     return SB3DecisionMaker(algo, cfg, model, seed), venv.env
+
+
+class _NoteProgress(BaseCallback):
+    """SB3 callback that keeps the run folder's progress note (policy.sweep.job.ProgressNote) up to date."""
+
+    def __init__(self, folder: Path, total: int) -> None:
+        super().__init__()
+        self.note = ProgressNote(folder, total)
+
+    def _on_step(self) -> bool:
+        self.note(self.model.num_timesteps)
+        return True
 
 
 def _save_partial(path: Path, model, venv: ZoneVecEnv, info: dict) -> None:

@@ -30,6 +30,7 @@ from policy.maml_vpg import MAMLVPGConfig, make_maml_vpg
 from policy.ppo import PPOConfig, make_ppo
 from policy.ppo_be import PPOBEConfig, make_ppo_be
 from policy.run_catalogue import catalogue_record
+from policy.sweep.job import ProgressNote
 from policy.tasks import training_tasks
 
 
@@ -195,16 +196,19 @@ def train(
     atomic_write(out / "run.json", lambda p: p.write_text(json.dumps(info, indent=2, default=str)))
     done_here = 0
     bar = tqdm(total=n_iter, initial=learner.iteration, desc=f"train {algo}", disable=not progress)
+    note = ProgressNote(out, n_iter, "iterations")  # how far it is, for a sweep's bar
     with InterruptRequest() as stop:  # Ctrl-C / SIGTERM: finish the iteration, checkpoint it, stop
         while learner.iteration < n_iter and (stop_after is None or done_here < stop_after) and not stop.requested:
             stats = learner.iterate(workspace, env_factory)
             done_here += 1
             logger.log(learner.iteration, learner.num_timesteps, stats)
+            note(learner.iteration)
             bar.update(1)
             if "charts/episode_return" in stats:
                 bar.set_postfix(ret=f"{stats['charts/episode_return']:.3g}")
             last = learner.iteration >= n_iter
             if last or learner.iteration % checkpoint_every == 0 or done_here == stop_after or stop.requested:
+                note(learner.iteration, force=True)
                 save_checkpoint(
                     ckpt_path,
                     {

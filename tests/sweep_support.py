@@ -31,6 +31,15 @@ def sleep_job(folder: Path, seed: int, seconds: float) -> dict:
     return {"seed": seed, "square": seed * seed, "node_label": os.environ.get(NODE_ENV, "driver")}
 
 
+def noting_job(folder: Path, seed: int, seconds: float) -> dict:
+    """A job that notes half of its work done (policy.sweep.job.ProgressNote), then waits ``seconds``."""
+    from policy.sweep.job import ProgressNote
+
+    ProgressNote(folder, 4, "steps")(2, force=True)
+    time.sleep(seconds)
+    return {"seed": seed}
+
+
 def failing_job(folder: Path, seed: int) -> dict:
     """A job that raises a grindcell error on seed 1."""
     from models.errors import ConfigError

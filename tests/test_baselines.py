@@ -15,6 +15,7 @@ from policy.fuzzy import RULE_TABLE, FuzzyController, planned_removal, rules_tex
 from policy.maml_vpg import MAMLVPGConfig, make_maml_vpg
 from policy.sb3_baselines import SACConfig, TRPOConfig, train_sb3
 from policy.stats import bootstrap_ci
+from policy.sweep.job import read_progress
 from policy.tasks import test_tasks, training_tasks
 from policy.train import load_learner, train
 
@@ -53,6 +54,8 @@ def test_stopped_sb3_run_resumes_to_the_uninterrupted_result(algo, tmp_path, mon
     part, _ = train_sb3(algo, cfg, tmp_path / "part", stop_after=1, **kw)
     assert (tmp_path / "part" / "partial.pt").is_file() and not (tmp_path / "part" / "model.zip").exists()
     assert 0 < part.model.num_timesteps < cfg.total_steps
+    note = read_progress(tmp_path / "part")
+    assert (note["done"], note["total"]) == (part.model.num_timesteps, cfg.total_steps)
     torch.manual_seed(99)  # a new process's global RNGs
     np.random.seed(99)  # noqa: NPY002 - SB3 samples its replay buffer from the legacy global state
     monkeypatch.setattr(sb3_baselines, "build_model", lambda *a: pytest.fail("the stopped run started afresh"))

@@ -16,6 +16,7 @@ from models.errors import CheckpointError
 from policy.checkpoint import load_checkpoint, save_checkpoint
 from policy.maml_ppo_be import MAMLPPOBEConfig
 from policy.ppo_be import PPOBEConfig
+from policy.sweep.job import read_progress
 from policy.train import train
 
 TESTS = Path(__file__).parent
@@ -46,6 +47,8 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(algo, cfg, tmp_
     full = train(algo, cfg, tmp_path / "full", **kw)
     part = train(algo, cfg, tmp_path / "part", stop_after=3, **kw)
     assert not part.finished and part.iterations == 3
+    note = read_progress(tmp_path / "part")  # what a sweep's bar shows of the stopped run
+    assert (note["done"], note["total"], note["unit"]) == (3, full.iterations, "iterations")
     resumed = train(algo, cfg, tmp_path / "part", **kw)
     assert resumed.finished and resumed.iterations == full.iterations
     assert same_state(full.learner, resumed.learner)

@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 
 import pytest
-from sweep_support import failing_job, sleep_job
+from sweep_support import failing_job, noting_job, sleep_job
 
 from models.errors import ConfigError, Interrupted, SweepError
 from policy.sweep import Job, SweepOptions, attempts, run_sweep
 from policy.sweep import runner as sweep_runner
+from policy.sweep.job import ProgressNote, execute, running_line
 from policy.sweep.ray_backend import OBJECT_STORE_BYTES, local_ray_settings, ray_available
 
 IN_PROCESS = SweepOptions(workers=1)
@@ -119,3 +120,27 @@ def test_an_address_where_no_ray_head_answers_is_refused_at_once(tmp_path):
     with pytest.raises(SweepError, match=rf"^no Ray head answers at --address {address}: Connection refused"):
         run_sweep(_jobs(2), tmp_path, SweepOptions(address=address), progress=False)
     assert not list(tmp_path.rglob("attempts.jsonl"))
+
+
+def test_the_running_line_names_this_run_s_unfinished_jobs_with_their_share_done(tmp_path):
+    jobs = [Job(f"seed{i}", sleep_job, {"seed": i, "seconds": 0.0}) for i in range(4)]
+    execute(jobs[0], str(tmp_path))  # finished: not running
+    for job in jobs[1:3]:  # started in this run: seed1 with a note, seed2 without one yet
+        (tmp_path / job.key).mkdir()
+        (tmp_path / job.key / "attempts.jsonl").write_text(json.dumps({"started": 2000.0}) + "\n")
+    ProgressNote(tmp_path / "seed1", 8)(2, force=True)
+    (tmp_path / "seed3").mkdir()  # its last attempt was in an earlier run of the sweep
+    (tmp_path / "seed3" / "attempts.jsonl").write_text(json.dumps({"started": 500.0}) + "\n")
+    ProgressNote(tmp_path / "seed3", 8)(6, force=True)
+    assert running_line(tmp_path, jobs, since=1000.0) == "seed1 25 %, seed2"
+    assert running_line(tmp_path, jobs, since=3000.0) == ""
+
+
+@pytest.mark.skipif(not ray_available(), reason="needs the [cluster] extra (ray)")
+def test_on_ray_the_bar_shows_how_far_the_running_jobs_are(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(sweep_runner, "PROGRESS_EVERY_S", 0.2)
+    jobs = [Job(f"seed{i}", noting_job, {"seed": i, "seconds": 3.0}) for i in range(2)]
+    done = run_sweep(jobs, tmp_path, SweepOptions(workers=2), progress=True)
+    assert done.complete and done.backend.startswith("a local Ray")
+    bar = capsys.readouterr().err
+    assert "seed0 50 %" in bar and "seed1 50 %" in bar

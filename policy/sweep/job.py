@@ -35,6 +35,10 @@ RESULT_NAME = "result.json"
 """A finished job's result, in its folder."""
 ATTEMPTS_NAME = "attempts.jsonl"
 """One line per attempt at a job (where and when it started)."""
+PROGRESS_NAME = "progress.json"
+"""A long job's progress so far, in its folder (``write_progress``): what the sweep's bar shows of it."""
+PROGRESS_EVERY_S = 10.0
+"""Least time between two progress writes of one job, and between two looks of the bar [s]."""
 RESULT_FORMAT, RESULT_VERSION = "grindcell-job", 1
 
 
@@ -112,6 +116,62 @@ def read_result(folder: Path, sha: str) -> dict | None:
     if not isinstance(record, dict) or record.get("format") != RESULT_FORMAT or record.get("spec_sha256") != sha:
         return None
     return record
+
+
+class ProgressNote:
+    """Writes a job's progress (``done`` of ``total`` ``unit``) into its folder, at most every ``PROGRESS_EVERY_S``.
+
+    Training runs write one into their run folder, which in a sweep is their job's folder, so
+    a sweep's bar can say how far its long jobs are (``running_line``). A stale note of an
+    earlier part of a sweep says where the job will resume.
+    """
+
+    def __init__(self, folder: str | Path, total: int, unit: str = "transitions") -> None:
+        self.path, self.total, self.unit, self.last = Path(folder) / PROGRESS_NAME, int(total), unit, -1e9
+
+    def __call__(self, done: int, force: bool = False) -> None:
+        """Note ``done``; written when forced or when the last write is old enough."""
+        now = time.monotonic()
+        if not force and now - self.last < PROGRESS_EVERY_S:
+            return
+        self.last = now
+        text = json.dumps({"done": int(done), "total": self.total, "unit": self.unit, "time": time.time()})
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.path, lambda p: p.write_text(text))
+
+
+def read_progress(folder: Path) -> dict | None:
+    """The progress note in ``folder`` (``ProgressNote``), or None if absent or unreadable."""
+    try:
+        note = json.loads((Path(folder) / PROGRESS_NAME).read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(note, dict) and all(isinstance(note.get(k), int | float) for k in ("done", "total"))
+    return note if ok else None
+
+
+def running_line(root: Path, jobs, since: float) -> str:
+    """The jobs of ``jobs`` that started after ``since`` (epoch seconds) and have no result, with their progress.
+
+    Args:
+        root: The sweep's root folder.
+        jobs: The sweep's unfinished jobs.
+        since: When this run of the sweep began (``time.time()``).
+
+    Returns:
+        e.g. ``"Table 7 SAC seed 0 41 %, Table 7 PPO seed 2"`` (a job without a note yet has no
+        share); empty when none is running.
+    """
+    parts = []
+    for job in jobs:
+        folder = Path(root) / job.key
+        tries = attempts(folder)
+        if not tries or float(tries[-1].get("started", 0.0)) < since or (folder / RESULT_NAME).exists():
+            continue
+        note = read_progress(folder)
+        share = f" {100 * note['done'] / note['total']:.0f} %" if note and note["total"] > 0 else ""
+        parts.append(job.name + share)
+    return ", ".join(parts)
 
 
 def where() -> dict:
@@ -195,13 +255,17 @@ def execute(job: Job, root: str) -> dict:
 
 __all__ = [
     "ATTEMPTS_NAME",
+    "PROGRESS_NAME",
     "RESULT_NAME",
     "Job",
+    "ProgressNote",
     "attempts",
     "check_key",
     "execute",
     "file_sha256",
+    "read_progress",
     "read_result",
+    "running_line",
     "spec_of",
     "spec_sha256",
     "where",

@@ -172,6 +172,7 @@ def run_on_ray(
     root: Path,
     done: Callable[[Job, dict], None],
     retries: int = 3,
+    tick: Callable[[], None] | None = None,
 ) -> None:
     """Run ``jobs`` as Ray tasks; call ``done(job, brief)`` as each one ends.
 
@@ -181,6 +182,7 @@ def run_on_ray(
         root: The sweep's root folder.
         done: Called in the driver when a job has written its result.
         retries: Retries of a task whose worker or node died.
+        tick: Called in the driver about once a second while jobs run (the bar's look at them).
 
     Raises:
         SweepError: A job failed (named), or died more than ``retries`` times.
@@ -194,6 +196,8 @@ def run_on_ray(
     try:
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
+            if tick is not None:
+                tick()
             for ref in ready:
                 job = refs.pop(ref)
                 try:

@@ -4,9 +4,11 @@ Where the jobs run (``SweepOptions``): ``workers=1`` runs them one after another
 process, without Ray; ``address`` joins a running Ray cluster; otherwise (the default) a
 local Ray is started and sized to the machine when Ray is installed and more than one job is
 left, else the jobs run in process. A bar counts the jobs and each job prints one line when
-it ends. The results are read back from the jobs' ``result.json`` files, one per job key, so
-a job that ran twice (a retry after its node died) is counted once. A sweep stopped by Ctrl-C,
-SIGTERM or a failed job keeps every finished job; the same call resumes from them.
+it ends; on Ray the bar also names the jobs running now, with the share done of those that
+write a progress note (training runs do: ``policy.sweep.job.ProgressNote``). The results
+are read back from the jobs' ``result.json`` files, one per job key, so a job that ran twice
+(a retry after its node died) is counted once. A sweep stopped by Ctrl-C, SIGTERM or a failed
+job keeps every finished job; the same call resumes from them.
 """
 
 from __future__ import annotations
@@ -20,7 +22,17 @@ from tqdm.auto import tqdm
 
 from models.errors import ConfigError, GrindcellError, Interrupted, SweepError
 from models.outputs import prepare_out_dir
-from policy.sweep.job import RESULT_NAME, Job, check_key, execute, read_result, spec_of, spec_sha256
+from policy.sweep.job import (
+    PROGRESS_EVERY_S,
+    RESULT_NAME,
+    Job,
+    check_key,
+    execute,
+    read_result,
+    running_line,
+    spec_of,
+    spec_sha256,
+)
 from policy.sweep.ray_backend import connect, ray_available, run_on_ray
 
 
@@ -144,9 +156,16 @@ def run_sweep(
         flush=True,
     )
     bar = tqdm(total=len(jobs), initial=len(finished), desc=desc, disable=not progress, unit="job")
+    pending, since, looked = {job.key: job for job in todo}, time.time(), [-1e9]
+
+    def tick() -> None:
+        if progress and time.monotonic() - looked[0] >= PROGRESS_EVERY_S:
+            looked[0] = time.monotonic()
+            bar.set_postfix_str(running_line(root, pending.values(), since))
 
     def done(job: Job, brief: dict) -> None:
         result.ran.append(job.key)
+        pending.pop(job.key, None)
         bar.update(1)
         where = f" on {brief['host']}" + (f" node {brief['node'][:8]}" if brief.get("node") else "")
         again = f", attempt {brief['attempt']}" if (brief.get("attempt") or 1) > 1 else ""
@@ -155,7 +174,7 @@ def run_sweep(
 
     try:
         if kind == "ray":
-            run_on_ray(ray, todo, root, done, options.retries)
+            run_on_ray(ray, todo, root, done, options.retries, tick)
         else:
             for job in todo:
                 done(job, _in_process(job, root))
