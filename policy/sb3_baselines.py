@@ -15,8 +15,10 @@ Training runs in chunks of ``CHECKPOINT_EVERY`` transitions (whole rollouts for 
 each, the unfinished run is checkpointed atomically: the model's zip (networks, optimisers,
 step counters, its last observations), SAC's replay buffer, the env with its RNG and open
 zones, and the global RNGs. A run that is killed or stopped goes on from its last chunk and
-ends where an uninterrupted run ends (SB3's ``learn(..., reset_num_timesteps=False)`` continues
-a run; loading with ``force_reset=False`` keeps the open zones), losing at most one chunk.
+ends where an uninterrupted run ends, losing at most one chunk; the chunks themselves change
+nothing: SB3's ``learn(..., reset_num_timesteps=False)`` continues a run, so a run in chunks
+ends where one ``learn`` call over the whole budget ends (tested), and loading with
+``force_reset=False`` keeps the open zones.
 """
 
 from __future__ import annotations

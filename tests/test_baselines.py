@@ -51,6 +51,7 @@ def test_stopped_sb3_run_resumes_to_the_uninterrupted_result(algo, tmp_path, mon
     cfg = TINY_SB3[algo]
     kw = {"seed": 2, "tasks": training_tasks(2)[:2], "checkpoint_every": 100}
     full, _ = train_sb3(algo, cfg, tmp_path / "full", **kw)
+    whole, _ = train_sb3(algo, cfg, tmp_path / "whole", **{**kw, "checkpoint_every": 10**9})  # SB3's one learn call
     part, _ = train_sb3(algo, cfg, tmp_path / "part", stop_after=1, **kw)
     assert (tmp_path / "part" / "partial.pt").is_file() and not (tmp_path / "part" / "model.zip").exists()
     assert 0 < part.model.num_timesteps < cfg.total_steps
@@ -62,8 +63,9 @@ def test_stopped_sb3_run_resumes_to_the_uninterrupted_result(algo, tmp_path, mon
     resumed, env = train_sb3(algo, cfg, tmp_path / "part", **kw)
     assert env is not None and resumed.model.num_timesteps == full.model.num_timesteps
     assert not (tmp_path / "part" / "partial.pt").exists()
-    a, b = full.model.policy.state_dict(), resumed.model.policy.state_dict()
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    for other in (resumed, whole):
+        a, b = full.model.policy.state_dict(), other.model.policy.state_dict()
+        assert all(torch.equal(a[k], b[k]) for k in a)
     obs = zone_env_factory()(test_tasks(2)[:1], 3, 5).reset()
     np.testing.assert_array_equal(resumed.act(obs), full.act(obs))
 
