@@ -36,7 +36,7 @@ RESULT_NAME = "result.json"
 ATTEMPTS_NAME = "attempts.jsonl"
 """One line per attempt at a job (where and when it started)."""
 PROGRESS_NAME = "progress.json"
-"""A long job's progress so far, in its folder (``write_progress``): what the sweep's bar shows of it."""
+"""A long job's progress so far, in its folder (``ProgressNote``): what the sweep's bar shows of it."""
 PROGRESS_EVERY_S = 10.0
 """Least time between two progress writes of one job, and between two looks of the bar [s]."""
 RESULT_FORMAT, RESULT_VERSION = "grindcell-job", 1
