@@ -288,19 +288,20 @@ def train_sb3(
     cfg = config if config is not None else CONFIGS[algo]()
     tasks = list(tasks) if tasks is not None else training_tasks(seed)
     factory = env_factory or zone_env_factory(catalogue=catalogue)
-    info = {
+    identity = {
         "algo": algo,
         "seed": int(seed),
         "config": asdict(cfg),
         "tasks": [getattr(t, "name", str(t)) for t in tasks],
         "catalogue": catalogue_record(catalogue),
     }
+    info = json.loads(json.dumps(identity))  # the run's identity as run.json holds it (tuples become lists)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None and resume and (out / "model.zip").is_file() and (out / "run.json").is_file():
         saved = json.loads((out / "run.json").read_text())
         where, fix = f"finished run {str(out / 'run.json')!r}", "a new run folder"
         check_same_catalogue(saved.get("catalogue"), info["catalogue"], where, fix)  # absent: shipped (older runs)
-        if {k: saved.get(k) for k in info} == json.loads(json.dumps(info)):
+        if {k: saved.get(k) for k in info} == info:
             cls = _trpo_cls() if algo == "trpo" else SAC
             return SB3DecisionMaker(algo, cfg, _quiet(cls.load(out / "model.zip", device="cpu")), seed), None
     torch.set_num_threads(1)
@@ -320,9 +321,8 @@ def train_sb3(
             return SB3DecisionMaker(algo, cfg, model, seed), venv.env
         model.learn(min(chunk, cfg.total_steps - model.num_timesteps), callback=note, reset_num_timesteps=False)
         chunks += 1
-        if note is not None:
+        if out is not None and model.num_timesteps < cfg.total_steps:
             note.note(model.num_timesteps, force=True)
-        if partial is not None and model.num_timesteps < cfg.total_steps:
             _save_partial(partial, model, venv, info)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -351,7 +351,7 @@ def _save_partial(path: Path, model, venv: ZoneVecEnv, info: dict) -> None:
     buf = io.BytesIO()
     model.save(buf)
     replay = getattr(model, "replay_buffer", None)
-    payload = {"info": json.loads(json.dumps(info)), "model": buf.getvalue(), "replay": replay, "venv": venv}
+    payload = {"info": info, "model": buf.getvalue(), "replay": replay, "venv": venv}
     save_checkpoint(path, {**payload, "rng": capture_rng()})
 
 
@@ -364,7 +364,7 @@ def _resume(algo: str, path: Path, info: dict):
     if not path.is_file():
         return None
     saved = load_checkpoint(path)
-    if saved["info"] != json.loads(json.dumps(info)):
+    if saved["info"] != info:
         return None
     venv = saved["venv"]
     cls = _trpo_cls() if algo == "trpo" else SAC

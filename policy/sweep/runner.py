@@ -156,11 +156,12 @@ def run_sweep(
         flush=True,
     )
     bar = tqdm(total=len(jobs), initial=len(finished), desc=desc, disable=not progress, unit="job")
-    pending, since, looked = {job.key: job for job in todo}, time.time(), [-1e9]
+    pending, since, looked = {job.key: job for job in todo}, time.time(), -1e9
 
     def tick() -> None:
-        if progress and time.monotonic() - looked[0] >= PROGRESS_EVERY_S:
-            looked[0] = time.monotonic()
+        nonlocal looked
+        if time.monotonic() - looked >= PROGRESS_EVERY_S:
+            looked = time.monotonic()
             bar.set_postfix_str(running_line(root, pending.values(), since))
 
     def done(job: Job, brief: dict) -> None:
@@ -174,7 +175,7 @@ def run_sweep(
 
     try:
         if kind == "ray":
-            run_on_ray(ray, todo, root, done, options.retries, tick)
+            run_on_ray(ray, todo, root, done, options.retries, tick if progress else None)
         else:
             for job in todo:
                 done(job, _in_process(job, root))
