@@ -6,6 +6,7 @@ import argparse
 import json
 import typing
 from dataclasses import asdict, fields, replace
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -17,12 +18,14 @@ from models.schema import check_config
 from policy import report
 from policy.checkpoint import code_version
 from policy.cli import add_catalogue_argument
+from policy.env import ZoneEnvConfig
 from policy.fuzzy import rules_text
 from policy.report_compare import default_dm_lines, table5_lines, table7_lines
 from policy.report_jobs import assemble, check_runs_catalogue, job_times, report_jobs
 from policy.report_write import budget_section, catalogue_lines, t5_section, t7_aggregate, t7_section
-from policy.run_catalogue import file_record
+from policy.run_catalogue import file_record, job_catalogue
 from policy.sweep import SweepOptions, add_sweep_arguments, run_sweep, sweep_options
+from policy.zone_dynamics import start_rates_mm
 
 
 def run_report(
@@ -142,7 +145,7 @@ def write_markdown(
         "## Beside the paper: where the ordering reproduces and where not",
         "",
         *table5_lines(t5_per, cfg.t5_steps),
-        *table7_lines(agg),
+        *table7_lines(agg, task_rates(catalogue)),
         *default_dm_lines(agg),
         "## The FLC's rules",
         "",
@@ -152,6 +155,20 @@ def write_markdown(
         "",
     ]
     return atomic_write(out / "report.md", lambda p: p.write_text("\n".join(lines)))
+
+
+def task_rates(record: dict | None):
+    """The report's ``Rates`` (policy.report_compare) with the catalogue of ``record`` (None: the shipped one).
+
+    None when the user catalogue file is gone or has changed since the results were made: the
+    statements that recompute a task's removal rate are then left out rather than made with
+    other values.
+    """
+    try:
+        catalogue = job_catalogue(record["file"], record["sha256"]) if record is not None else None
+    except (ConfigError, OSError, KeyError):
+        return None
+    return partial(start_rates_mm, line_spacing_mm=ZoneEnvConfig.line_spacing_mm, catalogue=catalogue)
 
 
 def render(out_dir: str | Path, command: str = "", reused: bool | None = None) -> Path:

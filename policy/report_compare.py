@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from policy.report import LABELS
 from policy.report_write import MAX_PASSES, PAPER_REDUCTION, PAPER_T5, PAPER_T7
 from policy.stats import bootstrap_ci
+from policy.tasks import Task, test_tasks, training_tasks
+
+Rates = Callable[[list[Task]], np.ndarray]
+"""Tasks -> their true removal rates as a zone starts [mm per pass at the reference point]
+(policy.zone_dynamics.start_rates_mm with the catalogue the results were made with)."""
 
 
 def _separated(a, b) -> bool | None:
@@ -74,8 +81,11 @@ def table5_lines(per: dict, budget: int | None = None) -> list[str]:
     return [*lines, ""]
 
 
-def table7_lines(agg: dict) -> list[str]:
-    """MAML-PPO-BE against each baseline, the ranking, the 357/360 figure and data-driven reasons."""
+def table7_lines(agg: dict, rates: Rates | None = None) -> list[str]:
+    """MAML-PPO-BE against each baseline, the ranking, the 357/360 figure and data-driven reasons.
+
+    ``rates``: the tasks' true starting removal rates (``Rates``), or None to leave them out.
+    """
     me = agg["maml-ppo-be"]
     d_me = float(np.mean(me["seeds"]["mean_abs_dev_mm"]))
     lines = ["### Table 7 and Section 4.2 (mean abs(residual - target) on the test tasks)", ""]
@@ -113,14 +123,17 @@ def table7_lines(agg: dict) -> list[str]:
         "",
         "Why, from our data:",
         "",
-        *reasons(agg),
+        *reasons(agg, rates),
         "",
     ]
     return lines
 
 
-def reasons(agg: dict) -> list[str]:
-    """Measured causes of each decision maker's figure: unfinished zones, over-grinding, where it stops."""
+def reasons(agg: dict, rates: Rates | None = None) -> list[str]:
+    """Measured causes of each decision maker's figure: unfinished zones, over-grinding, where it stops.
+
+    ``rates``: the tasks' true starting removal rates (``Rates``), or None to leave them out.
+    """
     out = []
     for a, g in agg.items():
         band = float(np.mean(g["seeds"]["points_in_band"]))
@@ -133,7 +146,7 @@ def reasons(agg: dict) -> list[str]:
                 "its abs(d) counts coating it never ground off"
             )
         if over > 0.01:
-            why.append(f"over-grinds {over * 100:.1f} % of zones")
+            why.append(f"over-grinds {over * 100:.1f} % of zones" + _where_over(g["tasks"], rates))
         if g["signed_mean_mm"] > 0.03 and g["unfinished"] <= 0.1:
             why.append(
                 f"stops high in the band (mean d {g['signed_mean_mm'] * 1000:.0f} um, spread {spread * 1000:.0f} um), "
@@ -143,6 +156,40 @@ def reasons(agg: dict) -> list[str]:
             why.append(f"finishes its zones ({band * 100:.1f} % of points in band, spread {spread * 1000:.0f} um)")
         out.append(f"- {LABELS[a]} " + "; ".join(why) + ".")
     return out
+
+
+def _where_over(per_seed: list[list[dict]], rates: Rates | None) -> str:
+    """Where most over-ground zones fell, when one test-task draw holds at least half of them.
+
+    ``per_seed[s]`` holds seed s's per-task rows (policy.evaluate.TaskMetrics as dicts). The
+    task's draw for seed s (policy.tasks.test_tasks) is named with its hidden factors and, with
+    ``rates``, its true removal rate as a zone starts against the range of that seed's training
+    tasks: a task that removes faster or slower than everything a learner trained on asks it
+    to extrapolate. The decision makers never see these figures.
+    """
+    cells = [(seed, row) for seed, rows in enumerate(per_seed) for row in rows]
+    counts = np.array([row["zones_overground"] * row["zones"] for _, row in cells])
+    if len(cells) < 2 or counts.sum() <= 0:
+        return ""
+    i = int(np.argmax(counts))
+    share = counts[i] / counts.sum()
+    seed, row = cells[i]
+    task = next((t for t in test_tasks(seed) if t.name == row["task"]), None)
+    if share < 0.5 or task is None:
+        return ""
+    text = (
+        f", {share * 100:.0f} % of them on one task draw ({row['task']} of seed {seed}: "
+        f"{row['zones_overground'] * 100:.0f} % of its zones; hidden removal factor {task.k_factor:.2f}, "
+        f"wear factor {task.wear_factor:.2f}"
+    )
+    if rates is not None:
+        rate, train = rates([task])[0] * 1000, rates(training_tasks(seed)) * 1000
+        where = "above" if rate > train.max() else "below" if rate < train.min() else "inside"
+        text += (
+            f"; it removes {rate:.0f} um a pass at the reference point as a zone starts, {where} the range "
+            f"of that seed's {train.size} training tasks, {train.min():.0f}-{train.max():.0f} um"
+        )
+    return text + ")"
 
 
 def default_dm_lines(agg: dict) -> list[str]:

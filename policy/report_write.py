@@ -104,6 +104,7 @@ def t7_aggregate(t7: list[dict], algos) -> dict:
             "dev": dev,
             "signed_mean_mm": float(dev.mean()),
             "unfinished": float(np.mean([z["passes"] >= MAX_PASSES and not z["success"] for z in zones])),
+            "tasks": [s[a].get("tasks", []) for s in t7],
             "train_band": [s[a]["train_summary"]["points_in_band"] for s in t7],
             "general": {k: [s[a]["generalisation"]["summary"][k] for s in t7] for k, *_ in T7_METRICS}
             if all("generalisation" in s[a] for s in t7)

@@ -133,6 +133,23 @@ class TaskArrays:
         return wear * (1.0 - load)
 
 
+def start_rates_mm(tasks: Sequence[Task], line_spacing_mm: float, catalogue: Catalogue | None = None) -> np.ndarray:
+    """Each task's true removal rate as its zones start [mm per pass at ``REFERENCE_ACTION``].
+
+    The catalogue's coefficient times the task's hidden removal factor and its paper's cutting
+    fraction at the task's starting usage (the state ``ZoneDynamics.reset`` draws a zone in),
+    times the zone pass depth per unit coefficient at the reference process: what a pass at the
+    reference point removes on average on the task's first pass. For reports (which tasks lie
+    beyond which); no decision maker sees it.
+    """
+    arr = TaskArrays.from_tasks(tasks, catalogue)
+    ti = np.arange(len(tasks))
+    usage = arr.usage0
+    cap = arr.capability(ti, usage, work_for_usage_kj(usage), usage * TYPICAL_RATE_MM3_S)
+    f, rs, ms = REFERENCE_ACTION
+    return arr.k_nom * arr.k_factor * cap * ZonePassModel(line_spacing_mm).depth_mm(1.0, f, rs, ms, arr.exponent)
+
+
 class ZoneDynamics:
     """State arrays of N zones and the pass transition; shared by the batched and single env."""
 
