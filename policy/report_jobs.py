@@ -69,8 +69,19 @@ def t7_job(
     return {**res, "line": line}
 
 
+T7_ORDER = ("sac", "maml-ppo-be", "maml-vpg", "ppo-be", "ppo", "flc", "model-based")
+"""Table 7's decision makers in the order the sweep submits their jobs: costliest first.
+
+Longest processing time first: the jobs that take longest start first and short ones fill the
+workers at the end, so that the sweep does not end on one long job while the other workers
+idle. At the full budget on one core SAC takes about 2.2 h a seed (a gradient step per
+transition), the on-policy learners 5-15 min, the FLC a minute and the model-based controller
+a second; the Table 5 jobs, a few minutes each, come last.
+"""
+
+
 def report_jobs(cfg: report.ReportConfig, runs: Path, catalogue: dict | None = None) -> list[Job]:
-    """The report's jobs, Table 7's first (the long training runs), seed by seed.
+    """The report's jobs: Table 7's first, costliest decision maker first (``T7_ORDER``), then Table 5's.
 
     Args:
         cfg: Budgets and sizes.
@@ -86,8 +97,8 @@ def report_jobs(cfg: report.ReportConfig, runs: Path, catalogue: dict | None = N
     if catalogue is not None:
         common.update(catalogue=catalogue["file"], catalogue_sha256=catalogue["sha256"])
     jobs = []
-    for seed in range(cfg.seeds):
-        for algo in report.T7_ALGOS:
+    for algo in T7_ORDER:
+        for seed in range(cfg.seeds):
             key = f"t7-{cfg.t7_steps}/{algo}/seed{seed}"
             kwargs = {"settings": t7, "algo": algo, "seed": seed, **common}
             jobs.append(Job(key, t7_job, kwargs, f"Table 7 {report.LABELS[algo]} seed {seed}"))
