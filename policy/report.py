@@ -202,6 +202,7 @@ def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False
             np.save(path, np.asarray(env.records, dtype=float).reshape(-1, 4))
         return dm, (np.load(path) if record and path.is_file() else np.zeros((0, 4)))
     run = train(algo, config, out_dir, seed, tasks, factory, checkpoint_every=25, progress=False, catalogue=catalogue)
+    run.learner.train_s = run.train_s  # the training time over all parts, for the report's budget (budget_of)
     if not record:
         return run.learner, np.zeros((0, 4))
     workspace = load_checkpoint(run.checkpoint)["workspace"]
@@ -267,20 +268,32 @@ def trained_transitions(dm) -> int | None:
 def budget_of(algo: str, cfg: ReportConfig, dm, train_wall_s: float) -> dict:
     """The training budget a Table 7 decision maker got, beside its own default budget.
 
+    Args:
+        algo: The decision maker.
+        cfg: Report settings.
+        dm: The trained decision maker; its ``train_s`` (policy.train.RunResult.train_s,
+            SB3DecisionMaker.train_s) is its training time over all the parts it ran in.
+        train_wall_s: This job's time for training it (or for loading a finished run) [s].
+
     Returns:
         ``requested_transitions`` (the report's ``t7_steps``), ``trained_transitions`` (what the
-        learner counted), ``default_transitions`` (its config's default ``total_steps``) and
-        ``train_wall_s`` (training, or loading a finished run [s]); all None for FLC and
-        model-based, which do not train.
+        learner counted), ``default_transitions`` (its config's default ``total_steps``),
+        ``train_wall_s`` (its training over all parts [s]; this job's time when those are
+        unknown), ``train_parts_timed`` (whether they are known) and ``train_wall_s_here``
+        (this job's share [s]); all None for FLC and model-based, which do not train.
     """
     conf = learner_config(algo, cfg.t7_steps, cfg)
+    keys = ("requested_transitions", "trained_transitions", "default_transitions", "train_wall_s")
     if conf is None:
-        return dict.fromkeys(("requested_transitions", "trained_transitions", "default_transitions", "train_wall_s"))
+        return dict.fromkeys((*keys, "train_parts_timed", "train_wall_s_here"))
+    total = getattr(dm, "train_s", None)
     return {
         "requested_transitions": int(conf.total_steps),
         "trained_transitions": trained_transitions(dm),
         "default_transitions": int(type(conf)().total_steps),
-        "train_wall_s": float(train_wall_s),
+        "train_wall_s": float(train_wall_s if total is None else max(total, train_wall_s)),
+        "train_parts_timed": total is not None,
+        "train_wall_s_here": float(train_wall_s),
     }
 
 

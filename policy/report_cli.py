@@ -238,9 +238,22 @@ def wall_lines(wall_s: float, reused: bool, times: dict | None) -> list[str]:
     earlier = times["jobs"] - times["jobs_this_run"]
     parts = f"; {earlier} of them had finished in earlier runs (parts) of the same command" if earlier else ""
     startup = f" (Ray started in {times['startup_s']:.0f} s)" if times.get("startup_s") else ""
+    resumed = ""
+    if times.get("earlier_parts_s"):
+        resumed += (
+            f" Training runs resumed from stopped attempts trained {times['earlier_parts_s']:.0f} s more in those "
+            "attempts; the job time above counts only the attempts that finished them."
+        )
+    if times.get("untimed_jobs"):
+        n = times["untimed_jobs"]
+        resumed += (
+            f" {n} job{'s' if n > 1 else ''} resumed from attempts made before their training time was kept: "
+            "the time of those attempts is in neither figure."
+        )
     return [
         f"Wall time: the {times['jobs']} jobs took {times['jobs_wall_s']:.0f} s of job time in all{parts}. "
         f"This run: {wall_s:.0f} s of wall time for {times['jobs_this_run']} jobs on {times['backend']}{startup}."
+        + resumed
     ]
 
 

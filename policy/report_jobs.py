@@ -144,8 +144,14 @@ def check_runs_catalogue(runs: Path, catalogue: dict | None) -> None:
     atomic_write(path, lambda p: p.write_text(json.dumps({"catalogue": catalogue}, indent=1)))
 
 
-def _row(metrics: dict) -> dict:
-    return {k: v for k, v in metrics.items() if k != "line"}
+def _row(metrics: dict, attempt: int = 1) -> dict:
+    """A job's metrics as its table row; a training budget without ``train_parts_timed`` (results
+    made before parts were timed) gets it from the job's attempts: one attempt is all its parts."""
+    row = {k: v for k, v in metrics.items() if k != "line"}
+    budget = row.get("budget")
+    if budget and budget.get("train_wall_s") is not None and "train_parts_timed" not in budget:
+        row["budget"] = {**budget, "train_parts_timed": attempt == 1, "train_wall_s_here": budget["train_wall_s"]}
+    return row
 
 
 def assemble(cfg: report.ReportConfig, jobs: list[Job], done: SweepResult) -> tuple[list[dict], list[dict]]:
@@ -153,7 +159,7 @@ def assemble(cfg: report.ReportConfig, jobs: list[Job], done: SweepResult) -> tu
     t5: list[dict] = [{a: {} for a in report.T5_ALGOS} for _ in range(cfg.seeds)]
     t7: list[dict] = [{} for _ in range(cfg.seeds)]
     for job in jobs:
-        kw, row = job.kwargs, _row(done.metrics(job.key))
+        kw, row = job.kwargs, _row(done.metrics(job.key), done.records[job.key].get("attempt", 1))
         if job.fn is t7_job:
             t7[kw["seed"]][kw["algo"]] = row
         else:
@@ -164,10 +170,36 @@ def assemble(cfg: report.ReportConfig, jobs: list[Job], done: SweepResult) -> tu
 
 
 def job_times(jobs: list[Job], done: SweepResult) -> dict:
-    """Wall time of the finished jobs [s], summed: all of them, and those this call ran."""
+    """Wall time of the finished jobs [s], summed: all of them, and those this call ran.
+
+    A job's own wall time is that of the attempt that finished it. A training run resumed from
+    an attempt that was stopped keeps its earlier parts' training time in its checkpoint
+    (``budget`` of report.budget_of): ``earlier_parts_s`` sums those, and ``untimed_jobs``
+    counts the jobs that resumed from parts written before that time was kept (older results,
+    or ones without the record that ran in more than one attempt), whose earlier parts are
+    missing from the sums.
+    """
     total = sum(done.records[j.key]["wall_s"] for j in jobs if j.key in done.records)
     now = sum(done.records[k]["wall_s"] for k in done.ran if k in done.records)
-    return {"jobs_wall_s": total, "jobs_wall_s_this_run": now, "jobs": len(jobs), "jobs_this_run": len(done.ran)}
+    earlier, untimed = 0.0, 0
+    for j in jobs:
+        if j.key not in done.records:
+            continue
+        budget = _row(done.metrics(j.key), done.records[j.key].get("attempt", 1)).get("budget") or {}
+        if budget.get("train_wall_s") is None:  # no training (or a Table 5 job)
+            continue
+        if budget["train_parts_timed"]:
+            earlier += max(0.0, budget["train_wall_s"] - budget["train_wall_s_here"])
+        else:
+            untimed += 1
+    return {
+        "jobs_wall_s": total,
+        "jobs_wall_s_this_run": now,
+        "jobs": len(jobs),
+        "jobs_this_run": len(done.ran),
+        "earlier_parts_s": earlier,
+        "untimed_jobs": untimed,
+    }
 
 
 def check_settings_classified() -> list[str]:

@@ -222,6 +222,9 @@ def budget_section(t7: list[dict]) -> list[str]:
             got += f" ({min(trained):,}-{max(trained):,})"
         share = f"{100 * np.mean(trained) / default:.1f} %" if trained else "n/a"
         wall = f"{np.mean([x['train_wall_s'] for x in b]):.0f}"
+        untimed = sum(x.get("train_parts_timed") is False for x in b)
+        if untimed:
+            wall += f" ({untimed} seed{'s' if untimed > 1 else ''}: last part only)"
         rows.append([LABELS[a], f"{b[0]['requested_transitions']:,}", got, f"{default:,}", share, wall])
     head = ["decision maker", "budget [transitions]", "trained [transitions]", "its own default", "share of it"]
     return [
@@ -229,7 +232,8 @@ def budget_section(t7: list[dict]) -> list[str]:
         "",
         "Every learner gets the same budget; trained is what the learner counted, mean over the seeds "
         "(whole rollouts, so it can pass the budget by less than one rollout). Training time is the mean over "
-        "the seeds, as its job measured it (a job that found its finished checkpoint only loaded it).",
+        'the seeds, over every part a resumed run trained in ("last part only": parts stopped before training '
+        "times were kept).",
         "",
         *_table([*head, "training wall [s] per seed"], rows),
         "",

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import io
 import json
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -194,8 +195,11 @@ class SB3DecisionMaker:
 
     aim_mm: float | None = None
 
-    def __init__(self, algo: str, config, model, seed: int = 0) -> None:
+    def __init__(self, algo: str, config, model, seed: int = 0, train_s: float | None = None) -> None:
         self.name, self.cfg, self.seed = algo, config, int(seed)
+        self.train_s = train_s
+        """Seconds the model's training took over all its parts; None when unknown (a part
+        resumed from was written before training times were kept)."""
         buf = io.BytesIO()
         model.save(buf)
         self.blob = buf.getvalue()
@@ -303,34 +307,42 @@ def train_sb3(
         check_same_catalogue(saved.get("catalogue"), info["catalogue"], where, fix)  # absent: shipped (older runs)
         if {k: saved.get(k) for k in info} == info:
             cls = _trpo_cls() if algo == "trpo" else SAC
-            return SB3DecisionMaker(algo, cfg, _quiet(cls.load(out / "model.zip", device="cpu")), seed), None
+            model = _quiet(cls.load(out / "model.zip", device="cpu"))
+            return SB3DecisionMaker(algo, cfg, model, seed, saved.get("train_s")), None
     torch.set_num_threads(1)
     partial = out / PARTIAL_NAME if out is not None else None
     resumed = _resume(algo, partial, info) if partial is not None and resume else None
     if resumed is None:
         venv = ZoneVecEnv(factory(tasks, cfg.n_envs, seed))
         model = build_model(algo, cfg, venv, seed)
+        earlier_s = 0.0
     else:
-        model, venv = resumed
+        model, venv, earlier_s = resumed
+    t0 = time.perf_counter()
+
+    def train_s() -> float | None:
+        return None if earlier_s is None else earlier_s + time.perf_counter() - t0
+
     unit = venv.num_envs * (cfg.n_steps if algo == "trpo" else 1)  # one step of the envs, or TRPO's rollout
     chunk = max(1, checkpoint_every // unit) * unit
     chunks = 0
     note = _NoteProgress(out, cfg.total_steps) if out is not None else None
     while model.num_timesteps < cfg.total_steps:
         if stop_after is not None and chunks >= stop_after:
-            return SB3DecisionMaker(algo, cfg, model, seed), venv.env
+            return SB3DecisionMaker(algo, cfg, model, seed, train_s()), venv.env
         model.learn(min(chunk, cfg.total_steps - model.num_timesteps), callback=note, reset_num_timesteps=False)
         chunks += 1
         if out is not None and model.num_timesteps < cfg.total_steps:
             note.note(model.num_timesteps, force=True)
-            _save_partial(partial, model, venv, info)
+            _save_partial(partial, model, venv, info, train_s())
+    total_s = train_s()
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write(out / "model.zip", model.save)
-        record = json.dumps({**info, "code_version": code_version()}, indent=2)
+        record = json.dumps({**info, "code_version": code_version(), "train_s": total_s}, indent=2)
         atomic_write(out / "run.json", lambda p: p.write_text(record))
         partial.unlink(missing_ok=True)
-    return SB3DecisionMaker(algo, cfg, model, seed), venv.env
+    return SB3DecisionMaker(algo, cfg, model, seed, total_s), venv.env
 
 
 class _NoteProgress(BaseCallback):
@@ -345,18 +357,22 @@ class _NoteProgress(BaseCallback):
         return True
 
 
-def _save_partial(path: Path, model, venv: ZoneVecEnv, info: dict) -> None:
+def _save_partial(path: Path, model, venv: ZoneVecEnv, info: dict, train_s: float | None) -> None:
     """Everything the next chunk depends on: the model's zip (networks, optimisers, step counters,
-    last observations), its replay buffer, the env with its RNG and open zones, the global RNGs."""
+    last observations), its replay buffer, the env with its RNG and open zones, the global RNGs;
+    and the seconds of training so far (``train_s``, None when unknown)."""
     buf = io.BytesIO()
     model.save(buf)
     replay = getattr(model, "replay_buffer", None)
-    payload = {"info": info, "model": buf.getvalue(), "replay": replay, "venv": venv}
+    payload = {"info": info, "model": buf.getvalue(), "replay": replay, "venv": venv, "train_s": train_s}
     save_checkpoint(path, {**payload, "rng": capture_rng()})
 
 
 def _resume(algo: str, path: Path, info: dict):
-    """``(model, venv)`` of an unfinished run of the same identity in ``path``, or None to start afresh.
+    """``(model, venv, train_s)`` of an unfinished run of the same identity in ``path``, or None to start afresh.
+
+    ``train_s`` is the seconds of training so far, None for a partial run written before
+    training times were kept.
 
     A partial run of another identity (config, seed, tasks or catalogue) is started afresh:
     its folder is the finished run's, which is refused or replaced the same way.
@@ -373,4 +389,4 @@ def _resume(algo: str, path: Path, info: dict):
     if saved["replay"] is not None:
         model.replay_buffer = saved["replay"]
     restore_rng(saved["rng"])  # load re-seeded the globals
-    return model, venv
+    return model, venv, saved.get("train_s")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
@@ -116,6 +117,12 @@ class RunResult:
     checkpoint: Path
     iterations: int
     finished: bool
+    train_s: float | None = None
+    """Seconds spent training this run over all its parts (its earlier, resumed-from parts
+    included); None when a part it resumed from predates this record. For a finished run that
+    was only loaded, the time it took when it was trained."""
+    train_s_here: float = 0.0
+    """Seconds of training in this call."""
 
 
 def train(
@@ -176,11 +183,13 @@ def train(
         if saved["code_version"] != code_version():
             warnings.warn(f"resuming {ckpt_path} written by code {saved['code_version']}", stacklevel=2)
         workspace = saved["workspace"]
+        earlier_s = saved.get("train_s")  # None: written before training times were kept
         learner.load_state_dict(saved["learner"])
         restore_rng(saved["rng"])
         logger = CurveLogger(out, saved["rows"])
     else:
         workspace = learner.init_workspace(env_factory, tasks)
+        earlier_s = 0.0
         logger = CurveLogger(out)
     n_iter = learner.iterations_for(learner.cfg.total_steps)
     info = {
@@ -197,6 +206,7 @@ def train(
     done_here = 0
     bar = tqdm(total=n_iter, initial=learner.iteration, desc=f"train {algo}", disable=not progress)
     note = ProgressNote(out, n_iter, "iterations")  # how far it is, for a sweep's bar
+    t0 = time.perf_counter()
     with InterruptRequest() as stop:  # Ctrl-C / SIGTERM: finish the iteration, checkpoint it, stop
         while learner.iteration < n_iter and (stop_after is None or done_here < stop_after) and not stop.requested:
             stats = learner.iterate(workspace, env_factory)
@@ -221,6 +231,7 @@ def train(
                         "workspace": workspace,
                         "rng": capture_rng(),
                         "rows": logger.rows,
+                        "train_s": None if earlier_s is None else earlier_s + time.perf_counter() - t0,
                     },
                 )
     bar.close()
@@ -231,7 +242,9 @@ def train(
             "the same command resumes it from the checkpoint",
             kept=kept,
         )
-    return RunResult(learner, out, ckpt_path, learner.iteration, learner.iteration >= n_iter)
+    here = time.perf_counter() - t0 if done_here else 0.0
+    total = None if earlier_s is None else earlier_s + here
+    return RunResult(learner, out, ckpt_path, learner.iteration, learner.iteration >= n_iter, total, here)
 
 
 def load_learner(path: str | Path):

@@ -9,6 +9,7 @@ import torch
 
 from policy import sb3_baselines
 from policy.buffers import Batch
+from policy.checkpoint import load_checkpoint
 from policy.env import zone_env_factory
 from policy.evaluate import evaluate
 from policy.fuzzy import RULE_TABLE, FuzzyController, planned_removal, rules_text
@@ -60,9 +61,14 @@ def test_stopped_sb3_run_resumes_to_the_uninterrupted_result(algo, tmp_path, mon
     torch.manual_seed(99)  # a new process's global RNGs
     np.random.seed(99)  # noqa: NPY002 - SB3 samples its replay buffer from the legacy global state
     monkeypatch.setattr(sb3_baselines, "build_model", lambda *a: pytest.fail("the stopped run started afresh"))
+    first_s = load_checkpoint(tmp_path / "part" / "partial.pt")["train_s"]
+    assert 0 < first_s <= part.train_s
     resumed, env = train_sb3(algo, cfg, tmp_path / "part", **kw)
     assert env is not None and resumed.model.num_timesteps == full.model.num_timesteps
     assert not (tmp_path / "part" / "partial.pt").exists()
+    assert resumed.train_s > first_s  # the stopped part's training time is kept and added to
+    loaded, _ = train_sb3(algo, cfg, tmp_path / "part", **kw)  # the finished run, only loaded
+    assert loaded.train_s == resumed.train_s
     for other in (resumed, whole):
         a, b = full.model.policy.state_dict(), other.model.policy.state_dict()
         assert all(torch.equal(a[k], b[k]) for k in a)

@@ -49,9 +49,16 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(algo, cfg, tmp_
     assert not part.finished and part.iterations == 3
     note = read_progress(tmp_path / "part")  # what a sweep's bar shows of the stopped run
     assert (note["done"], note["total"], note["unit"]) == (3, full.iterations, "iterations")
+    first_s = load_checkpoint(tmp_path / "part" / "checkpoint.pt")["train_s"]
+    assert 0 < first_s <= part.train_s
     resumed = train(algo, cfg, tmp_path / "part", **kw)
     assert resumed.finished and resumed.iterations == full.iterations
     assert same_state(full.learner, resumed.learner)
+    assert resumed.train_s == first_s + resumed.train_s_here and resumed.train_s_here > 0  # both parts' time
+    loaded = train(algo, cfg, tmp_path / "part", **kw)  # the finished run, only loaded: the time it took
+    assert (
+        loaded.train_s_here == 0 and loaded.train_s == load_checkpoint(tmp_path / "part" / "checkpoint.pt")["train_s"]
+    )
     for name in ("charts.csv", "losses.csv"):
         assert (tmp_path / "full" / name).read_text() == (tmp_path / "part" / name).read_text()
 
