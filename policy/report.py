@@ -191,7 +191,8 @@ def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False
             shipped one when None. A run in ``out_dir`` made with another is refused.
 
     Returns:
-        ``(decision maker, records (E, 4): transitions so far, return, abs(mean d) [mm], share in band)``.
+        ``(decision maker, records (E, 4): transitions so far, return, abs(mean d) [mm], share in
+        band, its training time over all parts [s] or None when a part predates that record)``.
     """
     base = zone_env_factory(learner_env_config(config) if algo not in ("trpo", "sac") else None, catalogue=catalogue)
     factory = (lambda t, n, s: RecordingEnv(base(t, n, s))) if record else base
@@ -200,13 +201,12 @@ def fit(algo: str, config, out_dir: Path, seed: int, tasks, record: bool = False
         path = out_dir / "records.npy"
         if env is not None and record:
             np.save(path, np.asarray(env.records, dtype=float).reshape(-1, 4))
-        return dm, (np.load(path) if record and path.is_file() else np.zeros((0, 4)))
+        return dm, (np.load(path) if record and path.is_file() else np.zeros((0, 4))), dm.train_s
     run = train(algo, config, out_dir, seed, tasks, factory, checkpoint_every=25, progress=False, catalogue=catalogue)
-    run.learner.train_s = run.train_s  # the training time over all parts, for the report's budget (budget_of)
     if not record:
-        return run.learner, np.zeros((0, 4))
+        return run.learner, np.zeros((0, 4)), run.train_s
     workspace = load_checkpoint(run.checkpoint)["workspace"]
-    return run.learner, np.asarray(workspace.env.records, dtype=float).reshape(-1, 4)
+    return run.learner, np.asarray(workspace.env.records, dtype=float).reshape(-1, 4), run.train_s
 
 
 def run_t5_cell(cfg: ReportConfig, algo: str, target: float, seed: int, root: Path, catalogue=None) -> dict:
@@ -226,7 +226,7 @@ def run_t5_cell(cfg: ReportConfig, algo: str, target: float, seed: int, root: Pa
     task = t5_task(target, seed)
     conf = learner_config(algo, cfg.t5_steps, cfg, single_task=True)
     run_dir = root / f"t5-{cfg.t5_steps}" / algo / f"H{target:g}" / f"seed{seed}"
-    dm, rec = fit(algo, conf, run_dir, seed, [task], record=True, catalogue=catalogue)
+    dm, rec, _ = fit(algo, conf, run_dir, seed, [task], record=True, catalogue=catalogue)
     row = evaluate(dm, [task], zones=cfg.t5_test_zones, seed=seed, adapt_samples=0, catalogue=catalogue)[0]
     k_ret, k_dev = convergence_episode(rec[:, 1]), convergence_episode(rec[:, 2])
     return {
@@ -248,14 +248,16 @@ def run_table5(cfg: ReportConfig, seed: int, root: Path, catalogue=None) -> dict
 
 
 def make_decision_maker(algo: str, cfg: ReportConfig, seed: int, root: Path, catalogue=None):
-    """The trained (or rule-based) decision maker of ``algo`` for the Table 7 analogue (trained with ``catalogue``)."""
+    """``(decision maker, training time over all parts [s] or None)`` of ``algo`` for the Table 7
+    analogue (trained with ``catalogue``; rule-based ones do not train: None)."""
     if algo == "flc":
-        return FuzzyController()
+        return FuzzyController(), None
     if algo == "model-based":
-        return ModelBasedController()
+        return ModelBasedController(), None
     conf = learner_config(algo, cfg.t7_steps, cfg)
     run_dir = root / f"t7-{cfg.t7_steps}" / algo / f"seed{seed}"
-    return fit(algo, conf, run_dir, seed, training_tasks(seed), catalogue=catalogue)[0]
+    dm, _, train_s = fit(algo, conf, run_dir, seed, training_tasks(seed), catalogue=catalogue)
+    return dm, train_s
 
 
 def trained_transitions(dm) -> int | None:
@@ -265,15 +267,16 @@ def trained_transitions(dm) -> int | None:
     return None if n is None else int(n)
 
 
-def budget_of(algo: str, cfg: ReportConfig, dm, train_wall_s: float) -> dict:
+def budget_of(algo: str, cfg: ReportConfig, dm, train_wall_s: float, train_s: float | None) -> dict:
     """The training budget a Table 7 decision maker got, beside its own default budget.
 
     Args:
         algo: The decision maker.
         cfg: Report settings.
-        dm: The trained decision maker; its ``train_s`` (policy.train.RunResult.train_s,
-            SB3DecisionMaker.train_s) is its training time over all the parts it ran in.
+        dm: The trained decision maker.
         train_wall_s: This job's time for training it (or for loading a finished run) [s].
+        train_s: Its training time over all the parts it ran in (policy.train.RunResult.train_s,
+            SB3DecisionMaker.train_s) [s]; None when unknown.
 
     Returns:
         ``requested_transitions`` (the report's ``t7_steps``), ``trained_transitions`` (what the
@@ -286,13 +289,12 @@ def budget_of(algo: str, cfg: ReportConfig, dm, train_wall_s: float) -> dict:
     keys = ("requested_transitions", "trained_transitions", "default_transitions", "train_wall_s")
     if conf is None:
         return dict.fromkeys((*keys, "train_parts_timed", "train_wall_s_here"))
-    total = getattr(dm, "train_s", None)
     return {
         "requested_transitions": int(conf.total_steps),
         "trained_transitions": trained_transitions(dm),
         "default_transitions": int(type(conf)().total_steps),
-        "train_wall_s": float(train_wall_s if total is None else max(total, train_wall_s)),
-        "train_parts_timed": total is not None,
+        "train_wall_s": float(train_wall_s if train_s is None else max(train_s, train_wall_s)),
+        "train_parts_timed": train_s is not None,
         "train_wall_s_here": float(train_wall_s),
     }
 
@@ -316,8 +318,8 @@ def run_t7_cell(cfg: ReportConfig, algo: str, seed: int, root: Path, catalogue=N
     tests, trains = test_tasks(seed), training_tasks(seed)[:: cfg.gap_every]
     general = load_tasks(GENERALISATION_TASKS)
     t0 = time.perf_counter()
-    dm = make_decision_maker(algo, cfg, seed, root, catalogue)
-    budget = budget_of(algo, cfg, dm, time.perf_counter() - t0)
+    dm, train_s = make_decision_maker(algo, cfg, seed, root, catalogue)
+    budget = budget_of(algo, cfg, dm, time.perf_counter() - t0, train_s)
     rec = Recorder(dm)
     rows = evaluate(rec, tests, zones=cfg.zones, seed=seed, adapt_samples=cfg.adapt_samples, catalogue=catalogue)
     res = {"summary": summary(rows), "tasks": [asdict(r) for r in rows], "zones": rec.sink}
