@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from policy.report import LABELS
+from policy.report import GRADIENT_ALGOS, LABELS
 from policy.report_write import MAX_PASSES, PAPER_REDUCTION, PAPER_T5, PAPER_T7
 from policy.stats import bootstrap_ci
 from policy.tasks import Task, test_tasks, training_tasks
@@ -24,13 +24,25 @@ def _separated(a, b) -> bool | None:
     return ia.high < ib.low or ib.high < ia.low
 
 
-def _verdict(ours_better: bool, sep: bool | None) -> str:
-    word = "**reproduces**" if ours_better else "**does not reproduce**"
+HOLDS = ("holds", "does not hold")
+"""Verdict words for whether the paper's ordering carries over to a task set the paper has not."""
+
+
+def _verdict(ours_better: bool, sep: bool | None, words=("**reproduces**", "**does not reproduce**")) -> str:
+    word = words[0] if ours_better else words[1]
     if sep is None:
         return word + " (one seed: untested)"
     if sep:
         return word + " (95 % intervals apart)"
     return word + (" (but the" if ours_better else " (the") + " 95 % intervals overlap: not resolved)"
+
+
+def _caveat(me: dict, other: dict) -> str:
+    """A clause for when MAML-PPO-BE's lower abs(d) comes with fewer points in band and more
+    over-ground zones than the other's (per-seed metric lists of the same task set)."""
+    band = np.mean(me["points_in_band"]) < np.mean(other["points_in_band"])
+    over = np.mean(me["zones_overground"]) > np.mean(other["zones_overground"])
+    return ", though MAML-PPO-BE puts fewer points in band and over-grinds more zones" if band and over else ""
 
 
 def _lower(pct: float) -> str:
@@ -98,7 +110,7 @@ def table7_lines(agg: dict, rates: Rates | None = None) -> list[str]:
         lines.append(
             f"- MAML-PPO-BE vs {LABELS[a]}: paper {PAPER_T7['maml-ppo-be'][0] * 1000:.1f} vs "
             f"{PAPER_T7[a][0] * 1000:.1f} um ({red:.1f} % lower); ours {d_me * 1000:.1f} vs {d_o * 1000:.1f} um "
-            f"({_lower(ours)}): {_verdict(ours > 0, sep)}."
+            f"({_lower(ours)}): {_verdict(ours > 0, sep)}{_caveat(me['seeds'], agg[a]['seeds']) if ours > 0 else ''}."
         )
     paper_rank = sorted(PAPER_T7, key=lambda a: PAPER_T7[a][0])
     our_rank = sorted((a for a in agg if a in PAPER_T7), key=lambda a: np.mean(agg[a]["seeds"]["mean_abs_dev_mm"]))
@@ -120,12 +132,60 @@ def table7_lines(agg: dict, rates: Rates | None = None) -> list[str]:
         f"with a mean deviation of 25 um. Ours puts {band * 360:.0f} of 360 in the band ({band * 100:.1f} %, "
         f"{me['dev'].size} points measured over all seeds) with a mean abs(d) of {d_me * 1000:.1f} um: "
         f"{'**reproduces**' if band >= 357 / 360 else '**does not reproduce**'}.",
+        *generalisation_lines(agg),
         "",
         "Why, from our data:",
         "",
         *reasons(agg, rates),
         "",
     ]
+    return lines
+
+
+def generalisation_lines(agg: dict) -> list[str]:
+    """Whether MAML-PPO-BE's lead over each of the paper's baselines holds on the generalisation set.
+
+    The paper has no such set, so the question is whether its ordering (MAML-PPO-BE's mean
+    abs(d) below each baseline's) carries over to tasks outside the training and test sets;
+    points in band and over-ground zones stand beside it, since a low abs(d) can come with
+    over-grinding and a high one from unfinished zones. Empty for results made before the
+    set was evaluated.
+    """
+    if agg["maml-ppo-be"]["general"] is None:
+        return []
+    me = agg["maml-ppo-be"]["general"]
+
+    def figures(g: dict) -> tuple[float, float, float]:
+        return tuple(float(np.mean(g[k])) for k in ("mean_abs_dev_mm", "points_in_band", "zones_overground"))
+
+    d_me, band_me, over_me = figures(me)
+    lines = ["", "On the generalisation set (tasks outside the training and test sets; the paper has none):", ""]
+    for a in PAPER_REDUCTION:
+        if a not in agg or agg[a]["general"] is None:
+            continue
+        d_o, band_o, over_o = figures(agg[a]["general"])
+        ours = 100.0 * (1.0 - d_me / d_o) if d_o > 0 else float("nan")
+        sep = _separated(me["mean_abs_dev_mm"], agg[a]["general"]["mean_abs_dev_mm"])
+        lines.append(
+            f"- MAML-PPO-BE vs {LABELS[a]}: {d_me * 1000:.1f} vs {d_o * 1000:.1f} um ({_lower(ours)}); points in "
+            f"band {band_me * 100:.1f} vs {band_o * 100:.1f} %, over-ground zones {over_me * 100:.2f} vs "
+            f"{over_o * 100:.2f} %: the paper's ordering by abs(d) {_verdict(ours > 0, sep, HOLDS)}"
+            f"{_caveat(me, agg[a]['general']) if ours > 0 else ''}."
+        )
+    ranked = [a for a in agg if a in PAPER_T7 and agg[a]["general"] is not None]
+    ranked.sort(key=lambda a: np.mean(agg[a]["general"]["mean_abs_dev_mm"]))
+    paper_rank = [a for a in sorted(PAPER_T7, key=lambda a: PAPER_T7[a][0]) if a in ranked]
+    same = "the order" if paper_rank == ranked else "not the order"
+    lines.append(
+        f"- Ranking by mean abs(d) on it, best first: {', '.join(LABELS[a] for a in ranked)} ({same} of the "
+        "paper's test ranking)."
+    )
+    if "model-based" in agg and agg["model-based"]["general"] is not None:
+        d_mb, band_mb, over_mb = figures(agg["model-based"]["general"])
+        lines.append(
+            f"- The model-based controller there: {d_mb * 1000:.1f} um, {band_mb * 100:.1f} % of points in band, "
+            f"{over_mb * 100:.2f} % of zones over-ground."
+        )
     return lines
 
 
@@ -146,7 +206,7 @@ def reasons(agg: dict, rates: Rates | None = None) -> list[str]:
                 "its abs(d) counts coating it never ground off"
             )
         if over > 0.01:
-            why.append(f"over-grinds {over * 100:.1f} % of zones" + _where_over(g["tasks"], rates))
+            why.append(f"over-grinds {over * 100:.1f} % of zones" + _where_over(g["tasks"], rates, a in GRADIENT_ALGOS))
         if g["signed_mean_mm"] > 0.03 and g["unfinished"] <= 0.1:
             why.append(
                 f"stops high in the band (mean d {g['signed_mean_mm'] * 1000:.0f} um, spread {spread * 1000:.0f} um), "
@@ -158,14 +218,15 @@ def reasons(agg: dict, rates: Rates | None = None) -> list[str]:
     return out
 
 
-def _where_over(per_seed: list[list[dict]], rates: Rates | None) -> str:
+def _where_over(per_seed: list[list[dict]], rates: Rates | None, trained: bool = True) -> str:
     """Where most over-ground zones fell, when one test-task draw holds at least half of them.
 
     ``per_seed[s]`` holds seed s's per-task rows (policy.evaluate.TaskMetrics as dicts). The
     task's draw for seed s (policy.tasks.test_tasks) is named with its hidden factors and, with
-    ``rates``, its true removal rate as a zone starts against the range of that seed's training
-    tasks: a task that removes faster or slower than everything a learner trained on asks it
-    to extrapolate. The decision makers never see these figures.
+    ``rates``, its true removal rate as a zone starts; for a decision maker that ``trained`` on
+    that seed's training tasks, against their range: a task that removes faster or slower than
+    everything a learner trained on asks it to extrapolate (the rule-based ones never saw
+    them). The decision makers never see these figures.
     """
     cells = [(seed, row) for seed, rows in enumerate(per_seed) for row in rows]
     counts = np.array([row["zones_overground"] * row["zones"] for _, row in cells])
@@ -183,12 +244,13 @@ def _where_over(per_seed: list[list[dict]], rates: Rates | None) -> str:
         f"wear factor {task.wear_factor:.2f}"
     )
     if rates is not None:
-        rate, train = rates([task])[0] * 1000, rates(training_tasks(seed)) * 1000
-        where = "above" if rate > train.max() else "below" if rate < train.min() else "inside"
-        text += (
-            f"; it removes {rate:.0f} um a pass at the reference point as a zone starts, {where} the range "
-            f"of that seed's {train.size} training tasks, {train.min():.0f}-{train.max():.0f} um"
-        )
+        rate = rates([task])[0] * 1000
+        text += f"; it removes {rate:.0f} um a pass at the reference point as a zone starts"
+        if trained:
+            train = rates(training_tasks(seed)) * 1000
+            where = "above" if rate > train.max() else "below" if rate < train.min() else "inside"
+            span = f"{train.min():.0f}-{train.max():.0f} um"
+            text += f", {where} the range of that seed's {train.size} training tasks, {span}"
     return text + ")"
 
 
