@@ -15,7 +15,8 @@ aim instead of the landing) on the 5 test tasks and prints, for each setting, th
 points in band, of zones over-ground, the mean |d| and the passes per zone, whether issue 14's
 four goals are met at once (>= 99.5 %, <= 0.1 %, <= 23.4 um, <= 6 passes), and then the front:
 the settings no other setting beats in all of in band, over-ground and mean |d|.
-Usage: ``PYTHONPATH=. python bench/oracle_bound.py [--zones 400] [--seed 0] [--obs paper]``;
+Usage: ``PYTHONPATH=. python bench/oracle_bound.py [--zones 400] [--seed 0] [--obs paper]
+[--stop-guard-mm 0.01]`` (the cell's guard of the stop rule, models.stop_rule);
 the last line is one JSON object.
 """
 
@@ -29,7 +30,7 @@ import time
 
 import numpy as np
 
-from policy.env import zone_env_factory
+from policy.env import default_config, zone_env_factory
 from policy.evaluate import evaluate, summary
 from policy.model_based import ModelBasedConfig, ModelBasedController
 from policy.tasks import test_tasks
@@ -95,9 +96,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--zones", type=int, default=400, help="zones per test task")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--obs", default="gauge", choices=("gauge", "paper"), help="the state the oracle acts on")
+    ap.add_argument(
+        "--stop-guard-mm",
+        type=float,
+        default=0.0,
+        help="guard of the stop rule (models.stop_rule): 0 the zone MDP's default, 0.01 the cell's",
+    )
     args = ap.parse_args(argv)
     tasks = test_tasks()
-    factory = zone_env_factory(obs=args.obs)
+    factory = zone_env_factory(default_config(obs=args.obs, stop_guard_mm=args.stop_guard_mm))
     p_overs = (0.0005, 0.001, 0.002, 0.005)
     stages = (0.6, 0.85)
     if args.obs == "gauge":
@@ -130,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     fields = (*keys, "points_in_band", "zones_overground", "mean_abs_dev_mm", "passes", "all_goals")
     out = {
         "obs": args.obs,
+        "stop_guard_mm": args.stop_guard_mm,
         "zones_per_task": args.zones,
         "settings": len(rows),
         "settings_meeting_all_goals": sum(r["all_goals"] for r in rows),

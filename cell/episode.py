@@ -64,6 +64,7 @@ from models.interrupts import InterruptRequest, shielded
 from models.outputs import atomic_write, prepare_out_dir
 from models.process import BAND_MM, SPINDLE_RANGE_RPM
 from models.sandpaper import SandpaperState, work_for_usage_kj
+from models.stop_rule import ZoneEnd, zone_end
 
 
 @dataclass(frozen=True)
@@ -333,24 +334,18 @@ class Episode:
         """Gauge readings at a zone's points [mm] (noisy, never below 0)."""
         return measure(self.field.thickness_mm[z.gauge], self.rng, self.cfg.gauge_sigma_mm)
 
-    def finished(self, region, readings_mm: np.ndarray) -> tuple[bool, bool]:
-        """(in band, over-ground) of a zone after a round, by the config's stop rule.
+    def finished(self, region, readings_mm: np.ndarray) -> ZoneEnd:
+        """How a zone's readings after a round end it, by the config's stop rule (models.stop_rule).
 
-        ``"mean"`` stops as the zone MDP does, when the measured mean is in band; ``"all_points"``
-        (a process engineer's rule) stops when every gauge reading is in band, or when a reading
-        is already below the target (another pass could only deepen it). With a guard g
-        (``stop_guard_mm``), readings in band but within g of its top still ask for one more
-        light pass, unless the lowest reading is within g of the target (the pass would take
-        it below): a zone is not left at the top of the band, where the points between the
-        gauge readings spill over it.
+        ``"mean"`` stops as the paper does, when the measured mean is in band; ``"all_points"``
+        (a process engineer's rule) stops when every gauge reading is in band (readings within
+        ``stop_guard_mm`` of its top ask for one more light pass), when a reading is already
+        below the target, or, held, when the lowest reading is within the guard of the target
+        while another is above the band (the next pass would take the lowest below).
         """
         d = np.asarray(readings_mm) - region.target_mm
-        dev = float(d.mean())
-        if self.cfg.stop_rule == "mean":
-            return 0.0 <= dev <= BAND_MM, dev < 0.0
-        g = self.cfg.stop_guard_mm
-        in_band = d.min() >= 0.0 and d.max() <= BAND_MM and (d.max() <= BAND_MM - g or d.min() < g)
-        return bool(in_band), bool(dev < 0.0 or d.min() < 0.0)
+        end = zone_end(d, BAND_MM, self.cfg.stop_guard_mm, self.cfg.stop_rule)
+        return ZoneEnd(*(bool(x) for x in end))
 
     @staticmethod
     def overground_text(region, readings_mm: np.ndarray) -> str:
@@ -361,6 +356,16 @@ class Episode:
             return f"measured mean {1e3 * -dev:.1f} um below target"
         i = int(np.argmin(d))
         return f"gauge reading {i} {1e3 * -d[i]:.1f} um below target (measured mean {1e3 * dev:.1f} um above it)"
+
+    @staticmethod
+    def held_text(region, readings_mm: np.ndarray) -> str:
+        """Why a zone was held: its lowest reading near the target, its highest above the band."""
+        d = 1e3 * (np.asarray(readings_mm) - region.target_mm)
+        lo, hi = int(np.argmin(d)), int(np.argmax(d))
+        return (
+            f"gauge reading {lo} {d[lo]:.1f} um above target, reading {hi} {d[hi] - 1e3 * BAND_MM:.1f} um above "
+            "the band: another pass would take the lowest below the target; the high points are left for a repair"
+        )
 
     def _new_recording(self) -> Recording:
         plan, mesh = self.plan, self.scene.mesh_mm

@@ -239,10 +239,12 @@ class RegionRun:
         self.round_usage_s = used
         ended = np.zeros(n, bool)
         for i in active:
-            in_band, over = ep.finished(region, self.readings[i])
-            ended[i] = in_band or over
-            if over:
+            end = ep.finished(region, self.readings[i])
+            ended[i] = end.done
+            if end.over:
                 ep.rec.event("overground", ep.t_cell, self.zones[i].label, ep.overground_text(region, self.readings[i]))
+            if end.held:
+                ep.rec.event("held", ep.t_cell, self.zones[i].label, ep.held_text(region, self.readings[i]))
         truncated = changed or ep.paper.usage_s > cfg.paper_usage_limit_s or k == cfg.max_passes - 1
         next_obs = self._observe()
         ran = process_to_action(equivalent_process(process, share)).astype(np.float32)

@@ -35,6 +35,7 @@ def zone_summary(rec: LoadedRecording, band_mm: float = BAND_MM, areas_mm2: np.n
     target = rec.mesh["target_mm"]
     areas = mesh_vertex_areas(rec.mesh) if areas_mm2 is None else areas_mm2
     _, per_zone = surface_figures(rec, final, areas, band_mm)
+    held = {int(e["zone"]) for e in rec.events if e["kind"] == "held"}
     rows = []
     for z in np.unique(rec.gauge["zone"]):
         pts = rec.gauge["vertex"][rec.gauge["zone"] == z]
@@ -51,6 +52,7 @@ def zone_summary(rec: LoadedRecording, band_mm: float = BAND_MM, areas_mm2: np.n
                 "in_band": float(((d >= 0) & (d <= band_mm)).mean()),
                 "overground_points": float((d < 0).mean()),
                 "overground": bool((d < 0).any()),
+                "held": int(z) in held,
                 "passes": int(mine.sum()),
                 "grinding_time_s": float(rec.passes["duration_s"][mine].sum()),
                 "sandpaper_changes": int(rec.passes["sandpaper_changes"][mine].sum()),
@@ -81,7 +83,7 @@ def format_summary(rows: list[dict], surface: dict | None = None) -> str:
         "|---" * 14 + "|",
     ]
     for r in rows:
-        over = "yes" if r["overground"] else "no"
+        over = ("yes" if r["overground"] else "no") + (" (held)" if r.get("held") else "")
         spread = (
             "-"
             if r.get("mean_dev_area_mm") is None
@@ -98,7 +100,8 @@ def format_summary(rows: list[dict], surface: dict | None = None) -> str:
     dev = np.array([r["mean_abs_dev_mm"] for r in rows])
     lines.append(
         f"\nall zones: {100 * (inb * pts).sum() / pts.sum():.1f} % of {pts.sum()} gauge points in band, "
-        f"{sum(r['overground'] for r in rows)} of {len(rows)} zones over-ground, mean |d| "
+        f"{sum(r['overground'] for r in rows)} of {len(rows)} zones over-ground, "
+        f"{sum(r.get('held', False) for r in rows)} held, mean |d| "
         f"{1e3 * (dev * pts).sum() / pts.sum():.1f} um, {sum(r['passes'] for r in rows)} passes"
     )
     if surface is not None:

@@ -47,9 +47,11 @@ def surface_summary(rec: LoadedRecording, wall_time_s: float | None, band_mm: fl
     the coated area), ``worst_below_target_mm``, ``coated_area_mm2``, ``mean_dev_mm`` and
     ``std_dev_mm`` (area-weighted residual - target), ``gauge_points_in_band`` (share 0-1 of
     all gauge points), ``gauge_points``, ``gauge_mean_abs_dev_mm``, ``zones_overground``
-    (zones with a gauge point below target), ``zones``, ``passes``, ``wall_time_s``, and
-    the lists ``regions`` and ``per_zone`` with the same area and gauge figures per region
-    and per zone (``zones`` is the count the issue asks for, so the list has its own name).
+    (zones with a gauge point below target), ``zones_held`` (zones the stop rule held: their
+    lowest reading near the target, another above the band; models.stop_rule), ``zones``,
+    ``passes``, ``wall_time_s``, and the lists ``regions`` and ``per_zone`` with the same area
+    and gauge figures per region and per zone (``zones`` is the count the issue asks for, so
+    the list has its own name).
 
     Args:
         rec: The loaded (or in-memory, Recording.as_loaded) recording.
@@ -85,6 +87,7 @@ def surface_summary(rec: LoadedRecording, wall_time_s: float | None, band_mm: fl
                 **_gauge_part(gauge_figures(final[pts] - target[pts], band_mm)),
                 "zones": len(zr),
                 "zones_overground": sum(z["overground"] for z in zr),
+                "zones_held": sum(z["held"] for z in zr),
                 "passes": sum(z["passes"] for z in zr),
             }
         )
@@ -101,6 +104,7 @@ def surface_summary(rec: LoadedRecording, wall_time_s: float | None, band_mm: fl
         "std_dev_mm": total["std_dev_mm"],
         **_gauge_part(gauge),
         "zones_overground": sum(r["overground"] for r in rows),
+        "zones_held": sum(r.get("held", False) for r in rows),
         "zones": len(rows),
         "passes": len(rec.passes["zone"]),
         "wall_time_s": None if wall_time_s is None else float(wall_time_s),
@@ -133,6 +137,7 @@ def _zone_entry(r: dict) -> dict:
         "gauge_points_below_target": r["overground_points"],
         "gauge_mean_abs_dev_mm": r["mean_abs_dev_mm"],
         "overground": r["overground"],
+        "held": r.get("held", False),
         "passes": r["passes"],
         "grinding_time_s": r["grinding_time_s"],
         "sandpaper_changes": r["sandpaper_changes"],

@@ -5,10 +5,15 @@ appear): by default (``obs="gauge"``) the paper's (H/H0, Ha/Ha0, Ma/M0) and what
 read of the zone's points, filtered over the passes; ``obs="paper"`` the paper's three alone.
 Action (F, Rs, Ms) normalised to [-1, 1]^3 about the range mid-points (the paper normalises
 by the means). Reward: policy.reward (Eq. 14 made finite), scored by default on the zone's
-lowest estimated gauge point. An episode ends by the cell's stop rule (``stop_rule=
-"all_points"``): every gauge reading in band (success), or one below the target (over-ground
-as the cell sees it), or at the pass limit (truncated); ``stop_rule="mean"`` ends it when the
-measured mean lies in the band or below the target, as the paper does. Both envs run the same
+lowest estimated gauge point. An episode ends by the cell's stop rule (models.stop_rule, the
+function the cell's episodes use; ``stop_rule="all_points"``): every gauge reading in band
+(success), or one below the target (over-ground as the cell sees it), or at the pass limit
+(truncated). With a guard ``stop_guard_mm`` > 0 (the cell's is 0.01; the MDP's default 0 is
+the rule its learners were trained on) readings within it of the band's top ask for one more
+pass unless the lowest is within it of the target, and a zone is held when its lowest reading
+is within it of the target while another reads above the band (no uniform pass brings both
+in). ``stop_rule="mean"`` ends it when the measured mean lies in the band or below the
+target, as the paper does. Both envs run the same
 ZoneDynamics code; the batched one auto-resets. The metrics of a finished zone
 (``info["episode"]``) judge the simulated true thickness of every gauge point.
 """
@@ -28,6 +33,7 @@ from models.point_filter import PointFilterConfig
 from models.process import BAND_MM
 from models.realism import GAUGE_SIGMA_MM, PASS_CV, POINT_CV, POINT_SPREAD_MM, REFERENCE_COATING, REFERENCE_GRIT
 from models.schema import check_config
+from models.stop_rule import STOP_RULES, zone_end
 from policy.reward import RewardConfig, reward_terms, scored_deviation, total_reward
 from policy.tasks import Task, training_tasks
 from policy.zone_dynamics import REFERENCE_ACTION, ZoneDynamics, action_to_process
@@ -36,8 +42,6 @@ from policy.zone_state import ZoneState, ZoneStateConfig, obs_dim
 ACT_DIM = 3
 OBS_BOUND = 10.0
 """Bound of the gymnasium observation space (every normalised column lies well inside it)."""
-STOP_RULES = ("all_points", "mean")
-"""Allowed episode stop rules (module docstring)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,10 @@ class ZoneEnvConfig:
         ha0_mm: Normaliser of the thickness Ha [mm] (mean thickness).
         obs: Observation mode: ``"gauge"`` or ``"paper"`` (policy.zone_state).
         stop_rule: ``"all_points"`` (the cell's rule) or ``"mean"`` (the paper's).
+        stop_guard_mm: Guard g of the stop rule (models.stop_rule) [mm]. 0 (the default)
+            judges the readings against the band alone, the rule the report's learners and the
+            shipped checkpoint were trained on; 0.01 is the cell's (an episode's
+            ``stop_guard_mm``): a top guard and the held stop.
         reward: Reward settings.
     """
 
@@ -78,12 +86,16 @@ class ZoneEnvConfig:
     ha0_mm: float = 2.0
     obs: str = "gauge"
     stop_rule: str = "all_points"
+    stop_guard_mm: float = 0.0
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
         obs_dim(self.obs)
         if self.stop_rule not in STOP_RULES:
             raise ConfigError(f"stop_rule = {self.stop_rule!r}; allowed: {', '.join(STOP_RULES)}")
+        if not 0.0 <= self.stop_guard_mm < self.band_mm / 2:
+            half = self.band_mm / 2
+            raise ConfigError(f"stop_guard_mm = {self.stop_guard_mm!r}; allowed: 0 <= g < band / 2 = {half:g}")
 
     def state_config(self) -> ZoneStateConfig:
         """How this MDP's observations are built (policy.zone_state)."""
@@ -183,14 +195,8 @@ class BatchedZoneEnv:
         terms = reward_terms(score_old, self._scored(target), c.band_mm, c.reward)
         reward = total_reward(terms, c.reward)
         self.episode_return += reward
-        if c.stop_rule == "mean":
-            dev = d.meas - target
-            in_band, over = (dev >= 0.0) & (dev <= c.band_mm), dev < 0.0
-        else:
-            dev = d.readings - target[:, None]
-            over = dev.min(axis=1) < 0.0
-            in_band = ~over & (dev.max(axis=1) <= c.band_mm)
-        terminated = in_band | over
+        end = zone_end(d.readings - target[:, None], c.band_mm, c.stop_guard_mm, c.stop_rule)
+        in_band, terminated = end.in_band, end.done
         truncated = ~terminated & (d.passes >= c.max_passes)
         done = terminated | truncated
         final_obs = self.observe()

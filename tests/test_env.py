@@ -80,19 +80,29 @@ def test_overgrinding_stops_the_episode_with_a_penalty():
     assert term[0] and info["episode"]["overground"][0] and r[0] < -1.0
 
 
-def test_zone_ends_by_the_cells_rule_every_reading_in_band_or_one_below_target():
-    env = BatchedZoneEnv(training_tasks()[:1], 3, config=default_config(gauge_sigma_mm=1e-6, point_cv=0.0), seed=0)
+def test_zone_ends_by_the_cells_rule_in_band_below_target_or_held():
+    quiet = default_config(gauge_sigma_mm=1e-6, point_cv=0.0, stop_guard_mm=0.01)
+    env = BatchedZoneEnv(training_tasks()[:1], 5, config=quiet, seed=0)
     env.reset()
     h = env.dyn.arr.target[0]
     env.dyn.true[:] = h + 0.2
-    env.dyn.true[0, :] = h + 0.01 + np.linspace(0.0, 0.035, 10)  # every point in band (after a tiny pass)
+    env.dyn.true[0, :] = h + 0.01 + np.linspace(0.0, 0.025, 10)  # every point in band, below its guard
     env.dyn.true[1, 0] = h + 0.0005  # one point just above the target: a pass takes it below
-    env.dyn.true[2, 0] = h + 0.01  # the other points stay above the band
-    gentle = np.tile([-1.0, -1.0, 1.0], (3, 1))  # about 1-2 um
+    env.dyn.true[2, 0] = h + 0.01  # the lowest comes within the guard, the others stay above the band: held
+    env.dyn.true[3, 0] = h + 0.03  # the lowest stays clear of the guard: grind on
+    env.dyn.true[4, :] = h + 0.015 + np.linspace(0.0, 0.03, 10)  # in band, the top within the guard: one more pass
+    gentle = np.tile([-1.0, -1.0, 1.0], (5, 1))  # about 1-2 um
+    start = env.dyn.true.copy()
     _, _, term, _, info = env.step(gentle)
-    assert term.tolist() == [True, True, False]
-    assert info["episode"]["success"].tolist() == [True, False]
-    assert info["episode"]["overground"].tolist() == [False, True]
+    assert term.tolist() == [True, True, True, False, False]
+    assert info["episode"]["success"].tolist() == [True, False, False]
+    assert info["episode"]["overground"].tolist() == [False, True, False]
+    bare = BatchedZoneEnv(training_tasks()[:1], 5, config=dataclasses.replace(quiet, stop_guard_mm=0.0), seed=0)
+    bare.reset()
+    bare.dyn.true[:] = start
+    _, _, term, _, info = bare.step(gentle)  # no guard: the band alone, no hold
+    assert term.tolist() == [True, True, False, False, True]
+    assert info["episode"]["success"].tolist() == [True, False, True]
     paper = BatchedZoneEnv(training_tasks()[:1], 1, config=default_config(stop_rule="mean"), seed=0)
     paper.reset()
     paper.dyn.true[:] = h + 0.03 + np.linspace(-0.03, 0.03, 10)  # mean in band, points on both sides

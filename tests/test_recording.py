@@ -46,7 +46,15 @@ def test_recording_round_trip(tmp_path):
     rows = zone_summary(rec)
     assert [r["overground"] for r in rows] == [False, True]
     assert rows[0]["in_band"] == 1.0 and rows[0]["mean_abs_dev_mm"] == pytest.approx(0.02, abs=1e-6)
-    assert "1 of 2 zones over-ground" in format_summary(rows)
+    assert "1 of 2 zones over-ground, 0 held" in format_summary(rows)
+
+
+def test_a_zone_the_stop_rule_held_is_flagged_in_its_summary_row():
+    rec = _recording()
+    rec.event("held", 2.0, 0, "gauge reading 1 4.0 um above target, reading 0 6.0 um above the band")
+    rows = zone_summary(rec.as_loaded())
+    assert [r["held"] for r in rows] == [True, False]
+    assert "| no (held) |" in format_summary(rows) and "1 held" in format_summary(rows)
 
 
 def test_missing_truncated_and_foreign_recordings_are_named(tmp_path):
