@@ -13,7 +13,7 @@ from pathlib import Path
 from models import args as cli
 from models.errors import ConfigError, UsageError
 from models.outputs import prepare_out_dir
-from models.schema import Count
+from models.schema import Count, Real
 from policy.decision import check_decision, load_decision_maker
 from policy.sweep.options import add_sweep_arguments
 from policy.tasks import resolve_task_set, shipped_task_sets
@@ -200,6 +200,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         adapt_samples=args.adapt_samples,
         adapt_steps=args.adapt_steps,
         catalogue=catalogue,
+        stop_guard_mm=args.stop_guard_mm,
     )
     print(format_table(rows))
     path = write_metrics(
@@ -211,6 +212,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             "tasks": args.tasks,
             "catalogue": catalogue.user_file or None,
             "adapt_samples": args.adapt_samples,
+            "stop_guard_mm": args.stop_guard_mm,
         },
     )
     print(f"metrics: {path}, {out / 'metrics.csv'}")
@@ -274,6 +276,13 @@ def register(subparsers) -> None:
     )
     ev.add_argument(
         "--adapt-steps", type=cli.arg(Count[0, 1000], "adapt_steps"), default=None, help="adaptation gradient steps"
+    )
+    ev.add_argument(
+        "--stop-guard-mm",
+        type=cli.arg(Real[0.0, 0.02], "stop_guard_mm"),
+        default=None,
+        help="guard of the stop rule in the zone MDP (models/stop_rule.py) [mm]: 0.01 is the cell's; "
+        "default: the MDP's, 0, the rule the learners were trained on",
     )
     ev.add_argument("--out", type=cli.text, default=None, help="folder for metrics.json and metrics.csv")
     ev.set_defaults(func=_evaluate)

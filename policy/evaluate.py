@@ -13,13 +13,13 @@ import copy
 import csv
 import json
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from models.outputs import atomic_write
-from policy.env import learner_env_config, zone_env_factory
+from policy.env import default_config, learner_env_config, zone_env_factory
 
 METRICS = (
     "points_in_band",
@@ -103,6 +103,7 @@ def evaluate(
     adapt_samples: int = 50,
     adapt_steps: int | None = None,
     catalogue=None,
+    stop_guard_mm: float | None = None,
 ) -> list[TaskMetrics]:
     """Adapt a copy of ``dm`` to each task and measure it on ``zones`` fresh zones.
 
@@ -119,16 +120,20 @@ def evaluate(
         catalogue: Catalogue of the tasks' coatings and grits for the default env factory
             (policy.tasks.TaskSet.catalogue); the shipped one when None. A given
             ``env_factory`` brings its own.
+        stop_guard_mm: Guard of the stop rule (models.stop_rule) for the default env factory,
+            in place of the MDP's (0 by default; 0.01 is the cell's); None keeps it.
 
     Returns:
         One ``TaskMetrics`` per task.
     """
     if env_factory is None:
         cfg = getattr(dm, "cfg", None)
-        if hasattr(cfg, "reward"):  # a learner adapts on the MDP it was trained on
-            env_factory = zone_env_factory(learner_env_config(cfg), catalogue=catalogue)
-        else:
-            env_factory = zone_env_factory(obs=getattr(cfg, "obs", None), catalogue=catalogue)
+        # a learner adapts on the MDP it was trained on
+        env_config = learner_env_config(cfg) if hasattr(cfg, "reward") else default_config()
+        if stop_guard_mm is not None:
+            env_config = replace(env_config, stop_guard_mm=stop_guard_mm)
+        obs = None if hasattr(cfg, "reward") else getattr(cfg, "obs", None)
+        env_factory = zone_env_factory(env_config, obs=obs, catalogue=catalogue)
     out = []
     for i, task in enumerate(tasks):
         local = copy.deepcopy(dm)

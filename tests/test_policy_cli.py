@@ -8,6 +8,7 @@ import math
 import pytest
 
 from policy.cli import field_docs, register
+from policy.env import BatchedZoneEnv
 from policy.maml_ppo_be import MAMLPPOBEConfig
 
 
@@ -52,3 +53,20 @@ def test_evaluate_subcommand_prints_and_writes_metrics(tmp_path, capsys):
     assert len(data["tasks"]) == 5
     assert 0.0 <= data["summary"]["points_in_band"] <= 1.0
     assert (tmp_path / "metrics.csv").is_file()
+
+
+def test_evaluate_under_the_cells_guard_of_the_stop_rule(tmp_path, monkeypatch):
+    seen = []
+    real = BatchedZoneEnv.__init__
+
+    def spy(self, tasks=None, num_envs=1, config=None, seed=0, catalogue=None):
+        seen.append(config.stop_guard_mm)
+        real(self, tasks, num_envs, config, seed, catalogue)
+
+    monkeypatch.setattr(BatchedZoneEnv, "__init__", spy)
+    assert run_cli(["evaluate", "model-based", "--zones", "5", "--stop-guard-mm", "0.01", "--out", str(tmp_path)]) == 0
+    assert seen and set(seen) == {0.01}  # every adaptation and evaluation env judges zones by the cell's guard
+    assert json.loads((tmp_path / "metrics.json").read_text())["info"]["stop_guard_mm"] == 0.01
+    seen.clear()
+    assert run_cli(["evaluate", "model-based", "--zones", "5", "--out", str(tmp_path)]) == 0
+    assert set(seen) == {0.0}  # by default the MDP's own
