@@ -121,8 +121,12 @@ def check_same_run(
     config: dict[str, Any],
     catalogue: dict[str, str] | None = None,
     path: str | Path = "",
+    defaults: dict[str, Any] | None = None,
 ) -> None:
     """Refuse to resume a checkpoint of another algorithm, seed, configuration or catalogue.
+
+    A setting the checkpoint does not hold (one added to the config after it was written) is
+    the same when the run asks for its default, which is what the checkpoint's run had.
 
     Args:
         saved: The loaded checkpoint.
@@ -131,6 +135,7 @@ def check_same_run(
         config: Its config dataclass as a dict.
         catalogue: Its catalogue's record (policy.run_catalogue.catalogue_record; None: the shipped one).
         path: The checkpoint file (for messages).
+        defaults: The config class's defaults by field name; None: every field must be saved.
     """
     if saved.get("algo") != algo:
         raise CheckpointError(f"checkpoint is of algorithm {saved.get('algo')!r}; requested {algo!r}")
@@ -138,6 +143,8 @@ def check_same_run(
         raise CheckpointError(f"checkpoint has seed {saved.get('seed')!r}; requested {seed!r}")
     old = saved.get("config", {})
     for key in sorted(set(old) | set(config)):
+        if key not in old and defaults is not None and key in defaults and config.get(key) == defaults[key]:
+            continue
         if old.get(key) != config.get(key):
             raise CheckpointError(
                 f"checkpoint config {key} = {old.get(key)!r} differs from requested {config.get(key)!r}"

@@ -279,7 +279,7 @@ EnvFactory = Callable[[Sequence[Any], int, int], Any]
 
 
 def learner_env_config(cfg):
-    """The zone MDP a learner with config ``cfg`` trains on: its state, its reward, the cell's stop rule.
+    """The zone MDP a learner with config ``cfg`` trains on: its state, its reward, its stop rule's guard.
 
     ``reward="points"`` is policy.reward's default (Eq. 14 made finite, shaped, scored on the
     zone's lowest estimated point); ``"paper"`` is Eq. 14 per pass on the measured mean.
@@ -290,7 +290,7 @@ def learner_env_config(cfg):
         rew = RewardConfig(score="mean", mode="per_step", potential="eq14", **weights)
     else:
         rew = RewardConfig(**weights)
-    return default_config(obs=cfg.obs, reward=rew)
+    return default_config(obs=cfg.obs, reward=rew, stop_guard_mm=cfg.stop_guard_mm)
 
 
 def zone_env_factory(env_config=None, obs: str | None = None, catalogue: Catalogue | None = None) -> EnvFactory:

@@ -88,6 +88,8 @@ class OnPolicyConfig:
     """Weight of the over-grinding term of the reward learned from (policy.reward's default)."""
     pass_cost: Real[0.0, 10.0] = 0.03
     """Weight of the per-pass term of the reward learned from (policy.reward's default)."""
+    stop_guard_mm: Real[0.0, 0.02] = 0.0
+    """Guard of the stop rule of the zone MDP trained on [mm] (models.stop_rule): 0 the band alone, 0.01 the cell's."""
     head: Literal["mixture", "gaussian"] = "mixture"
     """Policy head: 'mixture' (a discrete choice of Gaussians) or 'gaussian' (networks.py)."""
     components: Count[1, 16] = 2

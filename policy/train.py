@@ -8,7 +8,7 @@ import json
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -179,7 +179,8 @@ def train(
     used = catalogue_record(catalogue)
     if resume and ckpt_path.exists():
         saved = load_checkpoint(ckpt_path)
-        check_same_run(saved, algo, seed, cfg, used, ckpt_path)
+        defaults = {f.name: f.default for f in fields(learner.cfg) if f.default is not MISSING}
+        check_same_run(saved, algo, seed, cfg, used, ckpt_path, defaults)
         if saved["code_version"] != code_version():
             warnings.warn(f"resuming {ckpt_path} written by code {saved['code_version']}", stacklevel=2)
         workspace = saved["workspace"]

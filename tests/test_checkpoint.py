@@ -112,6 +112,20 @@ def test_checkpoint_of_another_seed_is_refused(tmp_path, env_factory):
         train("ppo-be", cfg, tmp_path, seed=2, **kw)
 
 
+def test_checkpoint_from_before_a_setting_existed_resumes_at_its_default_only(tmp_path, env_factory):
+    kw = {"tasks": ["a"], "env_factory": env_factory, "progress": False, "seed": 1}
+    cfg = dataclasses.replace(BE, obs="paper")
+    train("ppo-be", cfg, tmp_path, stop_after=1, **kw)
+    saved = load_checkpoint(tmp_path / "checkpoint.pt")
+    del saved["config"]["stop_guard_mm"]  # as written before the setting was added
+    save_checkpoint(tmp_path / "checkpoint.pt", saved)
+    with pytest.raises(CheckpointError, match=r"checkpoint config stop_guard_mm = None differs from requested 0\.01"):
+        train("ppo-be", dataclasses.replace(cfg, stop_guard_mm=0.01), tmp_path, **kw)
+    resumed = train("ppo-be", cfg, tmp_path, **kw)
+    full = train("ppo-be", cfg, tmp_path / "full", **kw)
+    assert resumed.finished and same_state(full.learner, resumed.learner)
+
+
 def test_checkpoint_holds_config_seed_and_code_version(tmp_path):
     path = save_checkpoint(tmp_path / "c.pt", {"algo": "x", "seed": 4, "config": {"a": 1}})
     data = load_checkpoint(path)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from policy.env import BatchedZoneEnv, ZoneEnv, default_config
+from policy.env import BatchedZoneEnv, ZoneEnv, default_config, learner_env_config
+from policy.ppo_be import PPOBEConfig
 from policy.reward import RewardConfig, potential, reward_terms
 from policy.tasks import test_tasks, training_tasks
 from policy.zone_dynamics import action_to_process, process_to_action
@@ -150,3 +151,8 @@ def test_batched_env_matches_single_env_transition_code():
         o2, r2, *_ = batch.step(a[None].astype(np.float32))
         np.testing.assert_allclose(o1, o2[0], rtol=1e-6)
         assert r1 == pytest.approx(r2[0])
+
+
+def test_a_learner_trains_on_the_stop_rule_guard_of_its_config():
+    assert learner_env_config(PPOBEConfig()).stop_guard_mm == 0.0  # the MDP's own rule by default
+    assert learner_env_config(PPOBEConfig(stop_guard_mm=0.01)).stop_guard_mm == 0.01
