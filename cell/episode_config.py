@@ -164,10 +164,11 @@ class EpisodeConfig:
     MDP: a mean that lands high in the band leaves the zone's upper points above it)."""
     stop_guard_mm: Real[0.0, 0.02] = 0.01
     """With ``stop_rule = "all_points"``: readings within this of the band's top ask for one
-    more light pass, unless the lowest is within it of the target [mm]. A guard band of twice
-    the gauge noise, as conformance testing reduces a tolerance by the measurement's expanded
-    uncertainty (ISO 14253-1): a zone whose readings only just fit the band leaves the points
-    between them above it."""
+    more light pass, unless the lowest is within it of the target, and a zone whose lowest
+    reading is within it of the target while another reads above the band is held
+    (models.stop_rule) [mm]. A guard band of twice the gauge noise, as conformance testing
+    reduces a tolerance by the measurement's expanded uncertainty (ISO 14253-1): a zone whose
+    readings only just fit the band leaves the points between them above it."""
     paper_usage_limit_s: Real[10.0, 3600.0] = 900.0
     """The paper is changed before a round of passes once its usage exceeds this [s]."""
     paper_conditioning_s: Real[0.0, 600.0] = 60.0
