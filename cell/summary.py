@@ -83,7 +83,7 @@ def format_summary(rows: list[dict], surface: dict | None = None) -> str:
         "|---" * 14 + "|",
     ]
     for r in rows:
-        over = ("yes" if r["overground"] else "no") + (" (held)" if r.get("held") else "")
+        over = ("yes" if r["overground"] else "no") + (" (held)" if r["held"] else "")
         spread = (
             "-"
             if r.get("mean_dev_area_mm") is None
@@ -101,7 +101,7 @@ def format_summary(rows: list[dict], surface: dict | None = None) -> str:
     lines.append(
         f"\nall zones: {100 * (inb * pts).sum() / pts.sum():.1f} % of {pts.sum()} gauge points in band, "
         f"{sum(r['overground'] for r in rows)} of {len(rows)} zones over-ground, "
-        f"{sum(r.get('held', False) for r in rows)} held, mean |d| "
+        f"{sum(r['held'] for r in rows)} held, mean |d| "
         f"{1e3 * (dev * pts).sum() / pts.sum():.1f} um, {sum(r['passes'] for r in rows)} passes"
     )
     if surface is not None:
