@@ -2,7 +2,8 @@
 
 For each seed s, the checkpoint trained with ``--seed s`` and the model-based controller are
 evaluated as ``grindcell evaluate DECISION --tasks T --seed s`` does (the test tasks' hidden
-factors, the adaptation and the evaluation zones all follow s), and the per-seed summaries are
+factors, the adaptation and the evaluation zones all follow s), both judged by the stop rule the
+learner trained on (its ``stop_guard_mm``, models.stop_rule), and the per-seed summaries are
 compared: the mean of each figure over the seeds with its 95 % percentile-bootstrap interval
 (policy.stats, as the report does), and the same for the paired difference learned minus
 model-based. The learned one is "no worse" in a figure when the interval of that difference
@@ -46,8 +47,10 @@ def main(argv: list[str] | None = None) -> int:
     rows: dict[str, list[dict]] = {"learned": [], "model-based": []}
     for seed, ckpt in zip(seeds, args.checkpoints):
         tasks = resolve_tasks(args.tasks, seed)
-        for name, spec in (("learned", ckpt), ("model-based", "model-based")):
-            res = summary(evaluate(load_decision_maker(spec), tasks, zones=args.zones, seed=seed))
+        learned = load_decision_maker(ckpt)
+        guard = learned.cfg.stop_guard_mm  # the stop rule the learner trained on judges both
+        for name, dm in (("learned", learned), ("model-based", load_decision_maker("model-based"))):
+            res = summary(evaluate(dm, tasks, zones=args.zones, seed=seed, stop_guard_mm=guard))
             rows[name].append(res)
             print(
                 f"seed {seed} {name:11s}: in band {res['points_in_band']:.2%}, over-ground "
