@@ -128,11 +128,12 @@ def evaluate(
     """
     if env_factory is None:
         cfg = getattr(dm, "cfg", None)
-        # a learner adapts on the MDP it was trained on
-        env_config = learner_env_config(cfg) if hasattr(cfg, "reward") else default_config()
+        if hasattr(cfg, "reward"):  # a learner adapts on the MDP it was trained on
+            env_config, obs = learner_env_config(cfg), None
+        else:
+            env_config, obs = default_config(), getattr(cfg, "obs", None)
         if stop_guard_mm is not None:
             env_config = replace(env_config, stop_guard_mm=stop_guard_mm)
-        obs = None if hasattr(cfg, "reward") else getattr(cfg, "obs", None)
         env_factory = zone_env_factory(env_config, obs=obs, catalogue=catalogue)
     out = []
     for i, task in enumerate(tasks):
